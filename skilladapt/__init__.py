@@ -1,0 +1,43 @@
+"""skilladapt: adapt robot skills to novel grasps with a self-supervised, calibration-free alignment.
+
+The public API in a few names::
+
+    from skilladapt import GraspAdapter, PoseTrajectory, TwistSequence, DomeSkill, adapt, se3
+
+See README.md for the method and :mod:`skilladapt.correction` for the algebra.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from skilladapt import se3
+from skilladapt.adapter import AdaptedPolicy, Correction, GraspAdapter
+from skilladapt.aligner import Aligner, Alignment, FixedAligner
+from skilladapt.correction import corrective_from_grasps, corrective_transform
+from skilladapt.errors import SkillAdaptError
+from skilladapt.protocols import Camera, Frame, Robot
+from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
+
+__all__ = [
+    "AdaptedPolicy",
+    "Aligner",
+    "Alignment",
+    "Camera",
+    "Correction",
+    "DomeSkill",
+    "FixedAligner",
+    "Frame",
+    "GraspAdapter",
+    "PoseTrajectory",
+    "Robot",
+    "SkillAdaptError",
+    "TwistSequence",
+    "__version__",
+    "adapt",
+    "corrective_from_grasps",
+    "corrective_transform",
+    "load_skill",
+    "save_skill",
+    "se3",
+]

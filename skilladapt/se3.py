@@ -209,12 +209,8 @@ def adjoint(T: ArrayLike) -> F64:
 def so3_exp(rotvec: ArrayLike) -> F64:
     """Rotation matrix of a rotation vector (axis * angle, radians); ``(..., 3) -> (..., 3, 3)``."""
     w = _as_f64(rotvec)
-    theta2 = np.sum(w * w, axis=-1)
-    theta = np.sqrt(theta2)
-    small = theta < _SMALL
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    theta = np.linalg.norm(w, axis=-1)
+    a, b, _ = _V_coeffs(theta)
     K = skew(w)
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
@@ -226,14 +222,42 @@ def matrix_to_quat(R: ArrayLike) -> F64:
     tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
     cands = np.stack(
         [
-            np.stack([1.0 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-            np.stack([m[..., 2, 1] - m[..., 1, 2], 1.0 + 2 * m[..., 0, 0] - tr, m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-            np.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0], 1.0 + 2 * m[..., 1, 1] - tr, m[..., 1, 2] + m[..., 2, 1]], -1),
-            np.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1], 1.0 + 2 * m[..., 2, 2] - tr], -1),
+            np.stack(
+                [1.0 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1
+            ),
+            np.stack(
+                [
+                    m[..., 2, 1] - m[..., 1, 2],
+                    1.0 + 2 * m[..., 0, 0] - tr,
+                    m[..., 0, 1] + m[..., 1, 0],
+                    m[..., 0, 2] + m[..., 2, 0],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 0, 1] + m[..., 1, 0],
+                    1.0 + 2 * m[..., 1, 1] - tr,
+                    m[..., 1, 2] + m[..., 2, 1],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 1, 0] - m[..., 0, 1],
+                    m[..., 0, 2] + m[..., 2, 0],
+                    m[..., 1, 2] + m[..., 2, 1],
+                    1.0 + 2 * m[..., 2, 2] - tr,
+                ],
+                -1,
+            ),
         ],
         axis=-2,
     )  # (..., 4 candidates, 4); candidate k has component k = 4 q_k^2, the others 4 q_k q_j
-    diag = np.stack([1.0 + tr, 1.0 + 2 * m[..., 0, 0] - tr, 1.0 + 2 * m[..., 1, 1] - tr, 1.0 + 2 * m[..., 2, 2] - tr], -1)
+    diag = np.stack(
+        [1.0 + tr, 1.0 + 2 * m[..., 0, 0] - tr, 1.0 + 2 * m[..., 1, 1] - tr, 1.0 + 2 * m[..., 2, 2] - tr], -1
+    )
     k = np.argmax(diag, axis=-1)
     q = np.take_along_axis(cands, k[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -283,14 +307,38 @@ def geodesic_angle(R: ArrayLike) -> F64:
 # --------------------------------------------------------------------------------------------
 
 
+_SERIES = 0.1  # below this angle the cancelling coefficients use their Taylor series
+
+
 def _V_coeffs(theta: F64) -> tuple[F64, F64, F64]:
-    theta2 = theta * theta
-    small = theta < _SMALL
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    c = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (safe - np.sin(safe)) / (safe**3))
+    """``a = sin θ / θ``, ``b = (1 - cos θ) / θ²``, ``c = (θ - sin θ) / θ³``, free of cancellation.
+
+    ``b`` uses the half-angle form ``2 sin²(θ/2) / θ²``; ``c`` its Taylor series below
+    :data:`_SERIES` (truncation error < 1e-19 there).
+    """
+    theta = _as_f64(theta)
+    t2 = theta * theta
+    tiny = theta < _SMALL
+    safe = np.where(tiny, 1.0, theta)
+    a = np.where(tiny, 1.0 - t2 / 6.0, np.sin(safe) / safe)
+    half = np.sin(0.5 * safe) / (0.5 * safe)
+    b = np.where(tiny, 0.5 - t2 / 24.0, 0.5 * half * half)
+    series = theta < _SERIES
+    safe_c = np.where(series, 1.0, theta)
+    c_series = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0 - t2**3 / 362880.0 + t2**4 / 39916800.0
+    c = np.where(series, c_series, (safe_c - np.sin(safe_c)) / safe_c**3)
     return a, b, c
+
+
+def _Vinv_coeff(theta: F64) -> F64:
+    """``d = (1 - (θ/2) cot(θ/2)) / θ²`` of ``V⁻¹ = I - K/2 + d K²`` (Taylor series below 0.1)."""
+    t2 = theta * theta
+    series = theta < _SERIES
+    safe = np.where(series, 1.0, theta)
+    half = 0.5 * safe
+    direct = (1.0 - half * np.cos(half) / np.sin(half)) / (safe * safe)
+    d_series = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0 + t2**3 / 1209600.0
+    return np.where(series, d_series, direct)
 
 
 def exp(xi: ArrayLike) -> F64:
@@ -313,17 +361,7 @@ def log(T: ArrayLike) -> F64:
     """Group logarithm ``(..., 4, 4) -> (..., 6)`` twists ``(v, w)``; inverse of :func:`exp`."""
     T = _as_f64(T)
     w = so3_log(T[..., :3, :3])
-    theta = np.linalg.norm(w, axis=-1)
-    theta2 = theta * theta
-    small = theta < _SMALL
-    safe = np.where(small, 1.0, theta)
-    # V^-1 = I - K/2 + d K^2 with d = (1 - theta sin / (2 (1 - cos))) / theta^2
-    one_minus_cos = np.where(small, 1.0, 1.0 - np.cos(safe))
-    d = np.where(
-        small,
-        1.0 / 12.0 + theta2 / 720.0,
-        (1.0 - safe * np.sin(safe) / (2.0 * one_minus_cos)) / (safe * safe),
-    )
+    d = _Vinv_coeff(np.linalg.norm(w, axis=-1))
     K = skew(w)
     Vinv = np.eye(3) - 0.5 * K + d[..., None, None] * (K @ K)
     v = (Vinv @ T[..., :3, 3, None])[..., 0]

@@ -217,4 +217,6 @@ def load_skill(path: str | Path) -> Skill:
                 return DomeSkill(z["T_world_bottleneck"], TwistSequence(z["twists_eef"], dt))
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
         raise CorruptStateError(f"cannot read a skill from {path}: {exc}") from exc
-    raise CorruptStateError(f"{path} holds an unknown skill kind {kind!r}; expected pose_trajectory, twist_sequence or dome")
+    raise CorruptStateError(
+        f"{path} holds an unknown skill kind {kind!r}; expected pose_trajectory, twist_sequence or dome"
+    )

@@ -1,0 +1,89 @@
+"""Decorators for policies whose observations and actions are dictionaries.
+
+:meth:`skilladapt.adapter.GraspAdapter.wrap_policy` wraps ``policy(T_world_eef, ...)``. Most
+real policies instead take an observation dict and return an action dict or array; this module
+maps the EEF pose inside the observation to the virtual EEF and the EEF part of the action back::
+
+    @grasp_adapted(adapter, "pour", pose_key="eef_pose", action_key="eef_target", command="pose")
+    def policy(obs):
+        return {"eef_target": ..., "gripper": 0.0}
+
+Keys that are not named are passed through untouched.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from skilladapt import se3
+from skilladapt.adapter import COMMAND_KINDS, AdaptedPolicy, CommandKind, GraspAdapter
+from skilladapt.correction import virtual_eef
+from skilladapt.errors import InvalidInputError
+
+Policy = Callable[[Mapping[str, Any]], Any]
+
+
+def _pose_from_obs(value: Any, layout: str, key: str) -> np.ndarray:
+    if layout == "matrix":
+        return se3.check_rigid(value, f"observation[{key!r}]")
+    return se3.from_xyz_rotvec(se3.check_vector(value, 6, f"observation[{key!r}]"))
+
+
+def _pose_to_obs(T: np.ndarray, layout: str) -> np.ndarray:
+    return T if layout == "matrix" else se3.to_xyz_rotvec(T)
+
+
+def grasp_adapted(
+    adapter: GraspAdapter,
+    skill: str,
+    *,
+    pose_key: str = "T_world_eef",
+    pose_layout: str = "matrix",
+    action_key: str | None = None,
+    command: CommandKind = "pose",
+    safety: Any | None = None,
+) -> Callable[[Policy], Policy]:
+    """Decorator: adapt a dict-observation policy to the grasp held now.
+
+    ``pose_key``: where the measured EEF pose is in the observation; ``pose_layout``: ``"matrix"``
+    (4x4) or ``"xyz_rotvec"`` (6-vector). ``action_key``: the EEF command inside an action dict
+    (``None``: the policy returns the command itself). ``command``: the command's kind (see
+    :data:`skilladapt.adapter.COMMAND_KINDS`); chunks with a leading dimension are mapped whole.
+    """
+    if pose_layout not in ("matrix", "xyz_rotvec"):
+        raise InvalidInputError(f"pose_layout must be 'matrix' or 'xyz_rotvec'; got {pose_layout!r}")
+    if command not in COMMAND_KINDS:
+        raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
+
+    def deco(policy: Policy) -> Policy:
+        mapper = AdaptedPolicy(policy, adapter, skill, command=command, safety=safety)
+
+        @functools.wraps(policy)
+        def wrapped(obs: Mapping[str, Any], *args: Any, **kwargs: Any) -> Any:
+            if pose_key not in obs:
+                raise InvalidInputError(
+                    f"observation has no {pose_key!r} entry (keys: {sorted(obs)}); expected the measured EEF pose"
+                )
+            T = _pose_from_obs(obs[pose_key], pose_layout, pose_key)
+            C = adapter.correction(skill).C_eef
+            seen = dict(obs)
+            seen[pose_key] = _pose_to_obs(virtual_eef(T, C), pose_layout)
+            action = policy(seen, *args, **kwargs)
+            if action_key is None:
+                return mapper.map_command(action, T, C)
+            if not isinstance(action, Mapping) or action_key not in action:
+                raise InvalidInputError(
+                    f"policy action must be a mapping with key {action_key!r}; got {type(action).__name__}"
+                )
+            out = dict(action)
+            out[action_key] = mapper.map_command(action[action_key], T, C)
+            return out
+
+        wrapped.reset = getattr(policy, "reset", lambda: None)  # type: ignore[attr-defined]
+        return wrapped
+
+    return deco

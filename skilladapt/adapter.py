@@ -1,0 +1,416 @@
+"""GraspAdapter: per-object aligners, the skill grasp once per skill, C once per deployment grasp.
+
+Typical use (paper, Algorithms 2 and 3)::
+
+    adapter = GraspAdapter({"hammer": hammer_aligner})
+    adapter.record_skill_grasp("hammer_nail", "hammer", robot, camera)   # once, when the skill is taught
+    ...                                                                  # later, holding the hammer anew
+    correction = adapter.deploy("hammer", robot, camera)                 # aligns the new grasp
+    skill = adapter.adapt("hammer_nail", recorded_skill)                 # recorded skills
+    policy = adapter.wrap_policy(my_policy, "hammer_nail", command="pose")  # closed-loop policies
+
+``S_X`` (skill-grasp alignment) is stored per skill; ``D_X`` (deployment-grasp alignment) per
+object, since the robot holds one grasp of an object at a time; ``C = S_X⁻¹ · D_X`` per skill.
+The adapter never needs the reference pose or the camera calibration.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import json
+import logging
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skilladapt import se3
+from skilladapt.aligner import Aligner, Alignment
+from skilladapt.correction import (
+    adapt_delta,
+    adapt_pose,
+    adapt_twist,
+    adapt_world_twist,
+    corrective_transform,
+    virtual_eef,
+)
+from skilladapt.errors import (
+    CorruptStateError,
+    InvalidInputError,
+    LowConfidenceError,
+    NoSkillGraspError,
+    UnknownObjectError,
+)
+from skilladapt.io import atomic_write_json, sha256_bytes
+from skilladapt.protocols import Camera, Robot
+from skilladapt.skills import Skill, adapt
+
+log = logging.getLogger(__name__)
+F64 = NDArray[np.float64]
+
+CommandKind = Literal["pose", "delta_eef", "twist_eef", "twist_world", "xyz_rotvec"]
+COMMAND_KINDS: tuple[str, ...] = get_args(CommandKind)
+
+STATE_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Correction:
+    """The corrective transform of one skill for the grasp held now.
+
+    ``C_eef`` rewrites EEF commands (``T · C``); ``S_X`` and ``D_X`` are the alignments it came
+    from; ``grasp_id`` counts deployments of the object so a correction for an earlier grasp can
+    be told apart; ``created_at`` is wall-clock seconds (``time.time()``).
+    """
+
+    skill: str
+    object: str
+    C_eef: F64
+    S_X: F64
+    D_X: F64
+    grasp_id: int
+    confidence: float
+    created_at: float
+
+    @property
+    def translation_m(self) -> float:
+        return float(np.linalg.norm(self.C_eef[:3, 3]))
+
+    @property
+    def rotation_rad(self) -> float:
+        return float(se3.geodesic_angle(self.C_eef))
+
+
+@dataclass
+class _AlignmentRecord:
+    object: str
+    X_eef: F64
+    confidence: float
+    created_at: float
+    info: dict[str, Any] = field(default_factory=dict)
+    grasp_id: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "object": self.object,
+            "X_eef": self.X_eef.tolist(),
+            "confidence": self.confidence,
+            "created_at": self.created_at,
+            "grasp_id": self.grasp_id,
+            "info": _jsonable(self.info),
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any], where: str) -> _AlignmentRecord:
+        try:
+            X = se3.check_rigid(np.asarray(d["X_eef"], dtype=np.float64), f"{where}.X_eef")
+            return cls(
+                object=str(d["object"]),
+                X_eef=X,
+                confidence=float(d["confidence"]),
+                created_at=float(d["created_at"]),
+                info=dict(d.get("info", {})),
+                grasp_id=int(d.get("grasp_id", 0)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CorruptStateError(f"adapter state entry {where} is malformed: {exc}") from exc
+
+
+def _jsonable(info: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if isinstance(v, np.ndarray):
+            out[k] = v.tolist()
+        elif isinstance(v, np.generic):
+            out[k] = v.item()
+        elif isinstance(v, str | int | float | bool | type(None) | list | dict):
+            out[k] = v
+        else:
+            out[k] = repr(v)
+    return out
+
+
+class GraspAdapter:
+    """Owns one aligner per object, the skill-grasp alignments and the current deployment grasps.
+
+    ``min_confidence``: alignments whose confidence is below it raise :class:`LowConfidenceError`
+    (the alignment is still recorded in ``rejected_alignments`` for inspection) — 0 disables it.
+    """
+
+    def __init__(
+        self,
+        aligners: Mapping[str, Aligner] | None = None,
+        *,
+        min_confidence: float = 0.0,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        self._aligners: dict[str, Aligner] = {}
+        self._skills: dict[str, _AlignmentRecord] = {}
+        self._deployments: dict[str, _AlignmentRecord] = {}
+        self._grasp_counter: dict[str, int] = {}
+        self.min_confidence = float(min_confidence)
+        self.clock = clock
+        self.rejected_alignments: list[Alignment] = []
+        for name, aligner in (aligners or {}).items():
+            self.add_object(name, aligner)
+
+    # ---------------------------------------------------------------- objects
+    def add_object(self, name: str, aligner: Aligner) -> None:
+        """Register (or replace) the aligner of an object."""
+        if not isinstance(name, str) or not name:
+            raise InvalidInputError(f"object name must be a non-empty string; got {name!r}")
+        if not callable(getattr(aligner, "align", None)):
+            raise InvalidInputError(
+                f"aligner for {name!r} must implement align(robot, camera) -> Alignment; got {type(aligner).__name__}"
+            )
+        self._aligners[name] = aligner
+
+    @property
+    def objects(self) -> tuple[str, ...]:
+        return tuple(self._aligners)
+
+    @property
+    def skills(self) -> tuple[str, ...]:
+        return tuple(self._skills)
+
+    def aligner(self, obj: str) -> Aligner:
+        try:
+            return self._aligners[obj]
+        except KeyError:
+            known = ", ".join(sorted(self._aligners)) or "none"
+            raise UnknownObjectError(f"unknown object {obj!r}; the adapter has aligners for: {known}") from None
+
+    def skill_object(self, skill: str) -> str:
+        return self._skill_record(skill).object
+
+    # ---------------------------------------------------------------- alignments
+    def _run_aligner(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
+        result = self.aligner(obj).align(robot, camera)
+        if not isinstance(result, Alignment):
+            raise InvalidInputError(f"aligner for {obj!r} returned {type(result).__name__}; expected an Alignment")
+        se3.check_rigid(result.X_eef, f"alignment of {obj!r}")
+        if result.confidence < self.min_confidence:
+            self.rejected_alignments.append(result)
+            log.warning("alignment of %s refused: confidence %.3f < %.3f", obj, result.confidence, self.min_confidence)
+            raise LowConfidenceError(
+                f"alignment of {obj!r} has confidence {result.confidence:.3f}, below the adapter's "
+                f"min_confidence {self.min_confidence:.3f}; align again (e.g. from another EEF pose)"
+            )
+        return result
+
+    def record_skill_grasp(self, skill: str, obj: str, robot: Robot, camera: Camera) -> Alignment:
+        """Align the grasp the robot holds now as the skill grasp of ``skill`` (done once per skill)."""
+        self.aligner(obj)  # fail fast on an unknown object, before moving the robot
+        result = self._run_aligner(obj, robot, camera)
+        self.set_skill_alignment(skill, obj, result.X_eef, confidence=result.confidence, info=result.info)
+        return result
+
+    def set_skill_alignment(
+        self, skill: str, obj: str, S_X: ArrayLike, *, confidence: float = 1.0, info: Mapping[str, Any] | None = None
+    ) -> None:
+        """Record a known skill-grasp alignment ``S_X`` (e.g. computed elsewhere)."""
+        if not isinstance(skill, str) or not skill:
+            raise InvalidInputError(f"skill name must be a non-empty string; got {skill!r}")
+        self.aligner(obj)
+        X = se3.check_rigid(S_X, f"S_X of skill {skill!r}")
+        self._skills[skill] = _AlignmentRecord(obj, X.copy(), float(confidence), self.clock(), dict(info or {}))
+        log.info("skill %s: skill grasp of %s recorded", skill, obj)
+
+    def deploy(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
+        """Align the deployment grasp of ``obj`` the robot holds now (once per new grasp)."""
+        self.aligner(obj)
+        result = self._run_aligner(obj, robot, camera)
+        self.set_deployment_alignment(obj, result.X_eef, confidence=result.confidence, info=result.info)
+        return result
+
+    def set_deployment_alignment(
+        self, obj: str, D_X: ArrayLike, *, confidence: float = 1.0, info: Mapping[str, Any] | None = None
+    ) -> int:
+        """Record a known deployment-grasp alignment; returns the new grasp id of ``obj``."""
+        self.aligner(obj)
+        X = se3.check_rigid(D_X, f"D_X of object {obj!r}")
+        gid = self._grasp_counter.get(obj, 0) + 1
+        self._grasp_counter[obj] = gid
+        self._deployments[obj] = _AlignmentRecord(obj, X.copy(), float(confidence), self.clock(), dict(info or {}), gid)
+        log.info("object %s: deployment grasp %d recorded", obj, gid)
+        return gid
+
+    def clear_deployment(self, obj: str) -> None:
+        """Forget the deployment grasp of ``obj`` (the robot released it)."""
+        self._deployments.pop(obj, None)
+
+    def _skill_record(self, skill: str) -> _AlignmentRecord:
+        try:
+            return self._skills[skill]
+        except KeyError:
+            known = ", ".join(sorted(self._skills)) or "none"
+            raise NoSkillGraspError(
+                f"no skill grasp recorded for skill {skill!r} (recorded: {known}); call "
+                "record_skill_grasp(skill, object, robot, camera) while holding the skill grasp"
+            ) from None
+
+    def correction(self, skill: str) -> Correction:
+        """The corrective transform of ``skill`` for the deployment grasp held now."""
+        rec = self._skill_record(skill)
+        dep = self._deployments.get(rec.object)
+        if dep is None:
+            raise NoSkillGraspError(
+                f"no deployment grasp of {rec.object!r} recorded for skill {skill!r}; call "
+                f"deploy({rec.object!r}, robot, camera) after the robot takes the object"
+            )
+        C = corrective_transform(rec.X_eef, dep.X_eef)
+        return Correction(
+            skill=skill,
+            object=rec.object,
+            C_eef=C,
+            S_X=rec.X_eef.copy(),
+            D_X=dep.X_eef.copy(),
+            grasp_id=dep.grasp_id,
+            confidence=min(rec.confidence, dep.confidence),
+            created_at=dep.created_at,
+        )
+
+    # ---------------------------------------------------------------- rewriting
+    def adapt(self, skill: str, recorded: Skill) -> Skill:
+        """The recorded skill rewritten for the current deployment grasp."""
+        return adapt(recorded, self.correction(skill).C_eef)
+
+    def wrap_policy(
+        self,
+        policy: Callable[..., Any],
+        skill: str,
+        *,
+        command: CommandKind = "pose",
+        safety: Any | None = None,
+    ) -> AdaptedPolicy:
+        """Wrap a closed-loop policy ``policy(T_world_eef, *args, **kwargs) -> command``.
+
+        The policy sees the virtual EEF ``T_world_eef · C⁻¹`` and its command (one, or a chunk
+        with a leading dimension) is mapped back to the real EEF. ``safety``: an optional
+        :class:`skilladapt.safety.CommandGuard`-like object whose ``filter`` every absolute pose
+        target passes through.
+        """
+        return AdaptedPolicy(policy, self, skill, command=command, safety=safety)
+
+    def adapts(self, skill: str, *, command: CommandKind = "pose") -> Callable[[Callable[..., Any]], AdaptedPolicy]:
+        """Decorator form of :meth:`wrap_policy`::
+
+        @adapter.adapts("hammer_nail", command="twist_eef")
+        def policy(T_world_eef, obs): ...
+        """
+
+        def deco(fn: Callable[..., Any]) -> AdaptedPolicy:
+            return self.wrap_policy(fn, skill, command=command)
+
+        return deco
+
+    # ---------------------------------------------------------------- persistence
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format": STATE_FORMAT,
+            "objects": sorted(self._aligners),
+            "skills": {k: v.to_json() for k, v in self._skills.items()},
+            "deployments": {k: v.to_json() for k, v in self._deployments.items()},
+            "grasp_counter": dict(self._grasp_counter),
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the skill grasps and deployment grasps (not the aligners) as checksummed JSON."""
+        body = self.state_dict()
+        payload = json.dumps(body, sort_keys=True)
+        return atomic_write_json(Path(path), {"sha256": sha256_bytes(payload.encode()), "state": body})
+
+    def load(self, path: str | Path) -> None:
+        """Restore state written by :meth:`save`. Objects named in it must already have aligners."""
+        path = Path(path)
+        try:
+            doc = json.loads(path.read_text())
+            body = doc["state"]
+            digest = doc["sha256"]
+        except FileNotFoundError:
+            raise
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CorruptStateError(f"{path} is not an adapter state file: {exc}") from exc
+        if sha256_bytes(json.dumps(body, sort_keys=True).encode()) != digest:
+            raise CorruptStateError(f"{path}: checksum mismatch; the adapter state was modified or truncated")
+        if body.get("format") != STATE_FORMAT:
+            raise CorruptStateError(f"{path}: state format {body.get('format')!r}, expected {STATE_FORMAT}")
+        skills = {k: _AlignmentRecord.from_json(v, f"skills[{k!r}]") for k, v in body.get("skills", {}).items()}
+        deps = {k: _AlignmentRecord.from_json(v, f"deployments[{k!r}]") for k, v in body.get("deployments", {}).items()}
+        for rec in [*skills.values(), *deps.values()]:
+            self.aligner(rec.object)
+        self._skills, self._deployments = skills, deps
+        self._grasp_counter = {str(k): int(v) for k, v in body.get("grasp_counter", {}).items()}
+
+
+class AdaptedPolicy:
+    """A closed-loop policy whose EEF commands are rewritten on the fly (see :meth:`GraspAdapter.wrap_policy`).
+
+    Calls ``policy(virtual_T_world_eef, *args, **kwargs)``; attributes (``reset``, ``config`` …) are
+    forwarded to the wrapped policy.
+    """
+
+    def __init__(
+        self,
+        policy: Callable[..., Any],
+        adapter: GraspAdapter,
+        skill: str,
+        *,
+        command: CommandKind = "pose",
+        safety: Any | None = None,
+    ) -> None:
+        if command not in COMMAND_KINDS:
+            raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
+        if not callable(policy):
+            raise InvalidInputError(f"policy must be callable; got {type(policy).__name__}")
+        self.policy = policy
+        self.adapter = adapter
+        self.skill = skill
+        self.command = command
+        self.safety = safety
+        if inspect.isfunction(policy) or inspect.ismethod(policy):
+            # name and docstring of a plain function; never copy an object's __dict__
+            functools.update_wrapper(self, policy, updated=())
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for attributes not found on the wrapper: forward reset(), config, …
+        if name in {"policy", "__wrapped__"}:
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def __call__(self, T_world_eef: ArrayLike, *args: Any, **kwargs: Any) -> Any:
+        T = se3.check_rigid(T_world_eef, "T_world_eef (measured EEF pose)")
+        C = self.adapter.correction(self.skill).C_eef
+        out = self.policy(virtual_eef(T, C), *args, **kwargs)
+        return self.map_command(out, T, C)
+
+    def map_command(self, command: Any, T_world_eef: F64, C: F64) -> F64:
+        """Map one command or a chunk ``(K, …)`` from the virtual EEF to the real EEF."""
+        kind = self.command
+        if kind in ("pose", "delta_eef"):
+            cmd = se3.check_rigid(command, f"policy command ({kind})", batch=True)
+            mapped = adapt_pose(cmd, C) if kind == "pose" else adapt_delta(cmd, C)
+            if self.safety is not None and kind == "pose":
+                mapped = _through_guard(self.safety, mapped)
+            return mapped
+        vec = se3.check_vector(command, 6, f"policy command ({kind})", batch=True)
+        if kind == "twist_eef":
+            return adapt_twist(vec, C)
+        if kind == "twist_world":
+            return adapt_world_twist(vec, T_world_eef, C)
+        # xyz_rotvec: absolute pose as [x, y, z, rx, ry, rz]
+        mapped_T = adapt_pose(se3.from_xyz_rotvec(vec), C)
+        if self.safety is not None:
+            mapped_T = _through_guard(self.safety, mapped_T)
+        return se3.to_xyz_rotvec(mapped_T)
+
+
+def _through_guard(guard: Any, T: F64) -> F64:
+    if T.ndim == 2:
+        return np.asarray(guard.filter(T).T_out)
+    return np.stack([np.asarray(guard.filter(Ti).T_out) for Ti in T])

@@ -1,0 +1,51 @@
+"""Twist-sequence and DOME-style replay on a kinematic robot, adapted and not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from integrations.replay import replay_dome, replay_pose_trajectory, replay_twists
+from skilladapt import se3
+from skilladapt.correction import corrective_from_grasps
+from skilladapt.errors import InvalidInputError
+from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence
+from tests.mock_rig import KinematicRobot
+
+RNG = np.random.default_rng(11)
+
+
+def _path(n=30):
+    T0 = se3.exp(np.array([0.5, 0.1, 0.3, 0.0, 3.0, 0.0]))
+    steps = se3.exp(RNG.normal(size=(n, 6)) * 0.02)
+    out = [T0]
+    for s in steps:
+        out.append(out[-1] @ s)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("kind", ["pose", "twists", "dome"])
+def test_replay_moves_tool_along_skill_path(kind):
+    S, D = se3.exp(RNG.normal(size=6) * 0.1), se3.exp(RNG.normal(size=6) * 0.1)
+    C = corrective_from_grasps(S, D)
+    T = _path()
+    robot = KinematicRobot(se3.exp(np.r_[0.4, 0, 0.5, 0, 0, 0]))
+    if kind == "pose":
+        log = replay_pose_trajectory(robot, PoseTrajectory.from_world_poses(T, 0.02), C_eef=C)
+        skill_tool = T @ S
+    elif kind == "twists":
+        log = replay_twists(robot, TwistSequence.from_world_poses(T, 0.02), T_world_start=T[0], C_eef=C)
+        skill_tool = T[1:] @ S
+    else:
+        log = replay_dome(robot, DomeSkill(T[0], TwistSequence.from_world_poses(T, 0.02)), C_eef=C)
+        skill_tool = T[1:] @ S
+    _, measured, _ = log.as_arrays()
+    np.testing.assert_allclose(measured @ D, skill_tool, atol=1e-9)
+    # the move to the adapted start is one interpolated move, not a streamed jump
+    np.testing.assert_allclose(robot.moves[0], T[0] @ C, atol=1e-12)
+    assert len(robot.commands) == len(skill_tool)
+
+
+def test_replay_rejects_wrong_skill_type():
+    with pytest.raises(InvalidInputError, match="DomeSkill"):
+        replay_dome(KinematicRobot(), TwistSequence(np.zeros((2, 6)), 0.1))
