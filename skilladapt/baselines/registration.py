@@ -1,0 +1,251 @@
+"""Registration primitives of the paper's baselines: point clouds from depth, ICP, coloured ICP
+(Open3D, as the paper used), and a correspondence method (features matched between two RGB
+images, lifted with depth, rigid fit by SVD inside RANSAC — the offline stand-in for the paper's
+DINO and AspanFormer rows, whose pretrained weights we cannot download).
+
+Every function returns ``T_cam`` with ``P_target ≈ T_cam · P_source`` for points in the camera
+frame. They need the camera intrinsics ``K``; the aligners in :mod:`skilladapt.baselines.aligners`
+also need the extrinsics — the calibration the paper gave its baselines and our method does without.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.errors import AlignmentError, InvalidInputError, ShapeError
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """Points ``(N, 3)`` in the camera frame with colours ``(N, 3)`` in [0, 1] and pixel coords ``(N, 2)`` (u, v)."""
+
+    points: F64
+    colors: F64
+    pixels: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def check_intrinsics(K: NDArray[np.float64]) -> F64:
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise InvalidInputError(f"K must be a finite 3x3 intrinsics matrix with positive focal lengths; got {K!r}")
+    return K
+
+
+def depth_to_cloud(
+    depth: NDArray[np.float32],
+    K: NDArray[np.float64],
+    mask: NDArray[np.bool_] | None = None,
+    rgb: NDArray[np.uint8] | None = None,
+    max_depth_m: float = 5.0,
+) -> Cloud:
+    """Back-project the valid depth pixels (``0 < d < max_depth_m``, inside ``mask``) to 3D."""
+    K = check_intrinsics(K)
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ShapeError(f"depth must be (H, W); got {depth.shape}")
+    valid = np.isfinite(depth) & (depth > 0) & (depth < max_depth_m)
+    if mask is not None:
+        if mask.shape != depth.shape:
+            raise ShapeError(f"mask {mask.shape} must match depth {depth.shape}")
+        valid &= mask.astype(bool)
+    v, u = np.nonzero(valid)
+    z = depth[v, u].astype(np.float64)
+    x = (u - K[0, 2]) * z / K[0, 0]
+    y = (v - K[1, 2]) * z / K[1, 1]
+    colors = np.zeros((len(z), 3)) if rgb is None else rgb[v, u].astype(np.float64) / 255.0
+    return Cloud(np.stack([x, y, z], axis=1), colors, np.stack([u, v], axis=1).astype(np.int64))
+
+
+def _to_o3d(cloud: Cloud, voxel_m: float) -> Any:
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud()
+    pc.points = o3d.utility.Vector3dVector(cloud.points)
+    pc.colors = o3d.utility.Vector3dVector(cloud.colors)
+    if voxel_m > 0:
+        pc = pc.voxel_down_sample(voxel_m)
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=max(3 * voxel_m, 0.005), max_nn=30))
+    return pc
+
+
+def _need_points(cloud: Cloud, n: int, what: str) -> None:
+    if len(cloud) < n:
+        raise AlignmentError(
+            f"{what} has {len(cloud)} valid 3D points, fewer than the {n} registration needs "
+            "(missing depth on a specular or transparent object?)"
+        )
+
+
+def icp(
+    source: Cloud,
+    target: Cloud,
+    *,
+    init: F64 | None = None,
+    voxel_m: float = 0.003,
+    max_corr_m: float = 0.02,
+    iterations: int = 60,
+    point_to_plane: bool = True,
+) -> tuple[F64, float]:
+    """Open3D ICP; returns ``(T_cam, fitness)`` with ``target ≈ T_cam · source``."""
+    import open3d as o3d
+
+    _need_points(source, 10, "source cloud")
+    _need_points(target, 10, "target cloud")
+    reg = o3d.pipelines.registration
+    est = reg.TransformationEstimationPointToPlane() if point_to_plane else reg.TransformationEstimationPointToPoint()
+    res = reg.registration_icp(
+        _to_o3d(source, voxel_m),
+        _to_o3d(target, voxel_m),
+        max_corr_m,
+        np.eye(4) if init is None else init,
+        est,
+        reg.ICPConvergenceCriteria(max_iteration=iterations),
+    )
+    return np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
+
+
+def colored_icp(
+    source: Cloud,
+    target: Cloud,
+    *,
+    init: F64 | None = None,
+    voxel_m: float = 0.003,
+    max_corr_m: float = 0.02,
+    iterations: int = 60,
+) -> tuple[F64, float]:
+    """Open3D coloured ICP (Park et al. 2017); returns ``(T_cam, fitness)``."""
+    import open3d as o3d
+
+    _need_points(source, 10, "source cloud")
+    _need_points(target, 10, "target cloud")
+    reg = o3d.pipelines.registration
+    res = reg.registration_colored_icp(
+        _to_o3d(source, voxel_m),
+        _to_o3d(target, voxel_m),
+        max_corr_m,
+        np.eye(4) if init is None else init,
+        reg.TransformationEstimationForColoredICP(),
+        reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=iterations),
+    )
+    return np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
+
+
+def kabsch(P: F64, Q: F64, weights: F64 | None = None) -> F64:
+    """Least-squares rigid ``T`` with ``Q ≈ T · P`` (Arun et al. 1987), points ``(N, 3)``."""
+    P = np.asarray(P, dtype=np.float64)
+    Q = np.asarray(Q, dtype=np.float64)
+    if P.shape != Q.shape or P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
+        raise ShapeError(f"kabsch needs two (N, 3) point sets with N >= 3; got {P.shape} and {Q.shape}")
+    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    cp, cq = w @ P, w @ Q
+    H = (P - cp).T @ ((Q - cq) * w[:, None])
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return se3.make(R, cq - R @ cp)
+
+
+def ransac_rigid(
+    P: F64, Q: F64, *, rng: np.random.Generator, iterations: int = 500, inlier_m: float = 0.004, min_inliers: int = 6
+) -> tuple[F64, NDArray[np.bool_]]:
+    """Robust ``Q ≈ T · P`` from putative matches: RANSAC over 3-point samples, refit on inliers."""
+    n = len(P)
+    if n < max(3, min_inliers):
+        raise AlignmentError(f"only {n} 3D correspondences; at least {max(3, min_inliers)} are needed")
+    best = np.zeros(n, dtype=bool)
+    for _ in range(iterations):
+        idx = rng.choice(n, 3, replace=False)
+        try:
+            T = kabsch(P[idx], Q[idx])
+        except np.linalg.LinAlgError:
+            continue
+        resid = np.linalg.norm(se3.transform_points(T, P) - Q, axis=1)
+        inl = resid < inlier_m
+        if inl.sum() > best.sum():
+            best = inl
+    if best.sum() < min_inliers:
+        raise AlignmentError(f"RANSAC found {int(best.sum())} inliers, fewer than {min_inliers}")
+    T = kabsch(P[best], Q[best])
+    resid = np.linalg.norm(se3.transform_points(T, P) - Q, axis=1)
+    inl = resid < inlier_m
+    return kabsch(P[inl], Q[inl]) if inl.sum() >= 3 else T, inl
+
+
+def match_features(
+    rgb_a: NDArray[np.uint8],
+    rgb_b: NDArray[np.uint8],
+    mask_a: NDArray[np.bool_] | None = None,
+    mask_b: NDArray[np.bool_] | None = None,
+    ratio: float = 0.8,
+) -> tuple[F64, F64]:
+    """SIFT matches (Lowe's ratio test, mutual) between two images, inside the masks; ``(N, 2)`` pixels each."""
+    import cv2
+
+    sift = cv2.SIFT_create(  # type: ignore[attr-defined]
+        nfeatures=2000, contrastThreshold=0.01
+    )
+    ga = cv2.cvtColor(rgb_a, cv2.COLOR_RGB2GRAY)
+    gb = cv2.cvtColor(rgb_b, cv2.COLOR_RGB2GRAY)
+    ma = None if mask_a is None else mask_a.astype(np.uint8) * 255
+    mb = None if mask_b is None else mask_b.astype(np.uint8) * 255
+    ka, da = sift.detectAndCompute(ga, ma)
+    kb, db = sift.detectAndCompute(gb, mb)
+    if da is None or db is None or len(ka) < 2 or len(kb) < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    ab = bf.knnMatch(da, db, k=2)
+    ba = {m.queryIdx: m.trainIdx for m in bf.match(db, da)}
+    pa, pb = [], []
+    for pair in ab:
+        if len(pair) < 2:
+            continue
+        m, n2 = pair
+        if m.distance < ratio * n2.distance and ba.get(m.trainIdx) == m.queryIdx:
+            pa.append(ka[m.queryIdx].pt)
+            pb.append(kb[m.trainIdx].pt)
+    return np.array(pa, dtype=np.float64).reshape(-1, 2), np.array(pb, dtype=np.float64).reshape(-1, 2)
+
+
+def lift(pixels: F64, depth: NDArray[np.float32], K: F64) -> tuple[F64, NDArray[np.bool_]]:
+    """3D camera-frame points of sub-pixel positions (nearest depth pixel); second value marks valid depth."""
+    K = check_intrinsics(K)
+    h, w = depth.shape
+    u = np.clip(np.round(pixels[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.round(pixels[:, 1]).astype(int), 0, h - 1)
+    z = depth[v, u].astype(np.float64)
+    ok = np.isfinite(z) & (z > 0)
+    x = (pixels[:, 0] - K[0, 2]) * z / K[0, 0]
+    y = (pixels[:, 1] - K[1, 2]) * z / K[1, 1]
+    return np.stack([x, y, z], axis=1), ok
+
+
+def correspondence_registration(
+    rgb_src: NDArray[np.uint8],
+    depth_src: NDArray[np.float32],
+    mask_src: NDArray[np.bool_] | None,
+    rgb_tgt: NDArray[np.uint8],
+    depth_tgt: NDArray[np.float32],
+    mask_tgt: NDArray[np.bool_] | None,
+    K: F64,
+    *,
+    rng: np.random.Generator,
+    inlier_m: float = 0.004,
+) -> tuple[F64, int]:
+    """Features matched source→target, lifted with depth, rigid fit (RANSAC + SVD): ``(T_cam, inliers)``."""
+    pa, pb = match_features(rgb_src, rgb_tgt, mask_src, mask_tgt)
+    Pa, oka = lift(pa, depth_src, K)
+    Pb, okb = lift(pb, depth_tgt, K)
+    ok = oka & okb
+    T, inl = ransac_rigid(Pa[ok], Pb[ok], rng=rng, inlier_m=inlier_m)
+    return T, int(inl.sum())
