@@ -21,7 +21,6 @@ import numpy as np
 
 from skilladapt import se3
 from skilladapt.adapter import COMMAND_KINDS, AdaptedPolicy, CommandKind, GraspAdapter
-from skilladapt.correction import virtual_eef
 from skilladapt.errors import InvalidInputError
 
 Policy = Callable[[Mapping[str, Any]], Any]
@@ -45,7 +44,7 @@ def grasp_adapted(
     pose_layout: str = "matrix",
     action_key: str | None = None,
     command: CommandKind = "pose",
-    safety: Any | None = None,
+    guard: Any | None = None,
 ) -> Callable[[Policy], Policy]:
     """Decorator: adapt a dict-observation policy to the grasp held now.
 
@@ -60,7 +59,23 @@ def grasp_adapted(
         raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
 
     def deco(policy: Policy) -> Policy:
-        mapper = AdaptedPolicy(policy, adapter, skill, command=command, safety=safety)
+        rest: dict[str, Any] = {}  # the non-EEF part of the last action, passed through
+
+        def on_virtual(T_virtual: np.ndarray, obs: Mapping[str, Any], *args: Any, **kwargs: Any) -> Any:
+            seen = dict(obs)
+            seen[pose_key] = _pose_to_obs(T_virtual, pose_layout)
+            action = policy(seen, *args, **kwargs)
+            rest.clear()
+            if action_key is None:
+                return action
+            if not isinstance(action, Mapping) or action_key not in action:
+                raise InvalidInputError(
+                    f"policy action must be a mapping with key {action_key!r}; got {type(action).__name__}"
+                )
+            rest.update(action)
+            return action[action_key]
+
+        adapted = AdaptedPolicy(on_virtual, adapter, skill, command=command, guard=guard)
 
         @functools.wraps(policy)
         def wrapped(obs: Mapping[str, Any], *args: Any, **kwargs: Any) -> Any:
@@ -68,22 +83,18 @@ def grasp_adapted(
                 raise InvalidInputError(
                     f"observation has no {pose_key!r} entry (keys: {sorted(obs)}); expected the measured EEF pose"
                 )
-            T = _pose_from_obs(obs[pose_key], pose_layout, pose_key)
-            C = adapter.correction(skill).C_eef
-            seen = dict(obs)
-            seen[pose_key] = _pose_to_obs(virtual_eef(T, C), pose_layout)
-            action = policy(seen, *args, **kwargs)
+            cmd = adapted(_pose_from_obs(obs[pose_key], pose_layout, pose_key), obs, *args, **kwargs)
             if action_key is None:
-                return mapper.map_command(action, T, C)
-            if not isinstance(action, Mapping) or action_key not in action:
-                raise InvalidInputError(
-                    f"policy action must be a mapping with key {action_key!r}; got {type(action).__name__}"
-                )
-            out = dict(action)
-            out[action_key] = mapper.map_command(action[action_key], T, C)
-            return out
+                return cmd
+            return {**rest, action_key: cmd}
 
-        wrapped.reset = getattr(policy, "reset", lambda: None)  # type: ignore[attr-defined]
+        def reset() -> None:
+            adapted.reset()
+            inner = getattr(policy, "reset", None)
+            if callable(inner):
+                inner()
+
+        wrapped.reset = reset  # type: ignore[attr-defined]
         return wrapped
 
     return deco

@@ -9,7 +9,8 @@
 Pass ``C_eef`` (or an adapter :class:`~skilladapt.adapter.Correction`) to replay the skill adapted
 to the grasp held now. The move to the (adapted) start pose is always a separate, interpolated,
 blocking ``move_eef_to`` — never a jump inside the streamed commands. ``guard``: an optional
-per-cycle command filter (``filter(T) -> result with .T_out``; :class:`skilladapt.safety.CommandGuard`).
+:class:`skilladapt.safety.CommandGuard` (without ``emit``): the start is then reached by a planned,
+bounded transition and every streamed command passes the guard's limits.
 """
 
 from __future__ import annotations
@@ -50,6 +51,13 @@ def _resolve_C(C_eef: Any) -> F64 | None:
     return se3.check_rigid(C_eef, "C_eef")
 
 
+def _check_guard(guard: Any | None) -> None:
+    if guard is not None and getattr(guard, "emit", None) is not None:
+        raise InvalidInputError(
+            "the replay sends every command itself; give it a CommandGuard without emit= (emit would send twice)"
+        )
+
+
 def _stream(robot: Robot, targets: F64, guard: Any | None, on_step: StepCallback | None, log: ReplayLog) -> ReplayLog:
     for i, T in enumerate(targets):
         cmd = np.asarray(guard.filter(T).T_out) if guard is not None else T
@@ -63,9 +71,14 @@ def _stream(robot: Robot, targets: F64, guard: Any | None, on_step: StepCallback
 
 
 def _start(robot: Robot, T_start: F64, guard: Any | None, approach_max_s: float | None) -> None:
-    robot.move_eef_to(T_start, max_duration_s=approach_max_s)
-    if guard is not None:
-        guard.start(robot.eef_pose())
+    """Reach the (adapted) start pose: an interpolated move, or with a guard a planned, speed- and
+    acceleration-limited transition streamed through it (the first command equals the measured pose)."""
+    if guard is None:
+        robot.move_eef_to(T_start, max_duration_s=approach_max_s)
+        return
+    guard.start(robot.eef_pose())
+    for T in guard.plan_transition(T_start):
+        robot.servo_eef(np.asarray(guard.filter(T).T_out))
 
 
 def replay_pose_trajectory(
@@ -81,6 +94,7 @@ def replay_pose_trajectory(
     """Replay a pose trajectory (adapted by ``C_eef`` when given)."""
     if not isinstance(trajectory, PoseTrajectory):
         raise InvalidInputError(f"expected a PoseTrajectory; got {type(trajectory).__name__}")
+    _check_guard(guard)
     C = _resolve_C(C_eef)
     traj = trajectory if C is None else trajectory.adapted(C)
     if move_to_start:
@@ -102,6 +116,7 @@ def replay_twists(
     and the robot first moves there)."""
     if not isinstance(twists, TwistSequence):
         raise InvalidInputError(f"expected a TwistSequence; got {type(twists).__name__}")
+    _check_guard(guard)
     C = _resolve_C(C_eef)
     start = robot.eef_pose() if T_world_start is None else se3.check_rigid(T_world_start, "T_world_start")
     seq = twists
@@ -125,6 +140,7 @@ def replay_dome(
     """DOME-style replay: bottleneck pose (interpolated move), then the demonstration's twists."""
     if not isinstance(skill, DomeSkill):
         raise InvalidInputError(f"expected a DomeSkill; got {type(skill).__name__}")
+    _check_guard(guard)
     C = _resolve_C(C_eef)
     s = skill if C is None else skill.adapted(C)
     _start(robot, s.T_world_bottleneck, guard, approach_max_s)

@@ -286,18 +286,19 @@ class GraspAdapter:
         skill: str,
         *,
         command: CommandKind = "pose",
-        safety: Any | None = None,
+        guard: Any | None = None,
     ) -> AdaptedPolicy:
         """Wrap a closed-loop policy ``policy(T_world_eef, *args, **kwargs) -> command``.
 
         The policy sees the virtual EEF ``T_world_eef · C⁻¹`` and its command (one, or a chunk
-        with a leading dimension) is mapped back to the real EEF. ``safety``: an optional
-        :class:`skilladapt.safety.CommandGuard`-like object whose ``filter`` every absolute pose
-        target passes through.
+        with a leading dimension) is mapped back to the real EEF. ``guard``: an optional
+        :class:`skilladapt.safety.CommandGuard` that checks every call (see :class:`AdaptedPolicy`).
         """
-        return AdaptedPolicy(policy, self, skill, command=command, safety=safety)
+        return AdaptedPolicy(policy, self, skill, command=command, guard=guard)
 
-    def adapts(self, skill: str, *, command: CommandKind = "pose") -> Callable[[Callable[..., Any]], AdaptedPolicy]:
+    def adapts(
+        self, skill: str, *, command: CommandKind = "pose", guard: Any | None = None
+    ) -> Callable[[Callable[..., Any]], AdaptedPolicy]:
         """Decorator form of :meth:`wrap_policy`::
 
         @adapter.adapts("hammer_nail", command="twist_eef")
@@ -305,7 +306,7 @@ class GraspAdapter:
         """
 
         def deco(fn: Callable[..., Any]) -> AdaptedPolicy:
-            return self.wrap_policy(fn, skill, command=command)
+            return self.wrap_policy(fn, skill, command=command, guard=guard)
 
         return deco
 
@@ -351,8 +352,17 @@ class GraspAdapter:
 class AdaptedPolicy:
     """A closed-loop policy whose EEF commands are rewritten on the fly (see :meth:`GraspAdapter.wrap_policy`).
 
-    Calls ``policy(virtual_T_world_eef, *args, **kwargs)``; attributes (``reset``, ``config`` …) are
-    forwarded to the wrapped policy.
+    Calls ``policy(virtual_T_world_eef, *args, **kwargs)``; attributes (``config`` …) are forwarded
+    to the wrapped policy and :meth:`reset` resets both the policy and the guard.
+
+    With a ``guard`` (:class:`skilladapt.safety.CommandGuard`) every call is checked end to end
+    before anything is returned: the measured pose and the policy's raw command are validated at
+    the boundary, the correction must be fresh, for this skill's object and for the grasp the
+    stream started with (a regrasp needs :meth:`reset`), and inside the aligner's trained range
+    (``aligner.correction_bounds`` when the aligner has one); the rewritten command — any layout,
+    one or a chunk — passes the guard's first-command, step and workspace limits as absolute
+    targets and comes back in the policy's layout. Any refusal raises a
+    :class:`skilladapt.errors.UnsafeCommandError` and latches the guard: nothing is returned.
     """
 
     def __init__(
@@ -362,7 +372,7 @@ class AdaptedPolicy:
         skill: str,
         *,
         command: CommandKind = "pose",
-        safety: Any | None = None,
+        guard: Any | None = None,
     ) -> None:
         if command not in COMMAND_KINDS:
             raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
@@ -372,45 +382,86 @@ class AdaptedPolicy:
         self.adapter = adapter
         self.skill = skill
         self.command = command
-        self.safety = safety
+        self.guard = guard
+        self._grasp_id: int | None = None  # the deployment grasp the guarded stream started with
         if inspect.isfunction(policy) or inspect.ismethod(policy):
             # name and docstring of a plain function; never copy an object's __dict__
             functools.update_wrapper(self, policy, updated=())
 
     def __getattr__(self, name: str) -> Any:
-        # only reached for attributes not found on the wrapper: forward reset(), config, …
+        # only reached for attributes not found on the wrapper: forward config, select_action, …
         if name in {"policy", "__wrapped__"}:
             raise AttributeError(name)
         return getattr(self.policy, name)
 
+    def reset(self) -> None:
+        """Reset the wrapped policy (if it has ``reset``) and re-arm the guard at the next call."""
+        self._grasp_id = None
+        inner = getattr(self.policy, "reset", None)
+        if callable(inner):
+            inner()
+
     def __call__(self, T_world_eef: ArrayLike, *args: Any, **kwargs: Any) -> Any:
-        T = se3.check_rigid(T_world_eef, "T_world_eef (measured EEF pose)")
-        C = self.adapter.correction(self.skill).C_eef
-        out = self.policy(virtual_eef(T, C), *args, **kwargs)
-        return self.map_command(out, T, C)
+        guard = self.guard
+        if guard is None:
+            T = se3.check_rigid(T_world_eef, "T_world_eef (measured EEF pose)")
+            C = self.adapter.correction(self.skill).C_eef
+            return self.map_command(self.policy(virtual_eef(T, C), *args, **kwargs), T, C)
+        from skilladapt.safety import CorrectionStamp
+
+        corr = self.adapter.correction(self.skill)
+        if self._grasp_id is None:  # (re)start the stream from the measured pose
+            guard.start(T_world_eef)
+            self._grasp_id = corr.grasp_id
+        T = guard.validate_incoming(T_world_eef, "pose")
+        C = guard.accept_correction(
+            CorrectionStamp(corr.C_eef, corr.object, str(corr.grasp_id), corr.created_at),
+            expected_object=corr.object,
+            expected_grasp_id=str(self._grasp_id),
+            now=self.adapter.clock(),
+            bounds=getattr(self.adapter.aligner(corr.object), "correction_bounds", None),
+        )
+        raw = guard.validate_incoming(self.policy(virtual_eef(T, C), *args, **kwargs), self.command)
+        return self._guarded(self.map_command(raw, T, C), T)
 
     def map_command(self, command: Any, T_world_eef: F64, C: F64) -> F64:
         """Map one command or a chunk ``(K, …)`` from the virtual EEF to the real EEF."""
         kind = self.command
         if kind in ("pose", "delta_eef"):
             cmd = se3.check_rigid(command, f"policy command ({kind})", batch=True)
-            mapped = adapt_pose(cmd, C) if kind == "pose" else adapt_delta(cmd, C)
-            if self.safety is not None and kind == "pose":
-                mapped = _through_guard(self.safety, mapped)
-            return mapped
+            return adapt_pose(cmd, C) if kind == "pose" else adapt_delta(cmd, C)
         vec = se3.check_vector(command, 6, f"policy command ({kind})", batch=True)
         if kind == "twist_eef":
             return adapt_twist(vec, C)
         if kind == "twist_world":
             return adapt_world_twist(vec, T_world_eef, C)
-        # xyz_rotvec: absolute pose as [x, y, z, rx, ry, rz]
-        mapped_T = adapt_pose(se3.from_xyz_rotvec(vec), C)
-        if self.safety is not None:
-            mapped_T = _through_guard(self.safety, mapped_T)
-        return se3.to_xyz_rotvec(mapped_T)
+        return se3.to_xyz_rotvec(adapt_pose(se3.from_xyz_rotvec(vec), C))  # xyz_rotvec
 
+    def _guarded(self, mapped: F64, T_world_eef: F64) -> F64:
+        """Pass rewritten command(s) through the guard as absolute targets; return them in the
+        policy's layout (relative commands re-expressed from the targets the guard let through)."""
+        from skilladapt.safety import command_to_pose
 
-def _through_guard(guard: Any, T: F64) -> F64:
-    if T.ndim == 2:
-        return np.asarray(guard.filter(T).T_out)
-    return np.stack([np.asarray(guard.filter(Ti).T_out) for Ti in T])
+        guard: Any = self.guard
+        kind = self.command
+        dt = float(guard.limits.control_dt)
+        targets = command_to_pose(mapped, kind, T_world_eef, dt)
+        chunk = targets.ndim == 3
+        results = guard.filter_chunk(targets if chunk else targets[None])
+        T_out = np.stack([np.asarray(r.T_out) for r in results])
+        if kind == "pose":
+            out = T_out
+        elif kind == "xyz_rotvec":
+            out = se3.to_xyz_rotvec(T_out)
+        else:
+            prev = np.concatenate([T_world_eef[None], T_out[:-1]])
+            rel = se3.inverse(prev) @ T_out
+            if kind == "delta_eef":
+                out = rel
+            elif kind == "twist_eef":
+                out = se3.log(rel) / dt
+            else:  # twist_world: linear velocity of the EEF origin, world angular velocity
+                v = (T_out[:, :3, 3] - prev[:, :3, 3]) / dt
+                w = se3.so3_log(T_out[:, :3, :3] @ np.swapaxes(prev[:, :3, :3], -1, -2)) / dt
+                out = np.concatenate([v, w], axis=-1)
+        return out if chunk else out[0]

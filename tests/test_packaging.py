@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 import tomllib
 from pathlib import Path
@@ -10,22 +11,13 @@ ROOT = Path(__file__).resolve().parents[1]
 MAPPING = {"skilladapt": "skilladapt", "skilladapt.integrations": "integrations", "skilladapt.sim": "sim"}
 
 
-def _folders_with_init() -> set[str]:
-    names = set()
+def test_every_package_folder_imports_under_its_clean_name():
     for pkg, folder in MAPPING.items():
-        base = ROOT / folder
-        for init in base.rglob("__init__.py"):
-            rel = init.parent.relative_to(base)
-            names.add(".".join([pkg, *rel.parts]) if rel.parts else pkg)
-    return names
-
-
-def test_pyproject_lists_every_package():
-    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
-    assert cfg["package-dir"] == MAPPING
-    listed = set(cfg["packages"])
-    missing = _folders_with_init() - listed
-    assert not missing, f"add these packages to [tool.setuptools] packages in pyproject.toml: {sorted(missing)}"
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder).parts
+            name = ".".join((pkg, *rel))
+            mod = importlib.import_module(name)
+            assert Path(mod.__file__).resolve() == init.resolve(), f"{name} resolves to {mod.__file__}, not {init}"
 
 
 def test_console_entry_point_exists():
@@ -42,5 +34,8 @@ def test_torch_range_admits_the_cpu_build():
     lo = re.search(r">=\s*([\d.]+)", torch)
     hi = re.search(r"<\s*([\d.]+)", torch)
     assert lo and hi
-    as_tuple = lambda v: tuple(int(x) for x in v.split("."))  # noqa: E731
+
+    def as_tuple(v: str) -> tuple[int, ...]:
+        return tuple(int(x) for x in v.split("."))
+
     assert as_tuple(lo.group(1)) <= (2, 13, 0) < as_tuple(hi.group(1))
