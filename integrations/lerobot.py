@@ -102,6 +102,7 @@ __all__ = [
     "AdaptedLeRobotPolicy",
     "EEFActionCorrectionStep",
     "EEFPolicyActionCorrectionStep",
+    "EEFSafetyStep",
     "VirtualEEFObservationStep",
     "adapt_policy",
     "layout_indices",
@@ -610,6 +611,77 @@ class EEFPolicyActionCorrectionStep(_ActionMappingBase, PolicyActionProcessorSte
 
     def get_config(self) -> dict[str, Any]:
         return {"indices": list(self.indices), **self._config_common()}
+
+
+@_register("skilladapt_eef_safety")
+@dataclass
+class EEFSafetyStep(RobotActionProcessorStep):
+    """The motion-safety guard (:class:`skilladapt.safety.CommandGuard`) as a LeRobot step.
+
+    Place it after the last step that produces absolute EEF targets (after
+    :class:`EEFActionCorrectionStep` in ``absolute`` mode, or after ``EEReferenceAndDelta``). Every
+    action is validated before anything else (NaN, inf, a rotation vector beyond 2π, a missing key),
+    the first action after :meth:`reset` must be within the guard's first-command tolerance of the
+    measured pose (``eef_pose(observation)`` or the observation's ``ee.*`` keys), and every target
+    passes the step, jump and workspace limits (clamped or rejected as the guard's limits say). A
+    rejection raises a :class:`skilladapt.errors.UnsafeCommandError` and the action goes nowhere;
+    the guard latches until :meth:`reset`. Unlike LeRobot's ``EEBoundsAndSafety`` it lets no NaN through.
+    """
+
+    guard: Any = field(default=None, repr=False)  # CommandGuard (without emit); not serialised
+    keys: Any = None  # six ee.* keys; None -> ee.x … ee.wz
+    eef_pose: Any = field(default=None, repr=False)
+
+    _armed: bool = field(default=False, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        from skilladapt.safety import CommandGuard
+
+        if self.guard is None:
+            self.guard = CommandGuard()
+        if not isinstance(self.guard, CommandGuard):
+            raise InvalidInputError(f"guard must be a skilladapt.safety.CommandGuard; got {type(self.guard).__name__}")
+        self.keys = [str(k) for k in (self.keys or EE_POSE_KEYS)]
+        if len(self.keys) != 6 or len(set(self.keys)) != 6:
+            raise InvalidInputError(f"keys must name six distinct entries (x, y, z, wx, wy, wz); got {self.keys}")
+
+    def _measured(self, observation: Any) -> F64:
+        if self.eef_pose is not None:
+            return se3.check_rigid(_to_f64(self.eef_pose(observation), "eef_pose()"), "eef_pose() (measured EEF pose)")
+        if isinstance(observation, Mapping) and all(k in observation for k in EE_POSE_KEYS):
+            return se3.from_xyz_rotvec(_read_keys(observation, EE_POSE_KEYS, "observation"))
+        raise InvalidInputError(
+            "the safety step starts from the measured EEF pose: pass eef_pose=<callable observation -> "
+            f"T_world_eef>, or provide {list(EE_POSE_KEYS)} in the transition's observation"
+        )
+
+    def action(self, action: RobotAction) -> RobotAction:
+        missing = [k for k in self.keys if k not in action]
+        if missing:
+            raise InvalidInputError(f"action has no {missing} entries; expected absolute EEF targets {self.keys}")
+        for k, val in action.items():
+            if k not in self.keys:
+                _check_finite(val, f"action[{k!r}]")
+        if not self._armed:  # first action after reset(): start from the measured pose
+            self.guard.start(self._measured(self.transition.get(TransitionKey.OBSERVATION)))
+            self._armed = True
+        # validated by the guard, so a bad target is counted, logged and latches a halt
+        target = self.guard.validate_incoming([action[k] for k in self.keys], "xyz_rotvec")
+        result = self.guard.filter(se3.from_xyz_rotvec(target))
+        out = dict(action)
+        _write_keys(out, self.keys, se3.to_xyz_rotvec(result.T_out))
+        return out
+
+    def reset(self) -> None:
+        self._armed = False  # the next action restarts the guard from the measured pose
+
+    def get_config(self) -> dict[str, Any]:
+        return {"keys": list(self.keys)}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
 
 
 # --------------------------------------------------------------------------------------------
