@@ -1,0 +1,415 @@
+"""The simulated Sawyer as a :class:`skilladapt.protocols.Robot`, plus inverse kinematics.
+
+IK choice. Two candidates were measured on this 2-core CPU machine:
+
+* pytorch-kinematics 0.10: its MJCF loader fails on mujoco 4 (joint-type map keyed by enums),
+  its URDF path works but is a *different* model (robosuite's ``sawyer_arm.urdf``; the grip site
+  and gripper offsets would have to be re-derived and kept in step), and ``PseudoInverseIK``
+  with 8 retries took 15-20 ms per solve.
+* Damped least squares on MuJoCo's own Jacobian (``mj_jacSite`` on a scratch ``MjData`` of the
+  very model that is simulated and rendered): ~0.15 ms per iteration from Python, ~5 iterations
+  for a target within ±10 cm / ±20° of a warm start, so ~0.8 ms per solve (2 ms over the coarse
+  ±30 cm / ±60° range, restarts included; ``python -m skilladapt.sim.bench`` prints the figures).
+  It is exact for the simulated kinematics by construction.
+
+We use the second: the same compiled model, no second kinematic description to keep in step, and
+fast enough for ≥ 15 collected samples/s.
+
+The solver: ``dq = Jᵀ(JJᵀ + λ²I)⁻¹ e + (I - J⁺J) dq₀`` with ``e`` the 6-D pose error (world frame),
+``dq₀`` a null-space pull towards a rest posture and away from joint limits (the Sawyer has 7
+joints, one redundant DoF), joint limits enforced by clipping, random restarts when a solve
+stalls, and :class:`~skilladapt.errors.UnreachablePoseError` when none converges.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from skilladapt.sim.scene import SimWorld
+
+from skilladapt import se3
+from skilladapt.errors import InvalidInputError, UnreachablePoseError
+
+F64 = NDArray[np.float64]
+
+
+def _rotvec(R: F64) -> F64:
+    """Rotation vector of one 3x3 rotation (fast scalar path; ``se3.so3_log`` is batched and ~100x
+    slower per call). Robust near 0 and near pi via the quaternion."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > max(R[0, 0], R[1, 1], R[2, 2]):
+        w = 0.5 * np.sqrt(max(1.0 + tr, 0.0))
+        f = 0.25 / w
+        x, y, z = (R[2, 1] - R[1, 2]) * f, (R[0, 2] - R[2, 0]) * f, (R[1, 0] - R[0, 1]) * f
+    else:
+        i = int(np.argmax([R[0, 0], R[1, 1], R[2, 2]]))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        qi = 0.5 * np.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 0.0))
+        f = 0.25 / qi
+        q = [0.0, 0.0, 0.0]
+        q[i] = qi
+        q[j] = (R[j, i] + R[i, j]) * f
+        q[k] = (R[k, i] + R[i, k]) * f
+        w = (R[k, j] - R[j, k]) * f
+        x, y, z = q
+    v = np.array([x, y, z])
+    if w < 0:
+        w, v = -w, -v
+    n = float(np.linalg.norm(v))
+    if n < 1e-12:
+        return 2.0 * v
+    return (2.0 * np.arctan2(n, w) / n) * v
+
+
+@dataclass
+class IKResult:
+    q: F64
+    success: bool
+    pos_err_m: float
+    rot_err_rad: float
+    iterations: int
+    restarts: int = 0
+
+
+@dataclass
+class IKSolver:
+    """Damped-least-squares IK for the ``eef`` site on ``world.model`` (uses ``world.scratch``).
+
+    ``pos_tol_m``/``rot_tol_rad``: convergence thresholds (defaults 10 µm / 2e-5 rad, well
+    inside the 0.1 mm / 0.05° the tests ask for). ``limit_margin_rad``: how close to a joint limit
+    the null-space term starts pushing back. ``q_rest``: posture preferred in the null space
+    (default: :func:`reference_posture`, the posture at the reference pose farthest from the limits).
+    """
+
+    world: SimWorld
+    pos_tol_m: float = 1e-5
+    rot_tol_rad: float = 2e-5
+    max_iters: int = 80
+    restarts: int = 8
+    damping: float = 2e-3
+    max_step_rad: float = 0.4
+    null_gain: float = 0.15
+    limit_margin_rad: float = 0.3
+    seed: int = 0
+    q_rest: F64 | None = None
+    _rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        w = self.world
+        self.lo = w.arm_limits[:, 0].copy()
+        self.hi = w.arm_limits[:, 1].copy()
+        self._jacp = np.zeros((3, w.model.nv))
+        self._jacr = np.zeros((3, w.model.nv))
+        self._d = w.scratch
+        if self.q_rest is None:
+            self.q_rest = np.clip(np.asarray(w.config.home_qpos, float), self.lo, self.hi)
+            self.q_rest = reference_posture(w, self)
+
+    def _fk(self, q: F64) -> F64:
+        w, d = self.world, self._d
+        d.qpos[w.arm_qpos_adr] = q
+        mujoco.mj_kinematics(w.model, d)
+        T = np.eye(4)
+        T[:3, :3] = d.site_xmat[w.eef_site].reshape(3, 3)
+        T[:3, 3] = d.site_xpos[w.eef_site]
+        return T
+
+    def fk(self, q: NDArray[np.float64]) -> F64:
+        """``T_world_eef`` for arm joint positions ``q`` (other joints as in the live state)."""
+        self._d.qpos[:] = self.world.data.qpos
+        return self._fk(np.asarray(q, float))
+
+    def _null_target(self, q: F64) -> F64:
+        assert self.q_rest is not None
+        pull = self.null_gain * (self.q_rest - q)
+        m = self.limit_margin_rad
+        # push away from limits: grows quadratically inside the margin
+        near_lo = np.clip((self.lo + m - q) / m, 0.0, None)
+        near_hi = np.clip((q - (self.hi - m)) / m, 0.0, None)
+        return pull + 0.5 * m * (near_lo**2 - near_hi**2)
+
+    def _solve_from(self, T: F64, q0: F64, max_iters: int) -> IKResult:
+        w, d = self.world, self._d
+        q = np.clip(q0.copy(), self.lo, self.hi)
+        R_t, p_t = T[:3, :3], T[:3, 3]
+        lam2 = self.damping**2
+        eye6 = np.eye(6)
+        dofs = w.arm_dof_adr
+        pos_err = rot_err = np.inf
+        for it in range(1, max_iters + 1):
+            Tc = self._fk(q)
+            e_p = p_t - Tc[:3, 3]
+            e_r = _rotvec(R_t @ Tc[:3, :3].T)
+            pos_err, rot_err = float(np.linalg.norm(e_p)), float(np.linalg.norm(e_r))
+            if pos_err < self.pos_tol_m and rot_err < self.rot_tol_rad:
+                return IKResult(q, True, pos_err, rot_err, it)
+            mujoco.mj_comPos(w.model, d)
+            mujoco.mj_jacSite(w.model, d, self._jacp, self._jacr, w.eef_site)
+            J = np.vstack([self._jacp[:, dofs], self._jacr[:, dofs]])
+            e = np.concatenate([e_p, e_r])
+            JJt = J @ J.T
+            A = np.linalg.inv(JJt + lam2 * eye6)
+            dq = J.T @ (A @ e)
+            # null-space projection with the same damped inverse (exact enough away from singularities)
+            z = self._null_target(q) * min(1.0, (pos_err + 0.1 * rot_err) / 0.01)
+            dq += z - J.T @ (A @ (J @ z))
+            n = np.abs(dq).max()
+            if n > self.max_step_rad:
+                dq *= self.max_step_rad / n
+            q = np.clip(q + dq, self.lo, self.hi)
+        return IKResult(q, False, pos_err, rot_err, max_iters)
+
+    def solve(
+        self,
+        T_world_eef: NDArray[np.float64],
+        q_init: NDArray[np.float64] | None = None,
+        *,
+        max_iters: int | None = None,
+        restarts: int | None = None,
+    ) -> IKResult:
+        """Joint positions reaching ``T_world_eef``; ``success`` False when no restart converged
+        (``q`` is then the best attempt). Does not raise; see :meth:`solve_or_raise`."""
+        T = se3.check_rigid(T_world_eef, "T_world_eef")
+        w = self.world
+        self._d.qpos[:] = w.data.qpos
+        q0 = w.arm_qpos if q_init is None else np.asarray(q_init, float)
+        iters = self.max_iters if max_iters is None else int(max_iters)
+        n_restarts = self.restarts if restarts is None else int(restarts)
+        best = self._solve_from(T, q0, iters)
+        total = best.iterations
+        seeds = [self.q_rest] if n_restarts > 0 else []
+        seeds += [self._rng.uniform(self.lo, self.hi) for _ in range(max(0, n_restarts - 1))]
+        k = 0
+        for s in seeds:
+            if best.success:
+                break
+            k += 1
+            r = self._solve_from(T, np.asarray(s, float), iters)
+            total += r.iterations
+            if r.success or (r.pos_err_m + 0.1 * r.rot_err_rad) < (best.pos_err_m + 0.1 * best.rot_err_rad):
+                best = r
+        best.iterations = total
+        best.restarts = k if seeds else 0
+        return best
+
+    def solve_or_raise(self, T_world_eef: NDArray[np.float64], q_init: NDArray[np.float64] | None = None) -> F64:
+        """Like :meth:`solve`, raising :class:`UnreachablePoseError` when the pose cannot be reached."""
+        r = self.solve(T_world_eef, q_init)
+        if not r.success:
+            p = np.asarray(T_world_eef, float)[:3, 3]
+            raise UnreachablePoseError(
+                f"the Sawyer cannot reach T_world_eef at position {np.round(p, 4).tolist()} m: after "
+                f"{r.restarts} restarts the closest IK solution is {r.pos_err_m * 1e3:.2f} mm / "
+                f"{np.degrees(r.rot_err_rad):.2f}° away (tolerance {self.pos_tol_m * 1e3:.3f} mm / "
+                f"{np.degrees(self.rot_tol_rad):.4f}°) within the joint limits; expected a pose inside the "
+                "arm's workspace"
+            )
+        return r.q
+
+
+def reference_posture(world: SimWorld, ik: IKSolver | None = None) -> F64:
+    """Arm joints at the reference EEF pose, choosing among the wrist branches (j6 and j6 ∓ 2π) the
+    solution farthest from the joint limits. Cached on the world."""
+    cached = getattr(world, "_reference_qpos", None)
+    if cached is not None:
+        return cached.copy()
+    ik = ik or IKSolver(world, q_rest=np.clip(np.asarray(world.config.home_qpos, float), *world.arm_limits.T))
+    lo, hi = world.arm_limits[:, 0], world.arm_limits[:, 1]
+    home = np.clip(np.asarray(world.config.home_qpos, float), lo, hi)
+    best, best_margin = None, -np.inf
+    for shift in (0.0, -2 * np.pi, 2 * np.pi):
+        seed = home.copy()
+        seed[6] += shift
+        if not lo[6] <= seed[6] <= hi[6]:
+            continue
+        r = ik.solve(world.T_world_ref, seed, restarts=0, max_iters=200)
+        if not r.success:
+            continue
+        for k in (6,):  # the last joint spans > 2π: try its other branch too
+            for alt in (r.q[k] - 2 * np.pi, r.q[k] + 2 * np.pi, r.q[k]):
+                q = r.q.copy()
+                q[k] = alt
+                if np.all(q >= lo) and np.all(q <= hi):
+                    margin = float(np.minimum(q - lo, hi - q).min())
+                    if margin > best_margin:
+                        best, best_margin = q, margin
+    if best is None:
+        raise UnreachablePoseError("the reference EEF pose (SceneConfig.reference_eef_pose) is not reachable")
+    world._reference_qpos = best  # type: ignore[attr-defined]
+    return best.copy()
+
+
+@dataclass
+class MoveResult:
+    """What the last :meth:`SimRobot.move_eef_to` did."""
+
+    reached: bool
+    pos_err_m: float
+    rot_err_rad: float
+    duration_s: float
+    cartesian: bool  # False when it fell back to joint-space interpolation
+
+
+class SimRobot:
+    """The simulated arm, implementing :class:`skilladapt.protocols.Robot`.
+
+    ``move_eef_to`` interpolates the pose (translation linear, rotation geodesic) at
+    ``max_linear_speed``/``max_angular_speed``, solves IK every control cycle (warm-started) and
+    steps the physics; then holds until the pose is within ``settle_pos_m``/``settle_rot_rad`` (or
+    ``settle_time_s`` passes, e.g. when a contact blocks it; :attr:`last_move` records which).
+    ``servo_eef`` runs one control cycle towards a streamed target. ``teleport_eef_to`` is the
+    fast kinematic mode for self-supervised data collection (IK, set joints, no dynamics).
+    """
+
+    def __init__(
+        self,
+        world: SimWorld,
+        *,
+        control_dt: float | None = None,
+        max_linear_speed: float = 0.25,
+        max_angular_speed: float = 1.2,
+        max_joint_speed: float = 2.0,
+        settle_pos_m: float = 2e-4,
+        settle_rot_rad: float = np.radians(0.05),
+        settle_time_s: float = 1.0,
+        ik: IKSolver | None = None,
+    ) -> None:
+        self.world = world
+        dt = world.config.control_dt if control_dt is None else float(control_dt)
+        n = round(dt / world.model.opt.timestep)
+        if n < 1 or abs(n * world.model.opt.timestep - dt) > 1e-9:
+            raise InvalidInputError(
+                f"control_dt {dt} s must be a positive multiple of the physics timestep {world.model.opt.timestep} s"
+            )
+        self._substeps = n
+        self._dt = n * world.model.opt.timestep
+        self.max_linear_speed = float(max_linear_speed)
+        self.max_angular_speed = float(max_angular_speed)
+        self.max_joint_speed = float(max_joint_speed)
+        self.settle_pos_m = float(settle_pos_m)
+        self.settle_rot_rad = float(settle_rot_rad)
+        self.settle_time_s = float(settle_time_s)
+        self.ik = ik or IKSolver(world)
+        self.last_move: MoveResult | None = None
+
+    # ---- Robot protocol ------------------------------------------------------------------------
+
+    @property
+    def control_dt(self) -> float:
+        return self._dt
+
+    def now(self) -> float:
+        return float(self.world.data.time)
+
+    def eef_pose(self) -> F64:
+        return self.world.eef_pose()
+
+    def move_eef_to(self, T_world_eef: NDArray[np.float64], *, max_duration_s: float | None = None) -> None:
+        T_goal = se3.check_rigid(T_world_eef, "T_world_eef")
+        w = self.world
+        q_cmd = w.data.ctrl[w.arm_actuators].copy()
+        q_goal = self.ik.solve_or_raise(T_goal, q_cmd)
+        T_start = self.eef_pose()
+        dist = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
+        ang = float(se3.geodesic_angle(se3.inverse(T_start) @ T_goal))
+        dur = max(dist / self.max_linear_speed, ang / self.max_angular_speed, 2 * self._dt)
+        t0 = self.now()
+        budget = np.inf if max_duration_s is None else float(max_duration_s)
+        if budget <= 0:
+            raise InvalidInputError(f"max_duration_s must be positive; got {max_duration_s}")
+        dur = min(dur, budget)
+        n = max(1, int(np.ceil(dur / self._dt)))
+        cartesian = True
+        q = q_cmd
+        q_from, i_from = q_cmd, 0
+        for i in range(1, n + 1):
+            s = i / n
+            if cartesian:
+                Ti = se3.interpolate(T_start, T_goal, s)
+                r = self.ik.solve(Ti, q, max_iters=30, restarts=0)
+                if not r.success or np.abs(r.q - q).max() > 4 * self.max_joint_speed * self._dt + 0.05:
+                    cartesian = False  # singular or a branch flip on the way: finish in joint space
+                    q_from, i_from = q.copy(), i - 1
+                else:
+                    q = r.q
+            if not cartesian:
+                q = q_from + (q_goal - q_from) * (i - i_from) / (n - i_from)
+            self._command(q)
+        self._command(q_goal)
+        # settle on the goal
+        reached = False
+        while True:
+            pe, re = self._pose_error(T_goal)
+            if pe < self.settle_pos_m and re < self.settle_rot_rad:
+                reached = True
+                break
+            if self.now() - t0 >= min(budget, dur + self.settle_time_s):
+                break
+            self._step()
+        pe, re = self._pose_error(T_goal)
+        self.last_move = MoveResult(reached, pe, re, self.now() - t0, cartesian)
+
+    def servo_eef(self, T_world_eef_target: NDArray[np.float64]) -> None:
+        T = se3.check_rigid(T_world_eef_target, "T_world_eef_target")
+        w = self.world
+        q_cmd = w.data.ctrl[w.arm_actuators].copy()
+        r = self.ik.solve(T, q_cmd, max_iters=40, restarts=0)
+        if not r.success:
+            r = self.ik.solve(T, q_cmd)
+            if not r.success:
+                self.ik.solve_or_raise(T, q_cmd)
+        dq = np.clip(r.q - q_cmd, -self.max_joint_speed * self._dt, self.max_joint_speed * self._dt)
+        self._command(q_cmd + dq)
+
+    # ---- extras --------------------------------------------------------------------------------
+
+    def teleport_eef_to(self, T_world_eef: NDArray[np.float64]) -> F64:
+        """Kinematic move (no dynamics, no time passes): IK, set the joints, ``mj_forward``.
+
+        Returns the joint positions. Raises :class:`UnreachablePoseError`."""
+        T = se3.check_rigid(T_world_eef, "T_world_eef")
+        q = self.ik.solve_or_raise(T, self.world.arm_qpos)
+        self.world.set_arm_qpos(q)
+        return q
+
+    def hold(self, duration_s: float) -> None:
+        """Keep the current commands for ``duration_s`` of simulated time."""
+        for _ in range(max(0, round(duration_s / self._dt))):
+            self._step()
+
+    @property
+    def joint_positions(self) -> F64:
+        return self.world.arm_qpos
+
+    def _pose_error(self, T_goal: F64) -> tuple[float, float]:
+        T = self.eef_pose()
+        return float(np.linalg.norm(T[:3, 3] - T_goal[:3, 3])), float(se3.geodesic_angle(T[:3, :3].T @ T_goal[:3, :3]))
+
+    def _command(self, q: F64) -> None:
+        self.world.data.ctrl[self.world.arm_actuators] = q
+        self._step()
+
+    def _step(self) -> None:
+        self.world.step(self._substeps)
+
+
+def time_ik(world: SimWorld, n: int = 50, seed: int = 0) -> dict[str, float]:
+    """Mean IK solve time (ms) and iterations for random targets around the reference pose."""
+    rng = np.random.default_rng(seed)
+    ik = IKSolver(world, seed=seed)
+    T_ref = world.T_world_ref
+    q_ref = ik.solve_or_raise(T_ref)
+    times, iters, ok = [], [], 0
+    for _ in range(n):
+        T = T_ref @ se3.random_uniform_box(rng, 0.1, np.radians(20))
+        t = time.perf_counter()
+        r = ik.solve(T, q_ref)
+        times.append(time.perf_counter() - t)
+        iters.append(r.iterations)
+        ok += r.success
+    return {"ik_ms": 1e3 * float(np.mean(times)), "ik_iters": float(np.mean(iters)), "ik_success": ok / n}

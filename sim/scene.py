@@ -1,0 +1,611 @@
+"""The MuJoCo scene: Sawyer + Rethink gripper, a table, one fixed external camera (DESIGN.md §4).
+
+Everything is composed in code with :class:`mujoco.MjSpec` from robosuite's MJCF assets
+(:mod:`skilladapt.sim.assets`); :func:`build_world` returns a :class:`SimWorld` holding the
+compiled model and its state.
+
+Frames (docs/CONTRACTS.md): W world (z up, robot base on a pedestal at the origin, table in +x);
+E = site ``eef`` between the finger pads, z = approach (out of the palm), y = finger closing
+direction, x = y × z; O = object frame, origin at the nominal handle grasp point, x along the
+handle. The grasped object is a body ``object`` rigidly attached to E at ``T_eef_obj``
+(change it at run time with :func:`skilladapt.sim.grasp.set_grasp`).
+
+Control. robosuite's torque motors are replaced by joint *position* actuators
+(``kp`` per joint, critically damped via ``dampratio``) on top of MuJoCo's body gravity
+compensation (``gravcomp=1`` on every robot body and on the grasped object: the stand-in for
+the real arm's gravity model, applied as a passive force). With gravity cancelled a P-D servo
+holds any pose with zero steady-state error in free space, and its finite stiffness makes
+contact tasks (insertion, hammering) compliant and stable instead of explosive. The torque
+limits are the Sawyer's (80/80/40/40/9/9/9 N·m). Motor armature is added so the wrist joints,
+whose links are very light, stay stable at ``timestep = 2 ms`` with the ``implicitfast``
+integrator (which integrates the actuator damping implicitly).
+
+The gripper's two fingers keep robosuite's position actuators; their travel is extended inwards
+so thin handles (a spoon, a wrench) can be pinched. Contacts between the grasped object and the
+robot are excluded: the grasp is rigid by construction (a weld, not friction), so finger-object
+contact forces would only fight the weld. The grasp validator (:mod:`skilladapt.sim.grasp`)
+checks instead that the object does not penetrate the palm or fingers.
+
+Hooks for objects and tasks: :class:`ObjectModel` adds geoms to the object body;
+:class:`Task` adds fixtures to the world body before compile. Materials ``sa_matte``,
+``sa_metal`` and ``sa_glass`` exist in every spec for geoms that want a standard look.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol, runtime_checkable
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from skilladapt.sim import assets
+
+from skilladapt import se3
+from skilladapt.errors import InvalidInputError
+
+F64 = NDArray[np.float64]
+Surface = Literal["matte", "specular", "transparent"]
+SURFACES: tuple[str, ...] = ("matte", "specular", "transparent")
+#: per-geom surface codes in :attr:`SimWorld.geom_surface` (-1 = not part of the grasped object)
+SURFACE_CODE = {"matte": 0, "specular": 1, "transparent": 2}
+
+#: name prefixes of the attached robot models in the compiled scene
+ARM_PREFIX = "sawyer/"
+GRIPPER_PREFIX = ARM_PREFIX + "gripper/"
+ARM_JOINTS = tuple(f"{ARM_PREFIX}right_j{i}" for i in range(7))
+#: robosuite's Sawyer "init_qpos" (a comfortable posture, gripper pointing down in front)
+SAWYER_HOME_QPOS = (0.0, -1.18, 0.0, 2.18, 0.0, 0.57, 3.3161)
+#: geom group for collision-only geoms of the robot (hidden from every render)
+COLLISION_GROUP = 3
+#: geom group the transparent geoms of the object are moved to (shown in RGB, hidden in the
+#: "see-through" depth pass of the time-of-flight model)
+TRANSPARENT_GROUP = 4
+VISIBLE_GROUPS = (0, 1, 2, TRANSPARENT_GROUP)
+
+
+# --------------------------------------------------------------------------------------------
+# protocols the object and task code implements
+# --------------------------------------------------------------------------------------------
+
+
+@runtime_checkable
+class ObjectModel(Protocol):
+    """A graspable object (a tool). Geometry in the object frame O: origin at the nominal handle
+    grasp point (the centre of the handle's cross-section), x along the handle towards the
+    functional end.
+
+    ``surface``: how the object looks to a depth camera ("matte", "specular" = metal,
+    "transparent" = glass); an optional attribute ``geom_surfaces: Mapping[str, Surface]``
+    overrides it per geom name. ``grasp_half_width_m``: half the handle's thickness across the
+    fingers at the nominal grasp. ``grasp_slide_range_m``: how far (±, metres, along O x) the
+    fingers may slide along the handle. ``symmetry_axis``: None or a unit vector in O about
+    which the object is rotationally symmetric. An optional attribute ``round_handle: bool``
+    says the handle may be grasped at any roll about O x (default: ``symmetry_axis`` is ±O x).
+    """
+
+    name: str
+    surface: Surface
+    grasp_half_width_m: float
+    grasp_slide_range_m: float
+    symmetry_axis: NDArray[np.float64] | None
+
+    def add_to_body(self, body: mujoco.MjsBody) -> None:
+        """Add the object's geoms (positions in O) to ``body``, the object body under the grip site.
+
+        Geom names must be unique in the scene (prefix them with the object name). Geoms in
+        groups 0-2 are drawn; put collision-only proxies in group 3. Geoms may use the materials
+        ``sa_matte``, ``sa_metal``, ``sa_glass``. Give a mass (``mass`` or ``density``).
+        """
+        ...
+
+
+@runtime_checkable
+class Task(Protocol):
+    """A task's fixtures (holes, nails, toaster, ...) on the table.
+
+    ``add_fixtures(spec, layout)`` adds bodies/geoms to ``spec.worldbody`` before compile.
+    ``layout`` is what was passed to :func:`build_world` as ``task_layout`` (for example a fixture
+    pose), or, when that was None, a :class:`numpy.random.Generator` seeded from
+    ``SceneConfig.seed`` for a randomised layout. The table top centre is the site
+    ``table_top`` (``spec.site("table_top").pos``). An optional method
+    ``after_compile(world: SimWorld)`` is called once the world exists.
+    """
+
+    name: str
+
+    def add_fixtures(self, spec: mujoco.MjSpec, layout: Any) -> None: ...
+
+
+# --------------------------------------------------------------------------------------------
+# configuration
+# --------------------------------------------------------------------------------------------
+
+
+def default_reference_pose() -> F64:
+    """Default reference EEF pose ``T_world_eef``: 0.6 m in front of the base, 1.15 m high, gripper
+    pointing down (E z = -W z), the canonical handle (E x) pointing away from the robot (+W x),
+    fingers closing along W y, i.e. along the default camera's optical axis."""
+    R = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    return se3.make(R, [0.6, 0.0, 1.15])
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The fixed external camera. ``pos`` and ``lookat`` in W (metres), ``up`` the world direction
+    that appears up in the image, ``fovy`` vertical field of view in degrees, ``resolution`` (H, W).
+
+    The default stands 0.6 m from the default reference pose, on the robot's right (-W y), 20°
+    below it and 20° towards the robot, looking up and forward: it sees the held object obliquely
+    (all three of its dimensions, not edge-on along the closing axis) against the plain backdrop,
+    with no table in view; a ~25 cm tool fills about half the frame."""
+
+    pos: tuple[float, float, float] = (0.467, -0.530, 0.955)
+    lookat: tuple[float, float, float] = (0.66, 0.0, 1.16)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fovy: float = 40.0
+    resolution: tuple[int, int] = (256, 256)
+    name: str = "external"
+
+    def T_world_cam_mujoco(self) -> F64:
+        """Camera pose in MuJoCo's convention (looks along -z, y up)."""
+        pos = np.asarray(self.pos, float)
+        fwd = np.asarray(self.lookat, float) - pos
+        if np.linalg.norm(fwd) < 1e-9:
+            raise InvalidInputError("CameraConfig.lookat must differ from CameraConfig.pos")
+        z = -fwd / np.linalg.norm(fwd)
+        x = np.cross(np.asarray(self.up, float), z)
+        if np.linalg.norm(x) < 1e-9:
+            raise InvalidInputError("CameraConfig.up must not be parallel to the viewing direction")
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        return se3.make(np.stack([x, y, z], axis=1), pos)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything about the scene that is not the object or the task. Lengths in metres."""
+
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    reference_eef_pose: tuple[tuple[float, ...], ...] = field(
+        default_factory=lambda: tuple(map(tuple, default_reference_pose()))
+    )
+    timestep: float = 0.002
+    control_dt: float = 0.02
+    robot_base_pos: tuple[float, float, float] = (0.0, 0.0, 0.9)
+    table_center: tuple[float, float] = (0.72, 0.0)  # x, y of the table top centre
+    table_half_size: tuple[float, float] = (0.35, 0.45)
+    table_height: float = 0.8
+    #: position-servo stiffness per arm joint (N·m/rad) and motor armature (kg·m²)
+    arm_kp: tuple[float, ...] = (1500.0, 1500.0, 800.0, 800.0, 300.0, 300.0, 150.0)
+    arm_armature: tuple[float, ...] = (0.2, 0.2, 0.1, 0.1, 0.05, 0.05, 0.05)
+    arm_damping_ratio: float = 1.0
+    arm_torque_limit: tuple[float, ...] = (80.0, 80.0, 40.0, 40.0, 9.0, 9.0, 9.0)
+    home_qpos: tuple[float, ...] = SAWYER_HOME_QPOS
+    shadows: bool = False
+    #: vertex-clustering cell for the robot's visual meshes (0 = the original 250k-triangle meshes)
+    mesh_cell_m: float = assets.DEFAULT_MESH_CELL_M
+    backdrop_rgba: tuple[float, float, float, float] = (0.55, 0.6, 0.65, 1.0)
+    table_rgba: tuple[float, float, float, float] = (0.45, 0.36, 0.28, 1.0)
+    floor_rgba: tuple[float, float, float, float] = (0.3, 0.3, 0.32, 1.0)
+    seed: int = 0
+
+    @property
+    def T_world_ref(self) -> F64:
+        return se3.check_rigid(np.array(self.reference_eef_pose, float), "SceneConfig.reference_eef_pose")
+
+
+# --------------------------------------------------------------------------------------------
+# the compiled world
+# --------------------------------------------------------------------------------------------
+
+
+class SimWorld:
+    """A compiled scene: ``model``, ``data`` and the indices the other sim modules need.
+
+    Built by :func:`build_world`. ``data`` is the live simulation state; ``scratch`` is a second
+    :class:`mujoco.MjData` for IK and grasp checks, so they never disturb the live state.
+    """
+
+    def __init__(
+        self,
+        config: SceneConfig,
+        spec: mujoco.MjSpec,
+        model: mujoco.MjModel,
+        obj: ObjectModel | None,
+        task: Task | None,
+    ) -> None:
+        self.config = config
+        self.spec = spec
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.scratch = mujoco.MjData(model)
+        self.obj = obj
+        self.task = task
+        m = model
+
+        def jid(name: str) -> int:
+            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name))
+
+        self.arm_joint_ids = np.array([jid(n) for n in ARM_JOINTS])
+        self.arm_qpos_adr = m.jnt_qposadr[self.arm_joint_ids].copy()
+        self.arm_dof_adr = m.jnt_dofadr[self.arm_joint_ids].copy()
+        self.arm_limits = m.jnt_range[self.arm_joint_ids].copy()
+        self.arm_actuators = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "servo_" + n.removeprefix(ARM_PREFIX))
+                for n in ARM_JOINTS
+            ]
+        )
+        fl, fr = jid(GRIPPER_PREFIX + "l_finger_joint"), jid(GRIPPER_PREFIX + "r_finger_joint")
+        self.finger_qpos_adr = m.jnt_qposadr[[fl, fr]].copy()
+        self.finger_limits = m.jnt_range[[fl, fr]].copy()
+        self.finger_actuators = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, GRIPPER_PREFIX + "gripper_l_finger_joint"),
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, GRIPPER_PREFIX + "gripper_r_finger_joint"),
+            ]
+        )
+        self.eef_site = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "eef"))
+        self.grip_body = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "grip"))
+        self.object_body = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object"))
+        self.camera_id = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, config.camera.name))
+        robot_root = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, ARM_PREFIX + "base"))
+        gripper_root = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER_PREFIX + "gripper_base"))
+        self.robot_bodies = _subtree(m, robot_root) - _subtree(m, self.object_body)
+        self.gripper_bodies = _subtree(m, gripper_root) - _subtree(m, self.object_body)
+        self.object_bodies = _subtree(m, self.object_body) if obj is not None else set()
+        bodies = m.geom_bodyid
+        self.object_geoms = np.array([g for g in range(m.ngeom) if bodies[g] in self.object_bodies], dtype=int)
+        self.gripper_geoms = np.array([g for g in range(m.ngeom) if bodies[g] in self.gripper_bodies], dtype=int)
+        self.robot_geoms = np.array([g for g in range(m.ngeom) if bodies[g] in self.robot_bodies], dtype=int)
+        self.finger_pad_geoms = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, GRIPPER_PREFIX + "l_fingerpad_g0"),
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, GRIPPER_PREFIX + "r_fingerpad_g0"),
+            ]
+        )
+        #: per geom: -1 not the grasped object, else SURFACE_CODE of its surface
+        self.geom_surface = np.full(m.ngeom, -1, dtype=np.int8)
+        if obj is not None:
+            overrides: Mapping[str, str] = getattr(obj, "geom_surfaces", None) or {}
+            for g in self.object_geoms:
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or ""
+                self.geom_surface[g] = SURFACE_CODE[overrides.get(name, obj.surface)]
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._default_appearance: dict[str, np.ndarray] = {
+            "light_diffuse": m.light_diffuse.copy(),
+            "light_pos": m.light_pos.copy(),
+            "light_dir": m.light_dir.copy(),
+            "geom_rgba": m.geom_rgba.copy(),
+            "mat_rgba": m.mat_rgba.copy(),
+            "headlight_diffuse": m.vis.headlight.diffuse.copy(),
+            "headlight_ambient": m.vis.headlight.ambient.copy(),
+        }
+        self.T_eef_obj_current: F64 = se3.identity()
+        #: finger joint targets (left, right) the grasp holds; set by skilladapt.sim.grasp.set_grasp
+        self.finger_target: F64 = np.zeros(2)
+        self._pad_geometry()
+        self.reset()
+
+    # ---- geometry of the fingers -----------------------------------------------------------
+
+    def _pad_geometry(self) -> None:
+        """Inner pad faces (E y) at finger joint 0, and the pads' extent along E z."""
+        m, d = self.model, self.scratch
+        d.qpos[:] = m.qpos0
+        d.qpos[self.finger_qpos_adr] = 0.0
+        mujoco.mj_kinematics(m, d)
+        T_world_eef = self._site_pose(d)
+        faces, z_ranges = [], []
+        for g in self.finger_pad_geoms:
+            corners = _box_corners(d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g])
+            local = se3.transform_points(se3.inverse(T_world_eef), corners)
+            faces.append(local[:, 1].min() if len(faces) == 0 else local[:, 1].max())
+            z_ranges.append((local[:, 2].min(), local[:, 2].max()))
+        #: y (in E) of the left pad's inner face and of the right pad's inner face at joint 0
+        self.pad_face_y0 = np.array(faces)
+        #: z range (in E) the pads cover
+        self.pad_z_range = (max(z[0] for z in z_ranges), min(z[1] for z in z_ranges))
+
+    def finger_qpos_for_half_width(self, half_width_m: float) -> F64:
+        """Finger joint positions (left, right) that put the pad faces at ``±half_width_m`` (E y)."""
+        h = float(half_width_m)
+        return np.array([h - self.pad_face_y0[0], -h - self.pad_face_y0[1]])
+
+    def half_width_range(self) -> tuple[float, float]:
+        """Smallest and largest half-width the fingers can pinch."""
+        lo = max(self.finger_limits[0, 0] + self.pad_face_y0[0], -(self.finger_limits[1, 1] + self.pad_face_y0[1]))
+        hi = min(self.finger_limits[0, 1] + self.pad_face_y0[0], -(self.finger_limits[1, 0] + self.pad_face_y0[1]))
+        return float(lo), float(hi)
+
+    # ---- state -----------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Home posture, zero velocity, time 0, actuators holding the home posture."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.arm_qpos_adr] = np.clip(self.config.home_qpos, self.arm_limits[:, 0], self.arm_limits[:, 1])
+        d.ctrl[self.arm_actuators] = d.qpos[self.arm_qpos_adr]
+        d.qpos[self.finger_qpos_adr] = self.finger_target
+        d.ctrl[self.finger_actuators] = self.finger_target
+        mujoco.mj_forward(m, d)
+
+    def forward(self) -> None:
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` timesteps with the current controls."""
+        mujoco.mj_step(self.model, self.data, nstep=int(n))
+
+    @property
+    def arm_qpos(self) -> F64:
+        return self.data.qpos[self.arm_qpos_adr].copy()
+
+    def set_arm_qpos(self, q: NDArray[np.float64], *, forward: bool = True) -> None:
+        """Kinematically place the arm at ``q`` (zero velocity, actuators commanded to ``q``)."""
+        d = self.data
+        d.qpos[self.arm_qpos_adr] = q
+        d.qvel[self.arm_dof_adr] = 0.0
+        d.ctrl[self.arm_actuators] = q
+        if forward:
+            mujoco.mj_forward(self.model, d)
+
+    # ---- poses -----------------------------------------------------------------------------
+
+    def _site_pose(self, d: mujoco.MjData) -> F64:
+        return se3.make(d.site_xmat[self.eef_site].reshape(3, 3), d.site_xpos[self.eef_site])
+
+    def eef_pose(self) -> F64:
+        """``T_world_eef`` of the live state."""
+        return self._site_pose(self.data)
+
+    def object_pose(self) -> F64:
+        """``T_world_obj`` of the live state (the object body frame)."""
+        if self.obj is None:
+            raise InvalidInputError("this world has no grasped object (build_world(..., obj=None))")
+        b = self.object_body
+        return se3.make(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
+
+    @property
+    def T_world_ref(self) -> F64:
+        return self.config.T_world_ref
+
+    def set_grasp(self, T_eef_obj: NDArray[np.float64], *, validate: bool = True) -> None:
+        """Shortcut for :func:`skilladapt.sim.grasp.set_grasp`."""
+        from skilladapt.sim.grasp import set_grasp
+
+        set_grasp(self, T_eef_obj, validate=validate)
+
+    # ---- rendering ---------------------------------------------------------------------------
+
+    def renderer(self, height: int, width: int) -> mujoco.Renderer:
+        """A cached offscreen renderer of this model (one GL context per resolution)."""
+        key = (int(height), int(width))
+        r = self._renderers.get(key)
+        if r is None:
+            try:
+                r = mujoco.Renderer(self.model, height=key[0], width=key[1])
+            except mujoco.FatalError as exc:
+                raise InvalidInputError(
+                    f"cannot create an offscreen OpenGL context ({exc}); on a headless machine set "
+                    "MUJOCO_GL=egl (or osmesa) before mujoco is first imported, e.g. import skilladapt.sim first"
+                ) from exc
+            self._renderers[key] = r
+        return r
+
+    def scene_option(self, *, see_through: bool = False) -> mujoco.MjvOption:
+        """Render options: only visual groups, no sites; ``see_through`` hides transparent geoms."""
+        opt = mujoco.MjvOption()
+        opt.geomgroup[:] = 0
+        for g in VISIBLE_GROUPS:
+            opt.geomgroup[g] = 1
+        if see_through:
+            opt.geomgroup[TRANSPARENT_GROUP] = 0
+        opt.sitegroup[:] = 0
+        return opt
+
+    def reset_appearance(self) -> None:
+        m = self.model
+        a = self._default_appearance
+        m.light_diffuse[:] = a["light_diffuse"]
+        m.light_pos[:] = a["light_pos"]
+        m.light_dir[:] = a["light_dir"]
+        m.geom_rgba[:] = a["geom_rgba"]
+        m.mat_rgba[:] = a["mat_rgba"]
+        m.vis.headlight.diffuse[:] = a["headlight_diffuse"]
+        m.vis.headlight.ambient[:] = a["headlight_ambient"]
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+    def __enter__(self) -> SimWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _subtree(m: mujoco.MjModel, root: int) -> set[int]:
+    if root < 0:
+        return set()
+    out = {root}
+    for b in range(root + 1, m.nbody):
+        if m.body_parentid[b] in out:
+            out.add(b)
+    return out
+
+
+def _box_corners(pos: F64, R: F64, half: F64) -> F64:
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    return pos + (signs * half) @ R.T
+
+
+# --------------------------------------------------------------------------------------------
+# composition
+# --------------------------------------------------------------------------------------------
+
+
+def _add_materials(spec: mujoco.MjSpec) -> None:
+    spec.add_material(name="sa_matte", rgba=[0.8, 0.55, 0.3, 1.0], specular=0.1, shininess=0.1)
+    spec.add_material(name="sa_metal", rgba=[0.75, 0.75, 0.78, 1.0], specular=1.0, shininess=0.9, reflectance=0.3)
+    spec.add_material(name="sa_glass", rgba=[0.75, 0.85, 0.9, 0.35], specular=0.9, shininess=0.95)
+
+
+def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
+    wb = spec.worldbody
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    spec.visual.headlight.specular = [0.1, 0.1, 0.1]
+    H, W = config.camera.resolution
+    spec.visual.global_.offwidth = max(640, int(W))
+    spec.visual.global_.offheight = max(480, int(H))
+    wb.add_light(name="key", pos=[0.8, -0.6, 2.6], dir=[-0.1, 0.3, -1.0], diffuse=[0.6, 0.6, 0.6],
+                 specular=[0.3, 0.3, 0.3], castshadow=config.shadows)
+    wb.add_light(name="fill", pos=[-0.5, 0.8, 2.2], dir=[0.5, -0.3, -1.0], diffuse=[0.25, 0.25, 0.25],
+                 specular=[0.0, 0.0, 0.0], castshadow=False)
+    wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.05], rgba=list(config.floor_rgba))
+    tx, ty = config.table_center
+    hx, hy = config.table_half_size
+    th = config.table_height
+    wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[tx, ty, th / 2.0], size=[hx, hy, th / 2.0],
+                rgba=list(config.table_rgba), friction=[1.0, 0.005, 0.0001])
+    wb.add_site(name="table_top", pos=[tx, ty, th], size=[0.01, 0.01, 0.01], group=COLLISION_GROUP)
+    bx, by, bz = config.robot_base_pos
+    wb.add_geom(name="pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[bx, by, bz / 2.0], size=[0.12, bz / 2.0],
+                rgba=[0.2, 0.2, 0.22, 1.0])
+    # plain static backdrop behind the workspace, opposite the camera (visual only)
+    cam = config.camera
+    T_cam = cam.T_world_cam_mujoco()
+    view = -T_cam[:3, 2]
+    centre = np.asarray(cam.lookat) + 1.1 * view / np.linalg.norm(view)
+    R = T_cam[:3, :3]
+    wb.add_geom(name="backdrop", type=mujoco.mjtGeom.mjGEOM_BOX, pos=centre.tolist(),
+                quat=se3.matrix_to_quat(R).tolist(), size=[3.0, 3.0, 0.01], rgba=list(config.backdrop_rgba),
+                contype=0, conaffinity=0)
+    wb.add_camera(name=cam.name, pos=list(cam.pos), quat=se3.matrix_to_quat(T_cam[:3, :3]).tolist(), fovy=cam.fovy)
+
+
+def _prepare_robot(arm: mujoco.MjSpec, gripper: mujoco.MjSpec, config: SceneConfig) -> None:
+    for act in list(arm.actuators):
+        arm.delete(act)
+    # collision bits: robot geoms contype 2 / conaffinity 1 touch the environment (default 1/1) but
+    # not each other (no self-collision: the arm's coarse proxies overlap near the base)
+    for g in list(arm.geoms) + list(gripper.geoms):
+        if g.contype or g.conaffinity:
+            g.group = COLLISION_GROUP
+            g.contype, g.conaffinity = 2, 1
+    for s in list(arm.sites) + list(gripper.sites):
+        s.group = 5
+    for cam in list(arm.cameras):
+        arm.delete(cam)
+    for b in list(arm.bodies) + list(gripper.bodies):
+        b.gravcomp = 1.0
+    for name, armature in zip(ARM_JOINTS, config.arm_armature, strict=True):
+        arm.joint(name.removeprefix(ARM_PREFIX)).armature = armature
+    # finger travel: let the pads meet at the centre (robosuite stops them 14 mm apart)
+    lj, rj = gripper.joint("l_finger_joint"), gripper.joint("r_finger_joint")
+    lj.range = [-0.0183, float(lj.range[1])]
+    rj.range = [float(rj.range[0]), 0.0183]
+    for act in gripper.actuators:
+        if "l_finger" in act.name:
+            act.ctrlrange = [-0.0183, float(act.ctrlrange[1])]
+        else:
+            act.ctrlrange = [float(act.ctrlrange[0]), 0.0183]
+
+
+def build_world(
+    config: SceneConfig | None = None,
+    obj: ObjectModel | None = None,
+    task: Task | None = None,
+    *,
+    task_layout: Any = None,
+    T_eef_obj: NDArray[np.float64] | None = None,
+) -> SimWorld:
+    """Compose and compile the scene; returns the world at the home posture.
+
+    ``obj`` is attached at ``T_eef_obj`` (default identity = the canonical grasp), fingers closed on
+    it; ``task.add_fixtures(spec, task_layout or rng)`` is called before compile.
+    """
+    config = config or SceneConfig()
+    if obj is not None:
+        if not isinstance(obj, ObjectModel):
+            raise InvalidInputError(
+                f"obj must implement skilladapt.sim.scene.ObjectModel (name, surface, grasp_half_width_m, "
+                f"grasp_slide_range_m, symmetry_axis, add_to_body); got {type(obj).__name__}"
+            )
+        if obj.surface not in SURFACES:
+            raise InvalidInputError(f"object {obj.name!r}: surface must be one of {SURFACES}; got {obj.surface!r}")
+    spec = mujoco.MjSpec()
+    spec.modelname = "skilladapt_sawyer"
+    spec.option.timestep = config.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.noslip_iterations = 0
+    _add_materials(spec)
+    _add_environment(spec, config)
+
+    arm = assets.load_sawyer_spec(config.mesh_cell_m)
+    gripper = assets.load_rethink_gripper_spec(config.mesh_cell_m)
+    _prepare_robot(arm, gripper, config)
+    hand_frame = arm.body("right_hand").add_frame()
+    hand_frame.attach_body(gripper.body("gripper_base"), GRIPPER_PREFIX.removeprefix(ARM_PREFIX), "")
+    mount = spec.worldbody.add_frame(pos=list(config.robot_base_pos))
+    spec.attach(arm, prefix=ARM_PREFIX, frame=mount)
+    # grip frame E: between the pads, at the height of the pad centres (gripper-base axes)
+    gbase = spec.body(GRIPPER_PREFIX + "gripper_base")
+    l_pad = spec.geom(GRIPPER_PREFIX + "l_fingerpad_g0")
+    pad_z = float(spec.body(GRIPPER_PREFIX + "l_finger").pos[2] + spec.body(GRIPPER_PREFIX + "l_finger_tip").pos[2]
+                  + l_pad.pos[2])
+    grip = gbase.add_body(name="grip", pos=[0.0, 0.0, pad_z], gravcomp=1.0)
+    grip.add_site(name="eef", size=[0.005, 0.005, 0.005], group=5)
+    objb = grip.add_body(name="object", gravcomp=1.0)
+    if obj is not None:
+        obj.add_to_body(objb)
+        for g in objb.find_all(mujoco.mjtObj.mjOBJ_GEOM):
+            surf = (getattr(obj, "geom_surfaces", None) or {}).get(g.name, obj.surface)
+            if surf not in SURFACES:
+                raise InvalidInputError(f"object {obj.name!r} geom {g.name!r}: unknown surface {surf!r}")
+            if surf == "transparent" and g.group in (0, 1, 2):
+                g.group = TRANSPARENT_GROUP
+        for b in [objb, *objb.find_all(mujoco.mjtObj.mjOBJ_BODY)]:
+            b.gravcomp = 1.0
+    else:
+        objb.add_geom(name="object_placeholder", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.001, 0, 0],
+                      contype=0, conaffinity=0, group=COLLISION_GROUP, mass=1e-4)
+    # the grasp is a weld: no contacts between the grasped object and its own robot
+    robot_body_names = [b.name for b in spec.body(ARM_PREFIX + "base").find_all(mujoco.mjtObj.mjOBJ_BODY)] + [
+        ARM_PREFIX + "base"
+    ]
+    obj_names = [objb.name] + [b.name for b in objb.find_all(mujoco.mjtObj.mjOBJ_BODY)]
+    for on in obj_names:
+        for rn in robot_body_names:
+            if rn not in obj_names and rn != "grip":
+                spec.add_exclude(bodyname1=on, bodyname2=rn)
+
+    for name, kp, tau in zip(ARM_JOINTS, config.arm_kp, config.arm_torque_limit, strict=True):
+        act = spec.add_actuator(
+            name="servo_" + name.removeprefix(ARM_PREFIX), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
+        act.set_to_position(kp=kp, dampratio=config.arm_damping_ratio)
+        act.forcelimited = True
+        act.forcerange = [-tau, tau]
+        act.ctrllimited = False
+
+    if task is not None:
+        layout = task_layout if task_layout is not None else np.random.default_rng(config.seed)
+        task.add_fixtures(spec, layout)
+
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise InvalidInputError(f"the scene did not compile: {exc}") from exc
+    world = SimWorld(config, spec, model, obj, task)
+    if obj is not None:
+        world.set_grasp(se3.identity() if T_eef_obj is None else T_eef_obj)
+    if task is not None and hasattr(task, "after_compile"):
+        task.after_compile(world)
+    return world

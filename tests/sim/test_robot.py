@@ -1,0 +1,106 @@
+"""SimRobot: the Robot protocol, IK accuracy, joint limits, unreachable poses, motion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from skilladapt.sim import IKSolver, SimRobot
+
+from skilladapt import se3
+from skilladapt.errors import InvalidTransformError, UnreachablePoseError
+from skilladapt.protocols import Robot
+
+
+def test_is_a_robot(box_world):
+    robot = SimRobot(box_world)
+    assert isinstance(robot, Robot)
+    assert robot.control_dt == pytest.approx(box_world.config.control_dt)
+
+
+def test_ik_reaches_random_reachable_targets(fresh_box_world):
+    world = fresh_box_world
+    ik = IKSolver(world, seed=1)
+    rng = np.random.default_rng(0)
+    q_ref = ik.solve_or_raise(world.T_world_ref)
+    lo, hi = world.arm_limits[:, 0], world.arm_limits[:, 1]
+    for _ in range(25):
+        # a reachable target: forward kinematics of a random posture around the reference one
+        q_true = np.clip(q_ref + rng.uniform(-0.5, 0.5, 7), lo, hi)
+        T = ik.fk(q_true)
+        r = ik.solve(T, q_ref)
+        assert r.success
+        T_got = ik.fk(r.q)
+        assert np.linalg.norm(T_got[:3, 3] - T[:3, 3]) < 1e-4  # 0.1 mm
+        assert np.degrees(se3.geodesic_angle(se3.inverse(T_got) @ T)) < 0.05
+        assert np.all(r.q >= lo - 1e-12) and np.all(r.q <= hi + 1e-12)
+
+
+def test_ik_keeps_away_from_joint_limits(fresh_box_world):
+    world = fresh_box_world
+    ik = IKSolver(world)
+    rng = np.random.default_rng(2)
+    lo, hi = world.arm_limits[:, 0], world.arm_limits[:, 1]
+    margins = []
+    for _ in range(15):
+        T = world.T_world_ref @ se3.random_uniform_box(rng, 0.1, np.radians(25))
+        q = ik.solve_or_raise(T)
+        margins.append(np.minimum(q - lo, hi - q).min())
+    assert np.min(margins) > 0.05  # rad
+
+
+@pytest.mark.parametrize(
+    "T",
+    [
+        se3.make(np.eye(3), [2.0, 0.0, 1.0]),  # 2 m away: outside the workspace
+        se3.make(np.eye(3), [0.0, 0.0, 0.2]),  # inside the pedestal / below the base
+    ],
+)
+def test_unreachable_pose_raises(fresh_box_world, T):
+    world = fresh_box_world
+    robot = SimRobot(world)
+    q0 = world.arm_qpos
+    with pytest.raises(UnreachablePoseError, match="cannot reach"):
+        robot.teleport_eef_to(T)
+    with pytest.raises(UnreachablePoseError):
+        robot.move_eef_to(T)
+    np.testing.assert_array_equal(world.arm_qpos, q0)  # nothing moved
+
+
+def test_invalid_matrix_raises(box_world):
+    with pytest.raises(InvalidTransformError):
+        SimRobot(box_world).teleport_eef_to(np.full((4, 4), np.nan))
+
+
+def test_move_eef_to_reaches_and_time_advances(fresh_box_world):
+    world = fresh_box_world
+    robot = SimRobot(world)
+    T = world.T_world_ref @ se3.from_xyz_rotvec([0.05, -0.04, 0.03, 0.2, -0.1, 0.3])
+    t0 = robot.now()
+    robot.move_eef_to(T)
+    assert robot.last_move is not None and robot.last_move.reached
+    T_got = robot.eef_pose()
+    assert np.linalg.norm(T_got[:3, 3] - T[:3, 3]) < 5e-4
+    assert np.degrees(se3.geodesic_angle(se3.inverse(T_got) @ T)) < 0.1
+    assert robot.now() > t0 + 0.1
+
+
+def test_servo_eef_is_one_control_cycle_towards_the_target(fresh_box_world):
+    world = fresh_box_world
+    robot = SimRobot(world)
+    start = robot.eef_pose()
+    target = start @ se3.make(np.eye(3), [0.0, 0.0, 0.03])
+    t0 = robot.now()
+    for k in range(1, 41):
+        robot.servo_eef(target)
+        assert robot.now() == pytest.approx(t0 + k * robot.control_dt)
+    assert np.linalg.norm(robot.eef_pose()[:3, 3] - target[:3, 3]) < 1e-3
+
+
+def test_teleport_is_kinematic_and_exact(fresh_box_world):
+    world = fresh_box_world
+    robot = SimRobot(world)
+    T = world.T_world_ref @ se3.from_xyz_rotvec([0.1, 0.05, -0.05, 0.3, 0.2, -0.4])
+    t0 = robot.now()
+    robot.teleport_eef_to(T)
+    assert robot.now() == t0
+    np.testing.assert_allclose(robot.eef_pose(), T, atol=2e-5)
