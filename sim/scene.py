@@ -187,6 +187,9 @@ class SceneConfig:
     #: vertex-clustering cell for the robot's visual meshes (0 = the original 250k-triangle meshes)
     mesh_cell_m: float = assets.DEFAULT_MESH_CELL_M
     backdrop_rgba: tuple[float, float, float, float] = (0.55, 0.6, 0.65, 1.0)
+    #: "plain" (uniform colour) or "textured" (a random-speckled checker, like a cluttered lab
+    #: wall: gives a camera-moved check static features to register)
+    backdrop: str = "plain"
     table_rgba: tuple[float, float, float, float] = (0.45, 0.36, 0.28, 1.0)
     floor_rgba: tuple[float, float, float, float] = (0.3, 0.3, 0.32, 1.0)
     seed: int = 0
@@ -483,9 +486,21 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     view = -T_cam[:3, 2]
     centre = np.asarray(cam.lookat) + 1.1 * view / np.linalg.norm(view)
     R = T_cam[:3, :3]
+    if config.backdrop not in ("plain", "textured"):
+        raise InvalidInputError(f"SceneConfig.backdrop must be 'plain' or 'textured'; got {config.backdrop!r}")
+    material = ""
+    if config.backdrop == "textured":
+        rgb = np.asarray(config.backdrop_rgba[:3])
+        spec.add_texture(name="backdrop_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=512, height=512,
+                         rgb1=(rgb * 1.15).clip(0, 1).tolist(), rgb2=(rgb * 0.85).tolist(),
+                         mark=mujoco.mjtMark.mjMARK_RANDOM, random=0.08, markrgb=[0.15, 0.15, 0.18])
+        spec.add_material(name="backdrop_mat", textures=["", "backdrop_tex"], texrepeat=[6, 6])
+        material = "backdrop_mat"
     wb.add_geom(name="backdrop", type=mujoco.mjtGeom.mjGEOM_BOX, pos=centre.tolist(),
-                quat=se3.matrix_to_quat(R).tolist(), size=[3.0, 3.0, 0.01], rgba=list(config.backdrop_rgba),
-                contype=0, conaffinity=0)
+                quat=se3.matrix_to_quat(R).tolist(), size=[3.0, 3.0, 0.01],
+                rgba=[1.0, 1.0, 1.0, 1.0] if material else list(config.backdrop_rgba),
+                material=material, contype=0, conaffinity=0)
     wb.add_camera(name=cam.name, pos=list(cam.pos), quat=se3.matrix_to_quat(T_cam[:3, :3]).tolist(), fovy=cam.fovy)
 
 

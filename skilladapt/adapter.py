@@ -140,6 +140,9 @@ class GraspAdapter:
 
     ``min_confidence``: alignments whose confidence is below it raise :class:`LowConfidenceError`
     (the alignment is still recorded in ``rejected_alignments`` for inspection) — 0 disables it.
+    ``camera_reference``: a :class:`skilladapt.camera_check.CameraReference` captured when the
+    models were trained; every alignment first checks the camera has not moved since, and raises
+    :class:`skilladapt.camera_check.CameraMovedError` (before moving the robot) if it has.
     """
 
     def __init__(
@@ -147,6 +150,7 @@ class GraspAdapter:
         aligners: Mapping[str, Aligner] | None = None,
         *,
         min_confidence: float = 0.0,
+        camera_reference: Any | None = None,
         clock: Callable[[], float] = time.time,
     ) -> None:
         self._aligners: dict[str, Aligner] = {}
@@ -154,6 +158,7 @@ class GraspAdapter:
         self._deployments: dict[str, _AlignmentRecord] = {}
         self._grasp_counter: dict[str, int] = {}
         self.min_confidence = float(min_confidence)
+        self.camera_reference = camera_reference
         self.clock = clock
         self.rejected_alignments: list[Alignment] = []
         for name, aligner in (aligners or {}).items():
@@ -190,6 +195,13 @@ class GraspAdapter:
 
     # ---------------------------------------------------------------- alignments
     def _run_aligner(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
+        if self.camera_reference is not None:
+            try:
+                check = self.camera_reference.check(camera)
+            except LowConfidenceError:
+                log.error("alignment of %s refused: the camera moved since collection", obj)
+                raise
+            log.info("camera check before aligning %s: %s", obj, check.describe())
         result = self.aligner(obj).align(robot, camera)
         if not isinstance(result, Alignment):
             raise InvalidInputError(f"aligner for {obj!r} returned {type(result).__name__}; expected an Alignment")
