@@ -1,7 +1,10 @@
 """What every task shares: the fixture frame, scripted tool paths, physical success tests.
 
-Frames. F = the fixture frame: origin on the table top at the fixture's centre, z up, placed at
-``T_world_fixture`` (a yaw about z and a position on the table, see :meth:`Task.sample_fixture_pose`).
+Frames. F = the fixture frame: origin at the fixture's base, z up, placed at ``T_world_fixture`` (a
+yaw about z and a position on the table, see :meth:`Task.sample_fixture_pose`). The base is the table
+top, or for the tasks whose fixture sits on a stand (:attr:`Task.stand_height_m`: a narrow post that
+leaves room for the wrist and forearm below the work, where a tilted deployment grasp puts them) the
+top of the stand, ``stand_height_m`` above the table.
 O = the tool's object frame (:mod:`skilladapt.sim.objects`).
 
 A task:
@@ -37,6 +40,11 @@ F64 = NDArray[np.float64]
 #: top is at 0.8 m and the robot base at the origin; 0.62 m in front of the base is comfortably reachable.
 DEFAULT_FIXTURE_XYZ = (0.62, 0.0, 0.8)
 FIXTURE_GROUP = 1
+
+
+def on_stand(height_m: float, xy: tuple[float, float] = DEFAULT_FIXTURE_XYZ[:2]) -> F64:
+    """The nominal ``T_world_fixture`` of a fixture on a stand ``height_m`` tall (F on the stand's top)."""
+    return fixture_pose(xy[0], xy[1], DEFAULT_FIXTURE_XYZ[2] + height_m)
 
 WOOD = (0.62, 0.45, 0.27, 1.0)
 DARK_WOOD = (0.45, 0.3, 0.17, 1.0)
@@ -269,6 +277,10 @@ class Task:
     max_contact_force_n: float | None = None
     #: a tool displacement ``T_obj_obj'`` (applied in O at every step) that must make the task fail
     misalignment: F64 = field(default_factory=lambda: trans(0.0, 0.0, 0.02))
+    #: height (m) of the stand the fixture sits on (0: on the table); F's origin is on its top
+    stand_height_m: float = 0.0
+    #: half-extents (m, F x and y) of the stand's post; the stand's foot on the table is 2.5x as wide
+    stand_half_xy: tuple[float, float] = (0.02, 0.02)
 
     # ---- identity ------------------------------------------------------------------------------
     @property
@@ -299,7 +311,7 @@ class Task:
             site = spec.site("table_top")
             if site is not None:
                 nominal = self.nominal_T_world_fixture.copy()
-                nominal[2, 3] = float(site.pos[2])
+                nominal[2, 3] = float(site.pos[2]) + self.stand_height_m
             T = self.sample_fixture_pose(layout, nominal)
         elif layout is None:
             T = self.nominal_T_world_fixture
@@ -311,8 +323,20 @@ class Task:
             add_standard_materials(spec)
         quat, pos = se3.to_quat_xyz(T)
         root = spec.worldbody.add_body(name=self.fixture_body_name, pos=pos.tolist(), quat=quat.tolist())
+        if self.stand_height_m > 0:
+            self._build_stand(root)
         self._build_fixture(spec, root)
         return root
+
+    def _build_stand(self, root: mujoco.MjsBody) -> None:
+        """A post of :attr:`stand_half_xy` from the table (``z = -stand_height_m`` in F) up to F, on a
+        10 mm foot plate."""
+        h = self.stand_height_m
+        hx, hy = self.stand_half_xy
+        foot = 0.01
+        box_between(root, self.geom_name("stand_foot"), (-2.5 * hx, -2.5 * hy, -h), (2.5 * hx, 2.5 * hy, -h + foot),
+                    PLASTIC_GREY)
+        box_between(root, self.geom_name("stand_post"), (-hx, -hy, -h + foot), (hx, hy, 0.0), PLASTIC_GREY)
 
     def place_fixture(self, model: mujoco.MjModel, data: mujoco.MjData, T_world_fixture: F64) -> None:
         """Move the (static) fixture root body of a compiled model to ``T_world_fixture``; resets the

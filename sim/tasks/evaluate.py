@@ -9,6 +9,14 @@ and 90° about the closing axis E y, valid grasps only), and replay
 * ``no_adapt`` — the same EEF commands under D (should usually fail);
 * ``oracle``   — under D, the skill adapted with the exact ``C = S · D⁻¹`` (``adapt(skill, C)``).
 
+Deployment grasps that make the task physically impossible are redrawn: with the tool on the task's
+path, the hand itself (gripper, fingers and the last link, all rigid with E) would have to pass
+through a fixture — e.g. a glass held low on its stem with the gripper tilted upwards puts the palm
+below the glass's foot. No arm posture and no correction can help there (the paper's deployment
+grasps are ones a person chooses to do the task with). :func:`sample_deployment_grasp` applies the
+test (:func:`~skilladapt.sim.tasks.replay.hand_clearance` ≥ :data:`MIN_HAND_CLEARANCE_M` along the
+oracle path); the number of redrawn grasps is recorded per trial (``grasps_redrawn``).
+
 ``--world robot`` (default) runs the Sawyer scene (:func:`skilladapt.sim.scene.build_world`,
 :class:`~skilladapt.sim.robot.SimRobot`: the arm starts at a planned IK posture for the first pose,
 :func:`~skilladapt.sim.tasks.replay.replay_on_robot`, then ``servo_eef`` every control step);
@@ -37,6 +45,8 @@ from skilladapt import se3
 from skilladapt.correction import corrective_from_grasps
 
 CONDITIONS = ("skill", "no_adapt", "oracle")
+#: the hand must clear the fixtures by this much (m) along the oracle path for a deployment grasp to count
+MIN_HAND_CLEARANCE_M = 0.0
 
 
 class RobotRunner:
@@ -55,6 +65,16 @@ class RobotRunner:
         from skilladapt.sim.grasp import GraspSampler
 
         return GraspSampler(self.world, self.task.skill_grasp, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)
+
+    def hand_clearance(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray,
+                       with_tool: bool = False) -> float:
+        """:func:`~skilladapt.sim.tasks.replay.hand_clearance` of the path under ``grasp`` (m)."""
+        from skilladapt.sim.tasks.replay import hand_clearance
+
+        w = self.world
+        self.task.place_fixture(w.model, w.data, T_world_fixture)
+        w.set_grasp(grasp)
+        return hand_clearance(w, self.task, eef_poses, with_tool=with_tool)
 
     def run(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray) -> TaskResult:
         w, task = self.world, self.task
@@ -85,6 +105,10 @@ class MocapRunner:
             self._grasp_world = build_world(obj=self.task.obj, T_eef_obj=self.task.skill_grasp)
         return GraspSampler(self._grasp_world, self.task.skill_grasp, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)
 
+    def hand_clearance(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray,
+                       with_tool: bool = False) -> float:
+        return float("inf")  # the mocap hand is a proxy: the robot world decides which grasps are possible
+
     def run(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray) -> TaskResult:
         self.world.place_fixture(T_world_fixture)
         self.world.set_grasp(grasp)
@@ -92,6 +116,23 @@ class MocapRunner:
 
     def close(self) -> None:
         self.world.close()
+
+
+def sample_deployment_grasp(runner: Any, task: Task, T_world_fixture: np.ndarray, seed: int, *,
+                            max_draws: int = 50) -> tuple[np.ndarray, int]:
+    """A deployment grasp D (``runner.sampler(seed)``) with which the task is physically possible: the
+    hand clears the fixtures along the oracle path. Returns ``(D, redrawn)``; after ``max_draws`` the
+    last draw is kept."""
+    sampler = runner.sampler(seed)
+    S = task.skill_grasp
+    demo = record_demo(task, T_world_fixture, S)
+    D = sampler.sample()
+    for k in range(max_draws):
+        if runner.hand_clearance(T_world_fixture, D, demo.eef_poses(corrective_from_grasps(S, D))) >= \
+                MIN_HAND_CLEARANCE_M:
+            return D, k
+        D = sampler.sample()
+    return D, max_draws
 
 
 def evaluate_task(task: Task, seeds: Sequence[int], world: str = "robot") -> list[dict[str, Any]]:
@@ -103,11 +144,12 @@ def evaluate_task(task: Task, seeds: Sequence[int], world: str = "robot") -> lis
             rng = np.random.default_rng(seed)
             T_fix = task.sample_fixture_pose(rng)
             S = task.skill_grasp
-            D = runner.sampler(seed).sample()
+            D, redrawn = sample_deployment_grasp(runner, task, T_fix, seed)
             demo = record_demo(task, T_fix, S)
             C = corrective_from_grasps(S, D)
             rec: dict[str, Any] = {
                 "seed": int(seed),
+                "grasps_redrawn": int(redrawn),
                 "grasp_change_mm": float(1e3 * np.linalg.norm(C[:3, 3])),
                 "grasp_change_deg": float(np.degrees(se3.geodesic_angle(C))),
             }
@@ -127,16 +169,19 @@ def evaluate_task(task: Task, seeds: Sequence[int], world: str = "robot") -> lis
 
 
 def summarise(results: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, float]]:
-    return {name: {c: float(np.mean([r[c] for r in recs])) for c in CONDITIONS} | {"n": float(len(recs))}
+    return {name: {c: float(np.mean([r[c] for r in recs])) for c in CONDITIONS}
+            | {"n": float(len(recs)), "redrawn": float(sum(r.get("grasps_redrawn", 0) for r in recs))}
             for name, recs in results.items()}
 
 
 def format_table(summary: dict[str, dict[str, float]], world: str) -> str:
     lines = [f"task success rate ({world} world), n trials per task",
-             f"{'task':<12} {'n':>3} {'skill grasp':>12} {'new grasp, no adapt':>20} {'new grasp, oracle C':>20}"]
+             f"{'task':<12} {'n':>3} {'skill grasp':>12} {'new grasp, no adapt':>20} {'new grasp, oracle C':>20} "
+             f"{'redrawn':>8}"]
     for name, s in summary.items():
         lines.append(f"{name:<12} {int(s['n']):>3} {100 * s['skill']:>11.0f}% {100 * s['no_adapt']:>19.0f}% "
-                     f"{100 * s['oracle']:>19.0f}%")
+                     f"{100 * s['oracle']:>19.0f}% {int(s.get('redrawn', 0)):>8d}")
+    lines.append("redrawn: deployment grasps drawn again because the hand itself would pass through a fixture")
     return "\n".join(lines)
 
 

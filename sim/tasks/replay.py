@@ -6,18 +6,36 @@ can be tracked (a horizontal gripper near the table, a gripper tilted by a deplo
 warm-started IK along the whole path (every ``check_every``-th pose), rejecting branches that lose
 track, move a joint faster than the robot can, or put the arm into the table or a fixture. The replay
 (:func:`replay_on_robot`) then starts there and streams every pose with ``SimRobot.servo_eef``.
+
+Motion safety (issue 7): ``replay_on_robot(..., guard=sim_guard(robot))`` passes every command through a
+:class:`skilladapt.safety.CommandGuard` (validation, step and jump limits, the sim's workspace box
+:func:`sim_workspace`) before the robot sees it; with ``start_pose`` the adapted start is reached by a
+planned, speed- and acceleration-limited transition. :func:`switch_path` blends a correction in mid-run.
+:func:`hand_clearance` tells whether a grasp makes a task physically impossible (the hand itself in a
+fixture), which the evaluation uses to redraw such deployment grasps.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.tasks.base import Task, TaskResult
+from skilladapt.sim.tasks.base import Task, TaskResult, min_jerk
 
-from skilladapt.errors import SkillAdaptError
+from skilladapt import se3
+from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.safety import (
+    CommandGuard,
+    SafetyLimits,
+    WorkspaceBox,
+    measure_profile,
+    plan_transition,
+    pose_distance,
+    transition_duration,
+)
 
 F64 = NDArray[np.float64]
 
@@ -38,10 +56,71 @@ def _robot_collides(world: Any, q: F64) -> bool:
     return False
 
 
-def plan_start_posture(robot: Any, poses: F64, *, check_every: int = 4, n_seeds: int = 8,
+def hand_geoms(world: Any) -> list[int]:
+    """Colliding geoms rigid with E during a run: the last arm link's subtree without the grasped object."""
+    m = world.model
+    last = int(m.jnt_bodyid[m.dof_jntid[world.arm_dof_adr[-1]]])
+    obj = int(world.object_body)
+
+    def below(b: int, root: int) -> bool:
+        while b > 0:
+            if b == root:
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    return [g for g in range(m.ngeom) if (m.geom_contype[g] or m.geom_conaffinity[g])
+            and below(int(m.geom_bodyid[g]), last) and not below(int(m.geom_bodyid[g]), obj)]
+
+
+def hand_clearance(world: Any, task: Task, poses: F64, *, every: int = 5, with_tool: bool = False) -> float:
+    """Smallest signed distance (m) between the hand and the task's fixtures when the EEF follows
+    ``poses`` (every ``every``-th pose and the last): negative when the hand itself would have to pass
+    through a fixture to make the tool follow the path, whatever the arm does.
+
+    The hand is everything rigid with E during a run: the last link (after the last arm joint), the
+    gripper and its fingers as the grasp set them. Uses the live state's geometry relative to E, on
+    the scratch data. ``with_tool``: the grasped tool counts too (is the pose free at all?)."""
+    m, d = world.model, world.scratch
+    d.qpos[:] = world.data.qpos
+    mujoco.mj_kinematics(m, d)
+    T_e = np.eye(4)
+    T_e[:3, :3] = d.site_xmat[world.eef_site].reshape(3, 3)
+    T_e[:3, 3] = d.site_xpos[world.eef_site]
+    T_inv = np.linalg.inv(T_e)
+    hand = hand_geoms(world)
+    if with_tool:
+        hand += [int(g) for g in task.tool_geom_ids(m)]
+    rel = []
+    for g in hand:
+        T_g = np.eye(4)
+        T_g[:3, :3] = d.geom_xmat[g].reshape(3, 3)
+        T_g[:3, 3] = d.geom_xpos[g]
+        rel.append(T_inv @ T_g)
+    fixture = [int(g) for g in task.fixture_geom_ids(m) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    idx = list(range(0, len(poses), max(1, every)))
+    if idx[-1] != len(poses) - 1:
+        idx.append(len(poses) - 1)
+    best = np.inf
+    for i in idx:
+        for g, R in zip(hand, rel, strict=True):
+            T_g = poses[i] @ R
+            d.geom_xpos[g] = T_g[:3, 3]
+            d.geom_xmat[g] = T_g[:3, :3].ravel()
+        for g in hand:
+            for f in fixture:
+                best = min(best, float(mujoco.mj_geomDistance(m, d, g, f, 0.05, None)))
+    return float(best)
+
+
+def plan_start_posture(robot: Any, poses: F64, *, check_every: int = 4, n_seeds: int = 32,
                        seed: int = 0) -> tuple[F64, bool]:
     """A start posture from which the whole path ``poses`` tracks; ``(q, feasible)``."""
     world, ik = robot.world, robot.ik
+    poses = np.asarray(poses, float)
+    poses = poses[np.isfinite(poses).all(axis=(1, 2))]  # a malformed pose is the guard's to reject, not planned
+    if len(poses) == 0:
+        return world.arm_qpos, False
     rng = np.random.default_rng(seed)
     lo, hi = world.arm_limits[:, 0], world.arm_limits[:, 1]
     seeds = [world.arm_qpos, np.asarray(ik.q_rest, float)] + [rng.uniform(lo, hi) for _ in range(n_seeds)]
@@ -73,22 +152,120 @@ def plan_start_posture(robot: Any, poses: F64, *, check_every: int = 4, n_seeds:
     return best[1], True
 
 
+def sim_workspace(world: Any, *, margin_m: float = 0.02, height_m: float = 0.7) -> WorkspaceBox:
+    """The sim's safe EEF box: over the table (its footprint plus ``margin_m`` towards the robot), from
+    ``margin_m`` above the table top up to ``height_m`` above it (world frame, metres)."""
+    cfg = world.config
+    (cx, cy), (hx, hy), top = cfg.table_center, cfg.table_half_size, cfg.table_height
+    return WorkspaceBox(lo=(cx - hx - 0.15, cy - hy, top + margin_m), hi=(cx + hx, cy + hy, top + height_m))
+
+
+def sim_guard(robot: Any, **limits: Any) -> CommandGuard:
+    """A :class:`~skilladapt.safety.CommandGuard` (no ``emit``) for the SimRobot: the default
+    :class:`~skilladapt.safety.SafetyLimits` at the robot's ``control_dt`` (``limits`` override them)
+    and :func:`sim_workspace`."""
+    return CommandGuard(SafetyLimits.for_robot(robot, **limits), workspace=sim_workspace(robot.world), name="sim")
+
+
+def switch_path(before: F64, after: F64, k: int, limits: SafetyLimits, *, margin: float = 0.9) -> tuple[F64, int]:
+    """Switch from one skill path to another mid-run without stopping: from index ``k`` on, the
+    command blends ``before_i · interp(I, before_i⁻¹ after_i, s_i)`` with a minimum-jerk ``s`` from 0 to
+    1, then follows ``after``. The blend's own motion (the switch at ``k``) is planned within ``margin``
+    of ``limits`` minus the peak speed of ``before`` (the skill keeps moving while the correction comes in).
+    E.g. ``after = before · C``: a correction ``C`` applied mid-run. Returns ``(path, n)``, ``n`` the blend's
+    number of cycles; the path has the length of ``before``."""
+    before, after = np.asarray(before, float), np.asarray(after, float)
+    if before.shape != after.shape or not 0 <= k < len(before) - 1:
+        raise InvalidInputError(f"switch_path needs two paths of one shape and 0 <= k < N - 1; got {before.shape}, "
+                                f"{after.shape}, k={k}")
+    prof = measure_profile(before, limits.control_dt)
+    def room(name: str, peak: str) -> float:
+        full = getattr(limits, name)
+        return max(0.1 * full, margin * full - prof[peak])
+
+    lim = replace(limits, max_linear_speed=room("max_linear_speed", "peak_linear_speed"),
+                  max_angular_speed=room("max_angular_speed", "peak_angular_speed"),
+                  max_linear_accel=room("max_linear_accel", "peak_linear_accel"),
+                  max_angular_accel=room("max_angular_accel", "peak_angular_accel"))
+    dp, dth = pose_distance(before[k], after[k])
+    n = max(1, int(np.ceil(transition_duration(dp, dth, lim) / limits.control_dt)))
+    out = after.copy()
+    out[: k + 1] = before[: k + 1]
+    i = np.arange(k + 1, min(k + n, len(before) - 1) + 1)
+    s = min_jerk((i - k) / n)
+    rel = se3.inverse(before[i]) @ after[i]
+    out[i] = before[i] @ np.stack([se3.interpolate(np.eye(4), r, float(si)) for r, si in zip(rel, s, strict=True)])
+    return out, n
+
+
 def replay_on_robot(robot: Any, task: Task, poses: F64, *, frames: list[np.ndarray] | None = None,
-                    camera: Any = None, frame_every: int = 5) -> TaskResult:
+                    camera: Any = None, frame_every: int = 5, guard: CommandGuard | None = None,
+                    start_pose: F64 | None = None, log: dict[str, Any] | None = None,
+                    transition_margin: float = 0.9) -> TaskResult:
     """Start at a planned posture for ``poses[0]``, stream ``poses[1:]`` with ``servo_eef`` and judge the task.
 
     The world's fixture pose and grasp must already be set. With ``frames`` (and a ``camera`` with
-    ``render_rgb()``) RGB frames are appended every ``frame_every`` control steps."""
+    ``render_rgb()``) RGB frames are appended every ``frame_every`` control steps.
+
+    ``guard``: a :class:`~skilladapt.safety.CommandGuard` without ``emit`` (e.g. :func:`sim_guard`): every
+    command then passes its validation, step, jump and workspace limits before ``servo_eef``; a rejected
+    command is never sent and ends the run (``info["rejected"]``). ``start_pose``: where the arm stands
+    before the replay (default ``poses[0]``); with a guard, ``poses[0]`` is then reached by a planned,
+    speed- and acceleration-limited transition (e.g. from the skill's start pose to the adapted
+    one), planned within ``transition_margin`` of the guard's speed and acceleration limits (the arm
+    tracks it with a little overshoot) and streamed through the guard. ``log``: a dict that receives
+    ``"commanded"``, ``"measured"`` (EEF poses) and ``"times"`` per control step, and
+    ``"transition_steps"`` (how many of them were the transition).
+    """
     world = robot.world
-    q0, feasible = plan_start_posture(robot, poses)
+    poses = np.asarray(poses, float)
+    if start_pose is not None and guard is None:
+        raise InvalidInputError("start_pose needs a guard: the move to poses[0] is the guard's planned transition")
+    if guard is not None and getattr(guard, "emit", None) is not None:
+        raise InvalidInputError("replay_on_robot sends every command itself; give it a CommandGuard without emit=")
+    plan_path = poses
+    lim = None
+    if start_pose is not None:
+        # plan inside the limits by ``transition_margin``: the tracked motion may overshoot the plan a little
+        lim = guard.limits  # type: ignore[union-attr]
+        lim = replace(lim, max_linear_speed=lim.max_linear_speed * transition_margin,
+                      max_angular_speed=lim.max_angular_speed * transition_margin,
+                      max_linear_accel=lim.max_linear_accel * transition_margin,
+                      max_angular_accel=lim.max_angular_accel * transition_margin)
+        lead = plan_transition(np.asarray(start_pose, float), poses[0], lim)
+        plan_path = np.concatenate([lead, poses[1:]])
+    q0, feasible = plan_start_posture(robot, plan_path)
     world.set_arm_qpos(q0)
     mon = task.monitor(world.model)
+    rec = log if log is not None else {}
+    for k in ("commanded", "measured", "times"):
+        rec.setdefault(k, [])
+    rec["transition_steps"] = 0
+
+    def send(T: F64) -> None:
+        cmd = np.asarray(guard.filter(T).T_out) if guard is not None else T
+        robot.servo_eef(cmd)
+        mon.update(world.data)
+        rec["commanded"].append(cmd)
+        rec["measured"].append(robot.eef_pose())
+        rec["times"].append(robot.now())
+        if frames is not None and camera is not None and len(rec["commanded"]) % frame_every == 0:
+            frames.append(camera.render_rgb())
+
     try:
-        for i, T in enumerate(poses[1:], start=1):
-            robot.servo_eef(T)
-            mon.update(world.data)
-            if frames is not None and camera is not None and (i % frame_every == 0 or i == len(poses) - 1):
-                frames.append(camera.render_rgb())
+        if guard is not None:
+            guard.start(robot.eef_pose())
+            if start_pose is not None:
+                transition = plan_transition(guard.last_emitted, poses[0], lim)[1:]
+                for T in transition:
+                    send(T)
+                rec["transition_steps"] = len(transition)
+        for T in poses[1:]:
+            send(T)
+        if frames is not None and camera is not None:
+            frames.append(camera.render_rgb())
+    except UnsafeCommandError as exc:
+        return TaskResult(False, {"rejected": 1.0, "planned": float(feasible), "error": str(exc)[:160]})  # type: ignore[dict-item]
     except SkillAdaptError as exc:
         return TaskResult(False, {"unreachable": 1.0, "planned": float(feasible), "error": str(exc)[:160]})  # type: ignore[dict-item]
     res = mon.result(world.data)
@@ -117,6 +294,7 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
 
     from skilladapt import se3
     from skilladapt.adapter import GraspAdapter
+    from skilladapt.correction import corrective_from_grasps
 
     task = get_task(task_name)
     rng = np.random.default_rng(seed)
@@ -130,7 +308,13 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
     camera = SimCamera(world, "rgb")
     S = task.skill_grasp
     demo = record_demo(task, T_fix, S)
-    D = GraspSampler(world, S, seed=seed, max_slide_m=0.10, max_rot_deg=90.0).sample()
+    sampler = GraspSampler(world, S, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)
+    D = sampler.sample()
+    for _ in range(50):  # a grasp with which the task is possible at all (see evaluate.sample_deployment_grasp)
+        world.set_grasp(D)
+        if hand_clearance(world, task, demo.eef_poses(corrective_from_grasps(S, D))) >= 0.0:
+            break
+        D = sampler.sample()
     adapter = GraspAdapter({task.object_name: OracleAligner(world, R_eef_obj=se3.identity())})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,8 @@
 """Screwdriver into a screw's slot (paper §V-C, ~1 mm tolerance).
 
-Fixture: a 100 x 100 x 30 mm block with a screw head on top (16 x 16 x 6 mm) whose slot is a pocket
+Fixture: a 40 x 40 x 30 mm block on a 120 mm stand (a narrow post: a deployment grasp that tilts the
+gripper upwards puts the wrist below and behind the screw head, where a wide block or the table would be),
+with a screw head on top (16 x 16 x 6 mm) whose slot is a pocket
 8 mm long (F x), 2.6 mm wide (F y) and 3.5 mm deep. The screwdriver's blade (6 x 0.8 mm) thus has
 ±1 mm along the slot and ±0.9 mm across it. The screwdriver is held by its handle from the side
 (canonical grasp, the gripper
@@ -11,7 +13,7 @@ Success: the tip is at least 1.5 mm deep in the slot, its centre within the pock
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -24,11 +26,13 @@ from skilladapt.sim.tasks.base import (
     TaskResult,
     add_geom,
     box_between,
+    on_stand,
     pose_at_point,
     rot_y,
 )
 
-BLOCK_HALF = 0.05
+BLOCK_HALF = 0.02
+STAND_HEIGHT = 0.12
 BLOCK_TOP = 0.03
 HEAD_HALF = 0.008
 HEAD_TOP = BLOCK_TOP + 0.006
@@ -44,6 +48,9 @@ class ScrewdriverTask(Task):
     name: str = "screwdriver"
     object_name: str = "screwdriver"
     description: str = "put the screwdriver's blade into the screw's slot (about 1 mm tolerance)"
+    nominal_T_world_fixture: np.ndarray = field(default_factory=lambda: on_stand(STAND_HEIGHT))
+    stand_height_m: float = STAND_HEIGHT
+    stand_half_xy: tuple[float, float] = (0.015, 0.015)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "misalignment", rot_y(np.radians(3.0)))  # 3 deg about E y ~ 9 mm at the tip

@@ -1,6 +1,7 @@
 """Spoon into a mug and stir (paper §V-C; tolerance of several cm).
 
-Fixture: a mug (inner radius 40 mm, 95 mm tall, 16 wall segments, a handle on +F x). The spoon is held
+Fixture: a cup (inner radius 40 mm, 75 mm tall, 16 wall segments, a handle on +F x) on a 120 mm stand (a
+narrow post: room for the wrist below the rim when a deployment grasp tilts the gripper). The spoon is held
 from the side (canonical grasp, the gripper horizontal), bowl down: from 120 mm above the rim to the
 bottleneck 30 mm above it, down to 45 mm above the table, out to a 15 mm radius, two stirring circles in 4 s,
 back to the centre. Success (a :class:`Monitor` is needed): the bowl stays inside the mug, below the
@@ -10,7 +11,7 @@ more than 20 N ("without hitting the wall hard").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -22,13 +23,15 @@ from skilladapt.sim.tasks.base import (
     TaskResult,
     add_geom,
     box_between,
+    on_stand,
     pose_at_point,
     trans,
 )
 
 INNER_R = 0.04
 WALL = 0.005
-HEIGHT = 0.095
+HEIGHT = 0.075
+STAND_HEIGHT = 0.12
 BOTTOM = 0.008
 N_SEGMENTS = 16
 STIR_RADIUS = 0.015
@@ -44,6 +47,9 @@ class SpoonTask(Task):
     object_name: str = "spoon"
     description: str = "put the spoon into the mug and stir twice without hitting the wall hard"
     max_contact_force_n: float | None = 20.0
+    nominal_T_world_fixture: np.ndarray = field(default_factory=lambda: on_stand(STAND_HEIGHT))
+    stand_height_m: float = STAND_HEIGHT
+    stand_half_xy: tuple[float, float] = (0.02, 0.02)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "misalignment", trans(0.0, 0.0, 0.03))  # 30 mm sideways: the bowl hits the wall
@@ -63,10 +69,10 @@ class SpoonTask(Task):
                      quat=quat)
         # handle on +x: a C of three boxes
         x0 = INNER_R + WALL
-        box_between(root, g("handle_top"), (x0, -0.006, 0.07), (x0 + 0.035, 0.006, 0.08), col)
-        box_between(root, g("handle_bottom"), (x0, -0.006, 0.02), (x0 + 0.035, 0.006, 0.03), col)
-        box_between(root, g("handle_side"), (x0 + 0.025, -0.006, 0.03), (x0 + 0.035, 0.006, 0.07), col)
-        add_geom(root, g("coffee"), "cylinder", (INNER_R - 0.001, 0.0005), (0.0, 0.0, 0.03), (0.3, 0.18, 0.1, 1.0),
+        box_between(root, g("handle_top"), (x0, -0.006, 0.055), (x0 + 0.03, 0.006, 0.065), col)
+        box_between(root, g("handle_bottom"), (x0, -0.006, 0.015), (x0 + 0.03, 0.006, 0.025), col)
+        box_between(root, g("handle_side"), (x0 + 0.02, -0.006, 0.025), (x0 + 0.03, 0.006, 0.055), col)
+        add_geom(root, g("coffee"), "cylinder", (INNER_R - 0.001, 0.0005), (0.0, 0.0, 0.025), (0.3, 0.18, 0.1, 1.0),
                  collide=False)
 
     def _stir_points(self, n: int) -> np.ndarray:

@@ -104,3 +104,30 @@ def test_teleport_is_kinematic_and_exact(fresh_box_world):
     robot.teleport_eef_to(T)
     assert robot.now() == t0
     np.testing.assert_allclose(robot.eef_pose(), T, atol=2e-5)
+
+
+def _track(world, robot, path):
+    errs = []
+    for T in path:
+        robot.servo_eef(T)
+        errs.append(float(np.linalg.norm(world.eef_pose()[:3, 3] - T[:3, 3])))
+    return np.array(errs)
+
+
+def test_velocity_feedforward_cuts_the_tracking_lag_and_holds_without_offset(fresh_box_world):
+    world = fresh_box_world
+    T0 = world.T_world_ref
+    s = np.linspace(0.0, 1.0, 60)
+    s = s**3 * (10 - 15 * s + 6 * s * s)
+    path = np.stack([T0 @ se3.make(np.eye(3), [0.0, 0.1 * si, -0.06 * si]) for si in s])  # 10 cm in 1.2 s
+    lag = {}
+    for ff in (False, True):
+        robot = SimRobot(world, velocity_feedforward=ff)
+        robot.teleport_eef_to(T0)
+        lag[ff] = _track(world, robot, path).max()
+        robot.hold(0.6)
+        # holding after the stream: the commanded joints themselves, no feed-forward left over
+        np.testing.assert_array_equal(world.data.ctrl[world.arm_actuators], robot.commanded_q)
+        assert np.linalg.norm(world.eef_pose()[:3, 3] - path[-1][:3, 3]) < 2e-4
+    assert lag[True] < 0.4 * lag[False], lag
+    assert lag[True] < 0.003  # ~0.18 m/s peak

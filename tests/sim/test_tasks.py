@@ -140,3 +140,43 @@ def test_scripted_run_on_the_sawyer(name):
         assert res.success, res.info
     finally:
         runner.close()
+
+
+@pytest.mark.sim
+def test_deployment_grasps_that_put_the_hand_into_the_fixture_are_redrawn():
+    from skilladapt.sim.tasks.evaluate import RobotRunner, sample_deployment_grasp
+    from skilladapt.sim.tasks.replay import hand_clearance
+
+    from skilladapt.correction import corrective_from_grasps
+
+    task = get_task("glass")
+    runner = RobotRunner(task)
+    try:
+        seed = 7  # its first draw holds the stem low with the gripper tilted up: the palm under the foot
+        T_fix = task.sample_fixture_pose(np.random.default_rng(seed))
+        S = task.skill_grasp
+        demo = record_demo(task, T_fix, S)
+        first = runner.sampler(seed).sample()
+        assert runner.hand_clearance(T_fix, first, demo.eef_poses(corrective_from_grasps(S, first))) < 0
+        D, redrawn = sample_deployment_grasp(runner, task, T_fix, seed)
+        assert redrawn >= 1
+        assert hand_clearance(runner.world, task, demo.eef_poses(corrective_from_grasps(S, D))) >= 0
+        # a grasp that is fine is kept as drawn (the same trials as before for the others)
+        D0, r0 = sample_deployment_grasp(runner, task, task.sample_fixture_pose(np.random.default_rng(0)), 0)
+        assert r0 == 0 and np.allclose(D0, runner.sampler(0).sample())
+    finally:
+        runner.close()
+
+
+def test_hammer_blow_on_the_sleeve_is_a_miss():
+    task = get_task("hammer")
+    world = MocapWorld(task, camera=False)
+    T_fix = task.nominal_T_world_fixture
+    # struck 20 mm off the nail's axis: the head lands on the guide sleeve's rim
+    bad = task.tool_path(T_fix) @ trans_x(0.02) @ se3.inverse(task.skill_grasp)
+    res = world.run(bad)
+    assert not res.success and res.info["nail_driven_mm"] < 12.0, res.info
+
+
+def trans_x(x):
+    return se3.make(np.eye(3), [x, 0.0, 0.0])
