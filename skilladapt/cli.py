@@ -5,7 +5,8 @@ Everything else plugs in through the ``skilladapt.commands`` entry-point group, 
 imports the simulator: ``skilladapt.sim`` registers ``demo`` and ``bench`` there, for instance.
 An entry point names a function ``register(subparsers)`` that adds one or more sub-commands,
 each with ``set_defaults(func=...)`` taking the parsed ``argparse.Namespace`` and returning an
-exit code.
+exit code; ``set_defaults(passthrough=True)`` hands the command's own arguments over unparsed in
+``args.rest``.
 """
 
 from __future__ import annotations
@@ -93,7 +94,11 @@ def _unavailable(name: str, exc: Exception) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if getattr(args, "passthrough", False):  # the command parses its own arguments
+        args.rest = list(getattr(args, "rest", [])) + extra
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )

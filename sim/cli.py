@@ -1,0 +1,43 @@
+"""The simulation's ``skilladapt`` sub-commands (plugged in through the ``skilladapt.commands``
+entry point, so the core CLI never imports the simulator).
+
+* ``skilladapt demo``        the end-to-end demo (:mod:`skilladapt.sim.demo`)
+* ``skilladapt sim-bench``   render / physics / IK / collection rates (:mod:`skilladapt.sim.bench`)
+* ``skilladapt task-eval``   task success under the skill grasp, a new grasp, the oracle C
+* ``skilladapt bench ...``   the paper's experiments (:mod:`skilladapt.sim.experiments`), when present
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def _passthrough(module: str) -> Any:
+    def run(args: argparse.Namespace) -> int:
+        return int(importlib.import_module(module).main(args.rest))
+
+    return run
+
+
+def register(sub: Any) -> None:
+    from skilladapt.sim import demo
+
+    p = sub.add_parser("demo", help="end-to-end demo: learn to align the hammer, adapt the hammering skill")
+    demo.add_arguments(p)
+    p.set_defaults(func=demo.main)
+    for name, module, text in (
+        ("sim-bench", "skilladapt.sim.bench", "simulation speed: render, physics, IK, collection samples/s"),
+        ("task-eval", "skilladapt.sim.tasks.evaluate", "task success: skill grasp, new grasp, oracle correction"),
+    ):
+        p = sub.add_parser(name, help=text, add_help=False)
+        p.set_defaults(func=_passthrough(module), passthrough=True, rest=[])
+    try:
+        experiments_cli = importlib.import_module("skilladapt.sim.experiments.cli")
+    except ModuleNotFoundError:
+        return
+    experiments_cli.register(sub)

@@ -1,0 +1,251 @@
+"""Visual servoing with the alignment networks (paper §I-E, eq. 9, Algorithms 2-3).
+
+With the EEF at ``T_world_eef(t)`` let ``P_t = R_world_eef⁻¹ · T_world_eef(t)`` (pose relative to
+the reference pose) and ``p_t`` the network's prediction on the live segmented image. The image at
+time t equals an image at the reference pose with grasp ``P_t · D_eef_obj``, so
+``p_t = R_eef_obj · D_eef_obj⁻¹ · P_t⁻¹`` and the goal is ``X = p_t · P_t``. Eq. 9 applies the
+EEF-frame step ``V_t = P_t⁻¹ · p_t · P_t`` (the goal estimate ``p_t · P_t`` first clipped per axis
+to ``clip_scale`` × the coarse range, where the true goal lies by assumption; damped by ``gain``,
+clipped to ``max_step_*``); when the EEF reaches ``R · X``, ``p_t`` becomes the identity.
+
+The coarse model f runs first, the fine model g once f's step is small (or after half the time
+budget, measured on ``robot.now()``); it stops when g's step stays below the tolerances for
+``converge_steps`` steps, or at the time budget. The result is ``X = R⁻¹ · T_world_eef(Λ)``
+corrected by the mean of the last few steps' predictions (``final="estimate"``, default; it
+removes what damping left) or the bare pose (``final="pose"``, the paper's).
+
+Divergence — the goal estimate outside ``diverge_range_scale`` × the range for ``diverge_steps`` steps, the
+step growing for ``diverge_steps`` steps in a row beyond the first one of the
+phase times ``diverge_factor``, ``P_t`` leaving the workspace (``workspace_scale`` × the coarse
+range, at least ``workspace_floor_*``), or the object lost (segmented area below
+``min_area_frac`` of the reference's) — stops the robot (one hold
+command at its current pose) and raises :class:`AlignmentError`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.align.model import AlignmentModel
+from skilladapt.aligner import Alignment
+from skilladapt.dataset import Ranges
+from skilladapt.errors import AlignmentError, UnreachablePoseError
+from skilladapt.protocols import Camera, Frame, Robot
+from skilladapt.segment.train import Segmenter
+
+F64 = NDArray[np.float64]
+
+
+@dataclass
+class ServoConfig:
+    time_budget_s: float = 5.0
+    coarse_fraction: float = 0.5  # of the budget, at most, for f
+    gain: float = 0.6
+    max_step_m: float = 0.02
+    max_step_rad: float = float(np.deg2rad(8.0))
+    switch_tol_m: float = 0.006  # f's step below this -> g
+    switch_tol_rad: float = float(np.deg2rad(3.0))
+    tol_m: float = 0.0015
+    tol_rad: float = float(np.deg2rad(0.6))
+    converge_steps: int = 3
+    average_last: int = 4
+    final: str = "estimate"  # or "pose"
+    command: str = "move"  # "move": move_eef_to each step; "servo": one servo_eef cycle per step
+    clip_scale: float = 1.1  # goal estimates are clipped to this x the coarse range
+    diverge_range_scale: float = 1.6  # an estimate beyond this x the range counts towards divergence
+    workspace_scale: float = 1.5  # x the coarse model's range, per axis ...
+    workspace_floor_m: float = 0.02  # ... but at least this much
+    workspace_floor_rad: float = float(np.deg2rad(10.0))
+    min_area_frac: float = 0.25
+    diverge_factor: float = 3.0
+    diverge_steps: int = 6
+    max_iterations: int = 500
+
+
+def _step_size(V: F64) -> tuple[float, float]:
+    return float(np.linalg.norm(V[:3, 3])), float(se3.geodesic_angle(V[:3, :3]))
+
+
+def _damped(V: F64, gain: float, max_m: float, max_rad: float) -> F64:
+    """``exp(s · log V)`` with ``s = gain``, reduced so the step respects the limits."""
+    xi = se3.log(V)
+    s = gain
+    nv, nw = np.linalg.norm(xi[:3]) * s, np.linalg.norm(xi[3:]) * s
+    if nv > max_m:
+        s *= max_m / nv
+    nw = np.linalg.norm(xi[3:]) * s
+    if nw > max_rad:
+        s *= max_rad / nw
+    return se3.exp(xi * s)
+
+
+def _mean_pose(Ts: list[F64]) -> F64:
+    """Mean of nearby poses in the tangent space of the last one."""
+    base = Ts[-1]
+    xi = np.mean([se3.log(se3.inverse(base) @ T) for T in Ts], axis=0)
+    return base @ se3.exp(xi)
+
+
+class VisualServoAligner:
+    """:class:`skilladapt.aligner.Aligner` from a segmenter and the f / g alignment models."""
+
+    def __init__(
+        self,
+        segmenter: Segmenter,
+        coarse: AlignmentModel,
+        fine: AlignmentModel | None = None,
+        config: ServoConfig | None = None,
+        reference_area_px: float | None = None,
+    ) -> None:
+        self.segmenter = segmenter
+        self.coarse = coarse
+        self.fine = fine
+        self.config = config or ServoConfig()
+        self.R_world_eef = coarse.R_world_eef.copy()
+        self.reference_area_px = reference_area_px
+        ws = coarse.ranges.scaled(self.config.workspace_scale)
+        fm, fr = self.config.workspace_floor_m, self.config.workspace_floor_rad
+        self.workspace = Ranges(
+            tuple(max(v, fm) for v in ws.translation_m),  # type: ignore[arg-type]
+            tuple(max(v, fr) for v in ws.rotation_rad),  # type: ignore[arg-type]
+        )
+
+    # ---------------------------------------------------------------------------------------
+    def _clip_to_range(self, X: F64) -> F64:
+        r = self.coarse.ranges
+        lim = np.concatenate([r.translation_m, r.rotation_rad]) * self.config.clip_scale
+        v = se3.to_xyz_rotvec(X)
+        return se3.from_xyz_rotvec(np.clip(v, -lim, lim))
+
+    def _inside(self, X: F64, scale: float) -> bool:
+        return bool(self.coarse.ranges.contains(X[None], margin=scale)[0])
+
+    def predict(self, frame: Frame, model: AlignmentModel) -> tuple[F64, float]:
+        """(p_t, segmented object area in px) for one frame."""
+        mask = self.segmenter.predict(frame)
+        return model.predict(frame, mask), float(mask.sum())
+
+    def _stop(self, robot: Robot, why: str, info: dict[str, Any]) -> AlignmentError:
+        try:
+            robot.servo_eef(robot.eef_pose())  # hold where it is
+        except Exception as e:
+            why += f" (and the hold command failed: {e})"
+        info["failure"] = why
+        return AlignmentError(f"visual servoing stopped: {why}")
+
+    def align(self, robot: Robot, camera: Camera) -> Alignment:
+        cfg = self.config
+        R = self.R_world_eef
+        R_inv = se3.inverse(R)
+        robot.move_eef_to(R)
+        t0 = robot.now()
+        wall0 = time.perf_counter()
+        model = self.coarse
+        phase = "coarse"
+        phase_first: float | None = None
+        growing = 0
+        outside = 0
+        last_size = np.inf
+        converged_for = 0
+        estimates: list[F64] = []
+        history: list[dict[str, float]] = []
+        info: dict[str, Any] = {"aligner": "visual-servo"}
+        ref_area = self.reference_area_px
+        it = 0
+        converged = False
+        for it in range(cfg.max_iterations):  # noqa: B007 - reported below
+            elapsed = robot.now() - t0
+            if elapsed >= cfg.time_budget_s:
+                break
+            if phase == "coarse" and self.fine is not None and elapsed >= cfg.coarse_fraction * cfg.time_budget_s:
+                model, phase, phase_first, growing, last_size = self.fine, "fine", None, 0, np.inf
+            T = robot.eef_pose()
+            P = R_inv @ T
+            if not self.workspace.contains(P[None])[0]:
+                raise self._stop(
+                    robot, f"the EEF left the servo workspace (P_t = {se3.to_xyz_rotvec(P).round(3)})", info
+                )
+            frame = camera.capture()
+            p, area = self.predict(frame, model)
+            if ref_area is None:
+                ref_area = area
+            if area < cfg.min_area_frac * max(ref_area, 1.0):
+                raise self._stop(
+                    robot, f"the object was lost (segmented area {area:.0f} px, reference {ref_area:.0f} px)", info
+                )
+            # eq. 9: V = P⁻¹ · p · P = P⁻¹ · X_est. The goal X lies in the trained range by
+            # assumption, so the estimate is clipped to it (per axis) before stepping.
+            X_raw = p @ P
+            X_est = self._clip_to_range(X_raw)
+            V = se3.inverse(P) @ X_est
+            far = not self._inside(X_raw, cfg.diverge_range_scale)
+            outside = outside + 1 if far else 0
+            if outside >= cfg.diverge_steps:
+                raise self._stop(
+                    robot,
+                    f"the predicted goal stayed outside the trained range for {outside} steps "
+                    f"({se3.to_xyz_rotvec(X_raw).round(3)})",
+                    info,
+                )
+            estimates.append(X_est)
+            dm, dr = _step_size(V)
+            size = dm / cfg.tol_m + dr / cfg.tol_rad
+            history.append(
+                {
+                    "t": round(elapsed, 4),
+                    "phase": float(phase == "fine"),
+                    "step_mm": dm * 1000,
+                    "step_deg": float(np.rad2deg(dr)),
+                }
+            )
+            if phase_first is None:
+                phase_first = size
+            growing = growing + 1 if size > last_size else 0
+            last_size = size
+            if growing >= cfg.diverge_steps and size > cfg.diverge_factor * max(phase_first, 1.0):
+                raise self._stop(
+                    robot, f"the predicted correction kept growing ({dm * 1000:.1f} mm, {np.rad2deg(dr):.1f}°)", info
+                )
+            if phase == "coarse" and self.fine is not None and dm < cfg.switch_tol_m and dr < cfg.switch_tol_rad:
+                model, phase, phase_first, growing, last_size = self.fine, "fine", None, 0, np.inf
+                continue
+            if phase == "fine" or self.fine is None:
+                converged_for = converged_for + 1 if (dm < cfg.tol_m and dr < cfg.tol_rad) else 0
+                if converged_for >= cfg.converge_steps:
+                    converged = True
+                    break
+            step = _damped(V, cfg.gain, cfg.max_step_m, cfg.max_step_rad)
+            target = T @ step
+            try:
+                if cfg.command == "servo":
+                    robot.servo_eef(target)
+                else:
+                    robot.move_eef_to(target, max_duration_s=max(robot.control_dt, 0.25))
+            except UnreachablePoseError as e:
+                raise self._stop(robot, f"the robot cannot reach the next servo pose: {e}", info) from e
+        T_end = robot.eef_pose()
+        X_pose = R_inv @ T_end
+        recent = estimates[-cfg.average_last :] if estimates else [X_pose]
+        X = X_pose if cfg.final == "pose" else se3.project_to_se3(_mean_pose(recent))
+        spread_m = float(np.mean([np.linalg.norm((se3.inverse(X) @ E)[:3, 3]) for E in recent]))
+        spread_r = float(np.mean([se3.geodesic_angle((se3.inverse(X) @ E)[:3, :3]) for E in recent]))
+        conf = float(np.exp(-(spread_m / cfg.tol_m + spread_r / cfg.tol_rad) / 4.0)) * (1.0 if converged else 0.5)
+        info.update(
+            iterations=it + 1,
+            converged=converged,
+            phase=phase,
+            robot_seconds=round(robot.now() - t0, 4),
+            wall_seconds=round(time.perf_counter() - wall0, 4),
+            residual_mm=round(spread_m * 1000, 3),
+            residual_deg=round(float(np.rad2deg(spread_r)), 3),
+            X_pose=X_pose.tolist(),
+            history=history[-100:],
+            confidence_model="spread of the last estimates / tolerance; halved when not converged",
+        )
+        return Alignment(X_eef=X, confidence=conf, info=info)

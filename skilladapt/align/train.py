@@ -1,0 +1,316 @@
+"""Training the alignment networks f (coarse) and g (fine) (paper §I-C, Algorithm 1 lines 13-16).
+
+Inputs: the object dataset, the object masks of every sample (object segmenter), the EEF mask at
+the reference pose (EEF segmenter on the reference frame). Per model:
+
+* **Crop policy**: one fixed square window in camera pixels covering where the object appears
+  across the model's samples (percentile box of the pooled mask pixels, plus a margin), resized to
+  ``size``². A fixed window keeps the mapping image position -> displacement intact; the fine
+  model's window is smaller (the object moves less near the reference), i.e. finer pixels.
+* **Loss**: smooth-L1 on the displacement ``N`` normalised per axis by the sampling range
+  (translation in range units: the coarse x range ±6 cm makes 1 unit = 60 mm; rotation-vector
+  components likewise); AdamW; cosine decay with warm-up over ``max(step / planned steps,
+  elapsed / budget)``; stops at ``epochs`` or the wall-clock budget, whichever comes first; the
+  epoch with the lowest held-out error is kept.
+* **Checkpoint**: after every epoch (atomically) — an interrupted training resumes from it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch.nn import functional as F  # noqa: N812
+from tqdm.auto import tqdm
+
+from skilladapt import se3
+from skilladapt.align.model import AlignArch, AlignmentModel, AlignNet, alignment_to_targets, label_scales
+from skilladapt.augment import (
+    AugmentConfig,
+    augment_batch,
+    load_photo_backgrounds,
+    procedural_backgrounds,
+    test_time_input,
+)
+from skilladapt.dataset import Ranges, Samples
+from skilladapt.errors import InvalidInputError
+from skilladapt.io import atomic_write_bytes
+from skilladapt.modelio import InputSpec
+
+F64 = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+
+@dataclass
+class AlignTrainConfig:
+    size: int = 64
+    widths: tuple[int, ...] = (8, 16, 32, 64)  # (16, 32, 64, 64) trains ~10x slower on 2 cores
+    hidden: int = 128
+    separate: bool = True
+    batch: int = 32
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    epochs: int = 40
+    budget_s: float = 300.0
+    val_fraction: float = 0.1
+    seed: int = 0
+    crop_margin: float = 0.12
+    crop_percentile: float = 0.5
+    n_backgrounds: int = 256
+    background_dir: str | None = None
+    smooth_l1_beta: float = 0.02
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def fingerprint(self, extra: str = "") -> str:
+        d = asdict(self)
+        d.pop("budget_s")  # a resumed run may be given more time
+        d.pop("epochs")
+        return hashlib.sha256((json.dumps(d, sort_keys=True, default=str) + extra).encode()).hexdigest()[:16]
+
+
+def crop_window(
+    masks: Mask, resolution: tuple[int, int], margin: float = 0.12, percentile: float = 0.5, min_side: int = 16
+) -> tuple[int, int, int]:
+    """Square ``(y0, x0, side)`` covering the pooled mask pixels (``percentile`` trimmed each side)."""
+    counts = np.asarray(masks).reshape(-1, *masks.shape[-2:]).sum(0).astype(float)
+    if counts.sum() == 0:
+        H, W = resolution
+        side = min(H, W)
+        return ((H - side) // 2, (W - side) // 2, side)
+    ys, xs = np.nonzero(counts)
+    w = counts[ys, xs]
+
+    def wpct(v: NDArray[Any], q: float) -> float:
+        o = np.argsort(v)
+        c = np.cumsum(w[o]) / w.sum()
+        k = int(min(int(np.searchsorted(c, q / 100.0)), len(v) - 1))
+        return float(v[o][k])
+
+    y_lo, y_hi = wpct(ys, percentile), wpct(ys, 100 - percentile)
+    x_lo, x_hi = wpct(xs, percentile), wpct(xs, 100 - percentile)
+    side = max(y_hi - y_lo, x_hi - x_lo) + 1
+    side = math.ceil(max(min_side, side * (1 + 2 * margin)))
+    cy, cx = (y_lo + y_hi + 1) / 2, (x_lo + x_hi + 1) / 2
+    return (round(cy - side / 2), round(cx - side / 2), side)
+
+
+@dataclass
+class TrainingSet:
+    x: NDArray[np.float16]  # (n, C, s, s) unmasked crops
+    obj: Mask  # (n, s, s)
+    eef_ref: Mask  # (s, s)
+    label: F64  # (n, 4, 4) = N⁻¹
+    spec: InputSpec
+    ranges: Ranges
+    index: NDArray[np.int64]  # dataset indices
+
+
+def subset_indices(samples: Samples, ranges: Ranges) -> NDArray[np.int64]:
+    """Samples whose displacement lies inside ``ranges`` (the fine model's subset)."""
+    return np.nonzero(ranges.contains(samples.N))[0]
+
+
+def build_training_set(
+    samples: Samples,
+    object_masks: Mask,
+    eef_ref_mask: Mask,
+    base_spec: InputSpec,
+    ranges: Ranges,
+    config: AlignTrainConfig,
+    indices: NDArray[np.int64] | None = None,
+) -> TrainingSet:
+    """Crops of the samples in ``indices`` (all by default) with a crop window fitted to them."""
+    idx = np.arange(len(samples)) if indices is None else np.asarray(indices)
+    if len(idx) < 4:
+        raise InvalidInputError(f"only {len(idx)} samples fall in the model's range; collect more or widen it")
+    crop = crop_window(object_masks[idx], base_spec.resolution, config.crop_margin, config.crop_percentile)
+    spec = InputSpec(
+        base_spec.modality, base_spec.resolution, config.size, crop, base_spec.depth_far_m, base_spec.depth_scale_m
+    )
+    x = np.stack([spec.prepare(samples.frame(int(i))) for i in idx]).astype(np.float16)
+    obj = np.stack([spec.warp(object_masks[int(i)].astype(np.float32)) > 0.5 for i in idx])
+    eef = spec.warp(np.asarray(eef_ref_mask, np.float32)) > 0.5
+    return TrainingSet(x, obj, eef, samples.label[idx], spec, ranges, idx.astype(np.int64))
+
+
+def pose_errors(pred: F64, true: F64) -> dict[str, Any]:
+    """Per-DoF mean/std abs error (mm, deg) between predicted and true alignments (n, 4, 4)."""
+    dt = (pred[:, :3, 3] - true[:, :3, 3]) * 1000.0
+    dr = np.rad2deg(se3.so3_log(np.swapaxes(true[:, :3, :3], -1, -2) @ pred[:, :3, :3]))
+    return {
+        "mm_per_axis_mean": np.abs(dt).mean(0).round(3).tolist(),
+        "deg_per_axis_mean": np.abs(dr).mean(0).round(3).tolist(),
+        "mm_mean": float(np.abs(dt).mean()),
+        "mm_std": float(np.abs(dt).std()),
+        "deg_mean": float(np.abs(dr).mean()),
+        "deg_std": float(np.abs(dr).std()),
+        "mm_norm_mean": float(np.linalg.norm(dt, axis=1).mean()),
+        "deg_geodesic_mean": float(
+            np.rad2deg(se3.geodesic_angle(np.swapaxes(true[:, :3, :3], -1, -2) @ pred[:, :3, :3])).mean()
+        ),
+        "n": len(pred),
+    }
+
+
+def _backgrounds(config: AlignTrainConfig) -> torch.Tensor:
+    bgs = procedural_backgrounds(config.n_backgrounds, config.size, config.seed)
+    if config.background_dir:
+        photos = load_photo_backgrounds(Path(config.background_dir), config.size, seed=config.seed)
+        bgs = np.concatenate([bgs, photos], 0)
+    return torch.from_numpy(bgs)
+
+
+def _lr_factor(progress: float, warmup: float = 0.03) -> float:
+    if progress < warmup:
+        return max(progress / warmup, 0.05)
+    p = min(1.0, (progress - warmup) / (1 - warmup))
+    return 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * p))
+
+
+def train_alignment_model(
+    ts: TrainingSet,
+    *,
+    role: str,
+    R_world_eef: F64,
+    object_name: str,
+    config: AlignTrainConfig,
+    checkpoint: Path | None = None,
+    progress: bool = True,
+) -> AlignmentModel:
+    """Train one alignment model (f or g) on a :class:`TrainingSet`; resumes from ``checkpoint``."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    n = len(ts.x)
+    n_val = max(1, round(config.val_fraction * n))
+    perm = rng.permutation(n)
+    val, tr = np.sort(perm[:n_val]), perm[n_val:]
+    if len(tr) < 2:
+        raise InvalidInputError(f"too few samples to train ({n})")
+    scales = label_scales(ts.ranges)
+    Y = torch.from_numpy(alignment_to_targets(ts.label, scales))
+    X = torch.from_numpy(ts.x)
+    OBJ = torch.from_numpy(ts.obj)
+    EEF = torch.from_numpy(ts.eef_ref)
+    n_rgb = 3 if ts.spec.modality in ("rgb", "rgbd") else 0
+    arch = AlignArch(ts.spec.channels, config.size, tuple(config.widths), config.hidden, config.separate)
+    net = AlignNet(arch)
+    opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    bgs = _backgrounds(config) if n_rgb else None
+    g = torch.Generator().manual_seed(config.seed)
+    steps_per_epoch = max(1, len(tr) // config.batch)
+    planned = steps_per_epoch * config.epochs
+    fp = config.fingerprint(f"{n}:{role}:{ts.spec.to_json()}")
+
+    state: dict[str, Any] = {
+        "epoch": 0,
+        "step": 0,
+        "elapsed": 0.0,
+        "best_val": float("inf"),
+        "best": None,
+        "history": [],
+    }
+    if checkpoint is not None and Path(checkpoint).exists():
+        ck = torch.load(io.BytesIO(Path(checkpoint).read_bytes()), weights_only=False)
+        if ck.get("fingerprint") == fp:
+            net.load_state_dict(ck["net"])
+            opt.load_state_dict(ck["opt"])
+            g.set_state(ck["gen"])
+            rng = np.random.default_rng()
+            rng.bit_generator.state = ck["rng"]
+            state = ck["state"]
+
+    def save_ck() -> None:
+        if checkpoint is None:
+            return
+        buf = io.BytesIO()
+        torch.save(
+            {
+                "fingerprint": fp,
+                "net": net.state_dict(),
+                "opt": opt.state_dict(),
+                "gen": g.get_state(),
+                "rng": rng.bit_generator.state,
+                "state": state,
+            },
+            buf,
+        )
+        atomic_write_bytes(Path(checkpoint), buf.getvalue())
+
+    Xv = test_time_input(X[val].float(), OBJ[val], EEF)
+
+    def validate() -> tuple[float, F64]:
+        net.eval()
+        with torch.no_grad():
+            out = torch.cat([net(Xv[i : i + 128]) for i in range(0, len(Xv), 128)]).numpy()
+        net.train()
+        return float(np.abs(out - Y[val].numpy()).mean()), out
+
+    t_start = time.monotonic() - float(state["elapsed"])
+    bar = tqdm(total=planned, initial=min(state["step"], planned), desc=f"align {role}", disable=not progress)
+    seen = 0
+    t_loop = time.monotonic()
+    stop = False
+    net.train()
+    while state["epoch"] < config.epochs and not stop:
+        order = rng.permutation(tr)
+        losses = []
+        for b in range(steps_per_epoch):
+            elapsed = time.monotonic() - t_start
+            if elapsed > config.budget_s:
+                stop = True
+                break
+            prog = max(state["step"] / max(planned, 1), elapsed / config.budget_s)
+            for pg in opt.param_groups:
+                pg["lr"] = config.lr * _lr_factor(prog)
+            idx = torch.from_numpy(order[b * config.batch : (b + 1) * config.batch])
+            xb = augment_batch(X[idx].float(), OBJ[idx], EEF, bgs, n_rgb, config.augment, g)
+            loss = F.smooth_l1_loss(net(xb), Y[idx], beta=config.smooth_l1_beta)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
+            state["step"] += 1
+            seen += len(idx)
+            bar.update(1)
+        if not losses:
+            break
+        state["epoch"] += 1 if not stop else 0
+        v, _ = validate()
+        state["history"].append({"epoch": state["epoch"], "train_loss": float(np.mean(losses)), "val_l1": v})
+        bar.set_postfix(loss=f"{np.mean(losses):.4f}", val=f"{v:.4f}")
+        if v < state["best_val"]:
+            state["best_val"] = v
+            state["best"] = {k: t.clone() for k, t in net.state_dict().items()}
+        state["elapsed"] = time.monotonic() - t_start
+        save_ck()
+    bar.close()
+    train_s = time.monotonic() - t_loop
+    if state["best"] is not None:
+        net.load_state_dict(state["best"])
+    _, out = validate()
+    from skilladapt.align.model import outputs_to_alignment
+
+    pred = outputs_to_alignment(out, scales)
+    ident = np.broadcast_to(np.eye(4), pred.shape)
+    stats = {
+        "epochs": state["epoch"],
+        "steps": state["step"],
+        "seconds": round(float(state["elapsed"]), 2),
+        "img_per_s": round(seen / max(train_s, 1e-9), 1),
+        "n_train": len(tr),
+        "n_val": n_val,
+        "val": pose_errors(pred, ts.label[val]),
+        "val_identity": pose_errors(ident, ts.label[val]),
+        "history": state["history"][-50:],
+        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()},
+    }
+    return AlignmentModel(net, ts.spec, ts.ranges, R_world_eef, object_name, role, stats)

@@ -1,0 +1,445 @@
+"""On-disk dataset of self-supervised samples ``(frame, label)`` (paper Algorithm 1, DESIGN.md §6).
+
+Layout of a dataset directory::
+
+    manifest.json          version, kind, object, modality, reference pose, ranges, resolution,
+                           sample count, chunks [{file, count, sha256}], reference frame {file, sha256}
+    reference.npz          the frame at the reference pose (N = identity), captured before sampling
+    chunk_00000.npz ...    samples in chunks: rgb (n,H,W,3) uint8 and/or depth (n,H,W) float32,
+                           label (n,4,4) = N⁻¹, N (n,4,4), T_world_eef (n,4,4) measured, index (n,), timestamp (n,)
+    journal/s_00000123.npz samples completed but not yet in a chunk (one file each)
+
+Every file is written atomically (temporary file + rename), so an interruption loses at most the
+sample in flight: each captured sample goes to the journal at once; every ``chunk_size`` samples the
+journal is folded into a chunk, the manifest (with the chunk's sha256) is replaced, and only then
+are the journal files removed. :meth:`DatasetWriter.open` picks up a partial dataset where it
+stopped (chunks + journal). Readers verify each chunk's sha256 and raise
+:class:`~skilladapt.errors.CorruptStateError` naming the file on a mismatch.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError
+from skilladapt.io import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from skilladapt.protocols import Frame
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+MODALITIES = ("rgb", "depth", "rgbd")
+KINDS = ("object", "eef")
+
+F64 = NDArray[np.float64]
+
+
+def modality_streams(modality: str) -> tuple[bool, bool]:
+    """(has_rgb, has_depth) of a modality name; raises InvalidInputError for an unknown one."""
+    if modality not in MODALITIES:
+        raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
+    return modality in ("rgb", "rgbd"), modality in ("depth", "rgbd")
+
+
+def check_frame(frame: Frame, modality: str, resolution: tuple[int, int] | None, what: str = "frame") -> None:
+    """Refuse a frame that lacks a stream the modality needs, or has the wrong size or dtype."""
+    want_rgb, want_depth = modality_streams(modality)
+    if want_rgb:
+        if frame.rgb is None:
+            raise InvalidInputError(f"{what}: modality {modality!r} needs an RGB image but the frame has none")
+        rgb = np.asarray(frame.rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ShapeError(f"{what}: rgb must be (H, W, 3) uint8; got {rgb.shape} {rgb.dtype}")
+        if resolution is not None and tuple(rgb.shape[:2]) != tuple(resolution):
+            raise ShapeError(f"{what}: rgb is {rgb.shape[:2]} but (H, W) = {tuple(resolution)} was expected")
+    if want_depth:
+        if frame.depth is None:
+            raise InvalidInputError(f"{what}: modality {modality!r} needs a depth image but the frame has none")
+        d = np.asarray(frame.depth)
+        if d.ndim != 2 or not np.issubdtype(d.dtype, np.floating):
+            raise ShapeError(f"{what}: depth must be (H, W) float metres; got {d.shape} {d.dtype}")
+        if resolution is not None and tuple(d.shape) != tuple(resolution):
+            raise ShapeError(f"{what}: depth is {d.shape} but (H, W) = {tuple(resolution)} was expected")
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """Per-axis sampling ranges of the displacement ``N`` (EEF frame): translation ``±t`` metres and
+    rotation-vector components ``±r`` radians, as :func:`skilladapt.se3.random_uniform_box` samples."""
+
+    translation_m: tuple[float, float, float]
+    rotation_rad: tuple[float, float, float]
+
+    def to_json(self) -> dict[str, list[float]]:
+        return {
+            "translation_m": list(map(float, self.translation_m)),
+            "rotation_rad": list(map(float, self.rotation_rad)),
+        }
+
+    @staticmethod
+    def from_json(d: dict[str, Any]) -> Ranges:
+        t, r = d["translation_m"], d["rotation_rad"]
+        return Ranges((float(t[0]), float(t[1]), float(t[2])), (float(r[0]), float(r[1]), float(r[2])))
+
+    def scaled(self, s: float) -> Ranges:
+        t, r = self.translation_m, self.rotation_rad
+        return Ranges((t[0] * s, t[1] * s, t[2] * s), (r[0] * s, r[1] * s, r[2] * s))
+
+    def contains(self, N: F64, margin: float = 1.0) -> NDArray[np.bool_]:
+        """Which displacements ``(..., 4, 4)`` lie inside the box (times ``margin``)."""
+        v = se3.to_xyz_rotvec(N)
+        lim = np.concatenate([self.translation_m, self.rotation_rad]) * margin
+        return np.all(np.abs(v) <= lim + 1e-12, axis=-1)
+
+
+@dataclass
+class Samples:
+    """Arrays of a whole dataset (or a chunk) in memory."""
+
+    rgb: NDArray[np.uint8] | None
+    depth: NDArray[np.float32] | None
+    label: F64  # (n, 4, 4) = N⁻¹
+    N: F64  # (n, 4, 4)
+    T_world_eef: F64  # (n, 4, 4) measured
+    index: NDArray[np.int64]
+    timestamp: F64
+
+    def __len__(self) -> int:
+        return int(self.label.shape[0])
+
+    def frame(self, i: int) -> Frame:
+        return Frame(
+            rgb=None if self.rgb is None else self.rgb[i],
+            depth=None if self.depth is None else self.depth[i],
+            timestamp=float(self.timestamp[i]),
+        )
+
+
+_FIELDS = ("label", "N", "T_world_eef", "index", "timestamp")
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]  # uncompressed: fast, and images compress poorly anyway
+    return buf.getvalue()
+
+
+def _load_npz(path: Path, expected_sha256: str | None = None) -> dict[str, np.ndarray]:
+    if not path.exists():
+        raise CorruptStateError(f"dataset file {path} is missing")
+    if expected_sha256 is not None:
+        got = sha256_file(path)
+        if got != expected_sha256:
+            raise CorruptStateError(
+                f"dataset file {path} is corrupt: sha256 {got[:12]}… != manifest {expected_sha256[:12]}…"
+            )
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise CorruptStateError(f"dataset file {path} cannot be read: {e}") from e
+
+
+@dataclass
+class Manifest:
+    kind: str
+    object: str
+    modality: str
+    resolution: tuple[int, int]
+    R_world_eef: F64
+    ranges: Ranges
+    fine_ranges: Ranges | None
+    seed: int
+    chunk_size: int
+    target_count: int
+    count: int = 0
+    chunks: list[dict[str, Any]] = field(default_factory=list)
+    reference: dict[str, Any] | None = None
+    complete: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": "skilladapt-dataset",
+            "version": FORMAT_VERSION,
+            "kind": self.kind,
+            "object": self.object,
+            "modality": self.modality,
+            "resolution": list(self.resolution),
+            "R_world_eef": np.asarray(self.R_world_eef).tolist(),
+            "ranges": self.ranges.to_json(),
+            "fine_ranges": None if self.fine_ranges is None else self.fine_ranges.to_json(),
+            "seed": self.seed,
+            "chunk_size": self.chunk_size,
+            "target_count": self.target_count,
+            "count": self.count,
+            "chunks": self.chunks,
+            "reference": self.reference,
+            "complete": self.complete,
+            "extra": self.extra,
+        }
+
+    @staticmethod
+    def from_json(d: dict[str, Any], path: Path) -> Manifest:
+        try:
+            if d.get("format") != "skilladapt-dataset":
+                raise CorruptStateError(f"{path} is not a skilladapt dataset manifest")
+            if int(d["version"]) != FORMAT_VERSION:
+                raise CorruptStateError(
+                    f"{path}: dataset format version {d['version']}, this code reads {FORMAT_VERSION}"
+                )
+            R = se3.check_rigid(np.array(d["R_world_eef"], float), "R_world_eef")
+            return Manifest(
+                kind=str(d["kind"]),
+                object=str(d["object"]),
+                modality=str(d["modality"]),
+                resolution=(int(d["resolution"][0]), int(d["resolution"][1])),
+                R_world_eef=R,
+                ranges=Ranges.from_json(d["ranges"]),
+                fine_ranges=None if d.get("fine_ranges") is None else Ranges.from_json(d["fine_ranges"]),
+                seed=int(d["seed"]),
+                chunk_size=int(d["chunk_size"]),
+                target_count=int(d["target_count"]),
+                count=int(d["count"]),
+                chunks=list(d["chunks"]),
+                reference=d.get("reference"),
+                complete=bool(d["complete"]),
+                extra=dict(d.get("extra", {})),
+            )
+        except CorruptStateError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            raise CorruptStateError(f"{path}: malformed dataset manifest ({type(e).__name__}: {e})") from e
+
+
+def _read_manifest(root: Path) -> Manifest:
+    path = root / MANIFEST
+    if not path.exists():
+        raise CorruptStateError(f"{root} has no {MANIFEST}; not a dataset (or never started)")
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise CorruptStateError(f"{path} cannot be parsed: {e}") from e
+    return Manifest.from_json(d, path)
+
+
+class DatasetWriter:
+    """Appends samples with a journal; see the module docstring. Use :meth:`create` or :meth:`open`."""
+
+    def __init__(self, root: Path, manifest: Manifest) -> None:
+        self.root = Path(root)
+        self.manifest = manifest
+        self.journal_dir = self.root / "journal"
+        self.journal_dir.mkdir(parents=True, exist_ok=True)
+        self._journal: list[Path] = sorted(self.journal_dir.glob("s_*.npz"))
+        # verify journal files; an unreadable one cannot be a completed sample (renames are atomic),
+        # so it is reported rather than silently dropped
+        self._journal_indices: list[int] = []
+        for p in self._journal:
+            z = _load_npz(p)
+            self._journal_indices.append(int(z["index"][0]))
+        expected = list(range(manifest.count, manifest.count + len(self._journal)))
+        if self._journal_indices != expected:
+            raise CorruptStateError(
+                f"{self.journal_dir}: journal holds samples {self._journal_indices[:5]}…, expected {expected[:5]}…"
+            )
+
+    # -- construction ------------------------------------------------------------------------
+    @staticmethod
+    def create(
+        root: Path,
+        *,
+        kind: str,
+        object_name: str,
+        modality: str,
+        resolution: tuple[int, int],
+        R_world_eef: F64,
+        ranges: Ranges,
+        fine_ranges: Ranges | None,
+        seed: int,
+        target_count: int,
+        chunk_size: int = 256,
+        extra: dict[str, Any] | None = None,
+    ) -> DatasetWriter:
+        root = Path(root)
+        if (root / MANIFEST).exists():
+            raise InvalidInputError(f"{root} already holds a dataset; open it to resume or choose another directory")
+        if kind not in KINDS:
+            raise InvalidInputError(f"kind must be one of {KINDS}; got {kind!r}")
+        modality_streams(modality)
+        if target_count < 1 or chunk_size < 1:
+            raise InvalidInputError(f"target_count and chunk_size must be >= 1; got {target_count}, {chunk_size}")
+        m = Manifest(
+            kind=kind,
+            object=object_name,
+            modality=modality,
+            resolution=(int(resolution[0]), int(resolution[1])),
+            R_world_eef=se3.check_rigid(R_world_eef, "R_world_eef"),
+            ranges=ranges,
+            fine_ranges=fine_ranges,
+            seed=int(seed),
+            chunk_size=int(chunk_size),
+            target_count=int(target_count),
+            extra=dict(extra or {}),
+        )
+        root.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(root / MANIFEST, m.to_json())
+        return DatasetWriter(root, m)
+
+    @staticmethod
+    def open(root: Path) -> DatasetWriter:
+        """Reopen a partial dataset to resume; verifies the chunks already written."""
+        root = Path(root)
+        m = _read_manifest(root)
+        for c in m.chunks:
+            if not (root / c["file"]).exists() or sha256_file(root / c["file"]) != c["sha256"]:
+                raise CorruptStateError(f"dataset chunk {root / c['file']} is missing or corrupt (sha256 mismatch)")
+        return DatasetWriter(root, m)
+
+    # -- state -------------------------------------------------------------------------------
+    @property
+    def count(self) -> int:
+        """Samples stored durably (chunks + journal)."""
+        return self.manifest.count + len(self._journal)
+
+    @property
+    def has_reference(self) -> bool:
+        return self.manifest.reference is not None
+
+    # -- writing -----------------------------------------------------------------------------
+    def _frame_arrays(self, frame: Frame, prefix: str = "") -> dict[str, np.ndarray]:
+        check_frame(frame, self.manifest.modality, self.manifest.resolution, "captured frame")
+        want_rgb, want_depth = modality_streams(self.manifest.modality)
+        out: dict[str, np.ndarray] = {}
+        if want_rgb:
+            out[prefix + "rgb"] = np.asarray(frame.rgb, np.uint8)[None]
+        if want_depth:
+            out[prefix + "depth"] = np.asarray(frame.depth, np.float32)[None]
+        return out
+
+    def set_reference(self, frame: Frame, T_world_eef: F64) -> None:
+        arrays = self._frame_arrays(frame)
+        arrays["T_world_eef"] = np.asarray(T_world_eef, float)[None]
+        data = _npz_bytes(arrays)
+        atomic_write_bytes(self.root / "reference.npz", data)
+        self.manifest.reference = {"file": "reference.npz", "sha256": sha256_bytes(data)}
+        atomic_write_json(self.root / MANIFEST, self.manifest.to_json())
+
+    def append(self, frame: Frame, N: F64, T_world_eef: F64) -> None:
+        """Store one sample durably (journal), folding the journal into a chunk when it is full."""
+        N = se3.check_rigid(N, "N")
+        arrays = self._frame_arrays(frame)
+        i = self.count
+        arrays.update(
+            label=se3.inverse(N)[None],
+            N=N[None],
+            T_world_eef=np.asarray(T_world_eef, float)[None],
+            index=np.array([i], np.int64),
+            timestamp=np.array([frame.timestamp], float),
+        )
+        p = self.journal_dir / f"s_{i:08d}.npz"
+        atomic_write_bytes(p, _npz_bytes(arrays))
+        self._journal.append(p)
+        self._journal_indices.append(i)
+        if len(self._journal) >= self.manifest.chunk_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Fold the journal into a new chunk (no-op when the journal is empty)."""
+        if not self._journal:
+            return
+        parts = [_load_npz(p) for p in self._journal]
+        arrays = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+        name = f"chunk_{len(self.manifest.chunks):05d}.npz"
+        data = _npz_bytes(arrays)
+        atomic_write_bytes(self.root / name, data)
+        self.manifest.chunks.append({"file": name, "count": len(parts), "sha256": sha256_bytes(data)})
+        self.manifest.count += len(parts)
+        atomic_write_json(self.root / MANIFEST, self.manifest.to_json())
+        for p in self._journal:  # only now: the chunk and the manifest naming it are durable
+            p.unlink(missing_ok=True)
+        self._journal, self._journal_indices = [], []
+
+    def finalize(self) -> Dataset:
+        self.flush()
+        self.manifest.complete = self.manifest.count >= self.manifest.target_count
+        atomic_write_json(self.root / MANIFEST, self.manifest.to_json())
+        return Dataset.open(self.root)
+
+
+class Dataset:
+    """Read access to a dataset directory; every chunk's checksum is verified when it is loaded."""
+
+    def __init__(self, root: Path, manifest: Manifest) -> None:
+        self.root = Path(root)
+        self.manifest = manifest
+
+    @staticmethod
+    def open(root: Path, *, require_complete: bool = False, verify: bool = True) -> Dataset:
+        root = Path(root)
+        m = _read_manifest(root)
+        if require_complete and not m.complete:
+            raise CorruptStateError(
+                f"dataset {root} is incomplete ({m.count}/{m.target_count} samples); resume the collection first"
+            )
+        ds = Dataset(root, m)
+        if verify:
+            for c in m.chunks:
+                ds._verify(c)
+        return ds
+
+    def _verify(self, c: dict[str, Any]) -> None:
+        p = self.root / c["file"]
+        if not p.exists():
+            raise CorruptStateError(f"dataset chunk {p} is missing")
+        got = sha256_file(p)
+        if got != c["sha256"]:
+            raise CorruptStateError(f"dataset chunk {p} is corrupt: sha256 {got[:12]}… != manifest {c['sha256'][:12]}…")
+
+    def __len__(self) -> int:
+        return self.manifest.count
+
+    @property
+    def modality(self) -> str:
+        return self.manifest.modality
+
+    @property
+    def R_world_eef(self) -> F64:
+        return self.manifest.R_world_eef.copy()
+
+    def reference_frame(self) -> Frame:
+        ref = self.manifest.reference
+        if ref is None:
+            raise CorruptStateError(f"dataset {self.root} has no reference frame")
+        z = _load_npz(self.root / ref["file"], ref["sha256"])
+        return Frame(rgb=z["rgb"][0] if "rgb" in z else None, depth=z["depth"][0] if "depth" in z else None)
+
+    def iter_chunks(self) -> Iterator[Samples]:
+        for c in self.manifest.chunks:
+            z = _load_npz(self.root / c["file"], c["sha256"])
+            yield Samples(
+                rgb=z.get("rgb"),
+                depth=z.get("depth"),
+                **{k: z[k] for k in _FIELDS},
+            )
+
+    def load(self) -> Samples:
+        """All samples in memory (checksums verified)."""
+        chunks = list(self.iter_chunks())
+        if not chunks:
+            raise CorruptStateError(f"dataset {self.root} holds no samples")
+
+        def cat(name: str) -> Any:
+            vals = [getattr(c, name) for c in chunks]
+            return None if vals[0] is None else np.concatenate(vals, axis=0)
+
+        return Samples(**{k: cat(k) for k in ("rgb", "depth", *_FIELDS)})

@@ -1,0 +1,324 @@
+"""The learning pipeline as functions the CLI calls (paper Algorithm 1, then Algorithms 2-3's aligner).
+
+::
+
+    robot + camera --collect_eef-->    eef dataset     (once per robot, nothing in the gripper)
+    robot + camera --collect_object--> object dataset  (per object, reference grasp held)
+    train_segmenters(object_ds, eef_ds, model_dir)     -> eef_segmenter, object_segmenter
+    train_alignment(object_ds, model_dir)              -> f (coarse), g (fine), bundle.json
+    load_aligner(model_dir)                            -> VisualServoAligner (an Aligner)
+
+Configs are dataclasses; :meth:`PipelineConfig.tiny` is for tests/CI (seconds),
+:meth:`PipelineConfig.default` for the real demo (minutes on a 2-core CPU).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.align.model import AlignmentModel
+from skilladapt.align.servo import ServoConfig, VisualServoAligner
+from skilladapt.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
+from skilladapt.collect import DEFAULT_FINE_FRACTION, DEFAULT_FINE_SCALE, DEFAULT_RANGES, MoveFn, collect
+from skilladapt.dataset import Dataset, Ranges
+from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.io import atomic_write_json
+from skilladapt.modelio import InputSpec
+from skilladapt.protocols import Camera, Robot
+from skilladapt.segment.train import (
+    Segmenter,
+    SegmenterConfig,
+    prepare_all,
+    train_eef_segmenter,
+    train_object_segmenter,
+)
+
+F64 = NDArray[np.float64]
+BUNDLE = "bundle.json"
+EEF_SEGMENTER = "eef_segmenter"
+OBJECT_SEGMENTER = "object_segmenter"
+COARSE = "f"
+FINE = "g"
+
+
+#: narrower ranges for the tiny preset (a tiny model cannot cover the full range in seconds)
+TINY_RANGES = Ranges((0.03, 0.01, 0.02), (float(np.deg2rad(20.0)), float(np.deg2rad(20.0)), float(np.deg2rad(5.0))))
+
+
+@dataclass
+class CollectConfig:
+    n_samples: int = 3000
+    n_eef_samples: int = 600
+    modality: str = "rgb"
+    ranges: Ranges = DEFAULT_RANGES
+    fine_scale: float = DEFAULT_FINE_SCALE
+    fine_fraction: float = DEFAULT_FINE_FRACTION
+    seed: int = 0
+    chunk_size: int = 256
+
+
+@dataclass
+class PipelineConfig:
+    collect: CollectConfig = field(default_factory=CollectConfig)
+    segmenter: SegmenterConfig = field(default_factory=SegmenterConfig)
+    coarse: AlignTrainConfig = field(default_factory=AlignTrainConfig)
+    fine: AlignTrainConfig = field(default_factory=AlignTrainConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+
+    @staticmethod
+    def tiny() -> PipelineConfig:
+        """Seconds on one CPU thread: for tests and CI, not for accuracy. Epoch- and step-limited
+        (the wall-clock budgets are only a safety net), so results do not depend on machine load."""
+        align = AlignTrainConfig(
+            size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, budget_s=600.0, n_backgrounds=64
+        )
+        return PipelineConfig(
+            collect=CollectConfig(
+                n_samples=400,
+                n_eef_samples=80,
+                chunk_size=128,
+                ranges=TINY_RANGES,
+                fine_scale=0.4,
+                fine_fraction=0.6,
+            ),
+            segmenter=SegmenterConfig(size=48, widths=(8, 16, 32), steps=200, batch=8, budget_s=300.0),
+            coarse=align,
+            fine=replace(align),
+            servo=ServoConfig(time_budget_s=5.0),
+        )
+
+    @staticmethod
+    def default() -> PipelineConfig:
+        """The demo: ~3000 samples, 64² crops, a few minutes per model on 2 CPU cores."""
+        return PipelineConfig(
+            collect=CollectConfig(),
+            segmenter=SegmenterConfig(size=64, widths=(8, 16, 32), steps=1500, batch=16, budget_s=180.0),
+            coarse=AlignTrainConfig(size=64, epochs=40, budget_s=360.0),
+            fine=AlignTrainConfig(size=64, epochs=40, budget_s=300.0),
+            servo=ServoConfig(),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return json.loads(json.dumps(asdict(self), default=str))
+
+
+PRESETS = {"tiny": PipelineConfig.tiny, "default": PipelineConfig.default}
+
+
+def preset(name: str) -> PipelineConfig:
+    if name not in PRESETS:
+        raise InvalidInputError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name]()
+
+
+# --------------------------------------------------------------------------------------------
+# collection
+# --------------------------------------------------------------------------------------------
+
+
+def collect_object(
+    robot: Robot,
+    camera: Camera,
+    out_dir: Path,
+    *,
+    object_name: str,
+    config: CollectConfig | None = None,
+    R_world_eef: F64 | None = None,
+    move: MoveFn | None = None,
+    progress: bool = True,
+) -> Dataset:
+    """Algorithm 1's collection with the object held at its reference grasp (resumes a partial one)."""
+    c = config or CollectConfig()
+    return collect(
+        robot,
+        camera,
+        Path(out_dir),
+        n_samples=c.n_samples,
+        kind="object",
+        object_name=object_name,
+        modality=c.modality,
+        R_world_eef=R_world_eef,
+        ranges=c.ranges,
+        fine_scale=c.fine_scale,
+        fine_fraction=c.fine_fraction,
+        seed=c.seed,
+        chunk_size=c.chunk_size,
+        move=move,
+        progress=progress,
+    )
+
+
+def collect_eef(
+    robot: Robot,
+    camera: Camera,
+    out_dir: Path,
+    *,
+    config: CollectConfig | None = None,
+    R_world_eef: F64 | None = None,
+    move: MoveFn | None = None,
+    progress: bool = True,
+) -> Dataset:
+    """The once-per-robot collection with nothing in the gripper (EEF segmenter data)."""
+    c = config or CollectConfig()
+    return collect(
+        robot,
+        camera,
+        Path(out_dir),
+        n_samples=c.n_eef_samples,
+        kind="eef",
+        object_name="eef",
+        modality=c.modality,
+        R_world_eef=R_world_eef,
+        ranges=c.ranges,
+        fine_scale=c.fine_scale,
+        fine_fraction=c.fine_fraction,
+        seed=c.seed + 7919,
+        chunk_size=c.chunk_size,
+        move=move,
+        progress=progress,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# training
+# --------------------------------------------------------------------------------------------
+
+
+def train_segmenters(
+    object_dataset_dir: Path,
+    eef_dataset_dir: Path | None,
+    model_dir: Path,
+    *,
+    config: PipelineConfig | None = None,
+    eef_segmenter: Path | None = None,
+    progress: bool = True,
+) -> dict[str, Path]:
+    """Train (or reuse) the EEF segmenter, then the object segmenter, into ``model_dir``.
+
+    ``eef_segmenter``: an existing EEF segmenter to reuse (it is trained once per robot); else it
+    is trained from ``eef_dataset_dir`` (or reused from ``model_dir`` if already there).
+    """
+    cfg = config or PipelineConfig()
+    model_dir = Path(model_dir)
+    model_dir.mkdir(parents=True, exist_ok=True)
+    obj_ds = Dataset.open(object_dataset_dir, require_complete=True)
+    eef_path = model_dir / EEF_SEGMENTER
+    if eef_segmenter is not None:
+        eef = Segmenter.load(eef_segmenter, role="eef", modality=obj_ds.modality)
+        eef.save(eef_path)
+    elif eef_path.with_suffix(".json").exists():
+        eef = Segmenter.load(eef_path, role="eef", modality=obj_ds.modality)
+    else:
+        if eef_dataset_dir is None:
+            raise InvalidInputError("no EEF segmenter given and no EEF dataset to train one from")
+        eef = train_eef_segmenter(Dataset.open(eef_dataset_dir, require_complete=True), cfg.segmenter, progress)
+        eef.save(eef_path)
+    obj, _ = train_object_segmenter(obj_ds, eef, cfg.segmenter, progress)
+    obj.save(model_dir / OBJECT_SEGMENTER)
+    return {
+        "eef_segmenter": eef_path.with_suffix(".json"),
+        "object_segmenter": (model_dir / OBJECT_SEGMENTER).with_suffix(".json"),
+    }
+
+
+def train_alignment(
+    object_dataset_dir: Path,
+    model_dir: Path,
+    *,
+    config: PipelineConfig | None = None,
+    progress: bool = True,
+    train_fine: bool = True,
+) -> dict[str, Any]:
+    """Train f (coarse) and g (fine) with the segmenters in ``model_dir``; writes ``bundle.json``.
+
+    Resumes an interrupted training from ``model_dir/<f|g>.ckpt``.
+    """
+    cfg = config or PipelineConfig()
+    model_dir = Path(model_dir)
+    ds = Dataset.open(object_dataset_dir, require_complete=True)
+    name = ds.manifest.object
+    eef = Segmenter.load(model_dir / EEF_SEGMENTER, role="eef", modality=ds.modality)
+    obj = Segmenter.load(model_dir / OBJECT_SEGMENTER, role="object", object_name=name, modality=ds.modality)
+    samples = ds.load()
+    p = obj.predict_small(prepare_all(samples, obj.spec)) > obj.threshold
+    masks = np.stack([obj.spec.unwarp_mask(m) for m in p])
+    ref_frame = ds.reference_frame()
+    eef_ref = eef.predict(ref_frame)
+    ref_area = float(obj.predict(ref_frame).sum())
+    base = InputSpec(
+        ds.modality, ds.manifest.resolution, cfg.coarse.size, None, obj.spec.depth_far_m, obj.spec.depth_scale_m
+    )
+    out: dict[str, Any] = {}
+    jobs: list[tuple[str, str, Ranges, AlignTrainConfig]] = [(COARSE, "coarse", ds.manifest.ranges, cfg.coarse)]
+    if train_fine:
+        fr = ds.manifest.fine_ranges or ds.manifest.ranges.scaled(DEFAULT_FINE_SCALE)
+        jobs.append((FINE, "fine", fr, cfg.fine))
+    for fname, role, ranges, tcfg in jobs:
+        idx = None if role == "coarse" else subset_indices(samples, ranges)
+        ts = build_training_set(samples, masks, eef_ref, replace(base, size=tcfg.size), ranges, tcfg, idx)
+        ck = model_dir / f"{fname}.ckpt"
+        model = train_alignment_model(
+            ts, role=role, R_world_eef=ds.R_world_eef, object_name=name, config=tcfg, checkpoint=ck, progress=progress
+        )
+        model.stats["dataset"] = str(ds.root)
+        out[role] = model.save(model_dir / fname)
+        ck.unlink(missing_ok=True)
+        out[f"{role}_stats"] = {k: model.stats[k] for k in ("val", "val_identity", "img_per_s", "epochs", "seconds")}
+    atomic_write_json(
+        model_dir / BUNDLE,
+        {
+            "format": "skilladapt-bundle",
+            "version": 1,
+            "object": name,
+            "modality": ds.modality,
+            "R_world_eef": ds.R_world_eef.tolist(),
+            "reference_area_px": ref_area,
+            "segmenter": OBJECT_SEGMENTER,
+            "coarse": COARSE,
+            "fine": FINE if train_fine else None,
+            "servo": asdict(cfg.servo),
+        },
+    )
+    return out
+
+
+def load_aligner(
+    model_dir: Path, *, object_name: str | None = None, modality: str | None = None, servo: ServoConfig | None = None
+) -> VisualServoAligner:
+    """The :class:`VisualServoAligner` of a trained model directory (verifies every file)."""
+    model_dir = Path(model_dir)
+    bpath = model_dir / BUNDLE
+    if not bpath.exists():
+        raise CorruptStateError(f"{model_dir} has no {BUNDLE}; train the alignment models first")
+    try:
+        b = json.loads(bpath.read_text())
+        name, mod = str(b["object"]), str(b["modality"])
+    except (OSError, json.JSONDecodeError, KeyError) as e:
+        raise CorruptStateError(f"{bpath} cannot be read: {e}") from e
+    if object_name is not None and name != object_name:
+        raise InvalidInputError(f"models in {model_dir} are for object {name!r}, not {object_name!r}")
+    if modality is not None and mod != modality:
+        raise InvalidInputError(f"models in {model_dir} are for modality {mod!r}, not {modality!r}")
+    seg = Segmenter.load(model_dir / b["segmenter"], role="object", object_name=name, modality=mod)
+    f = AlignmentModel.load(model_dir / b["coarse"], object_name=name, modality=mod, role="coarse")
+    g = (
+        AlignmentModel.load(model_dir / b["fine"], object_name=name, modality=mod, role="fine")
+        if b.get("fine")
+        else None
+    )
+    if not np.allclose(f.R_world_eef, np.array(b["R_world_eef"], float)) or (
+        g is not None and not np.allclose(g.R_world_eef, f.R_world_eef)
+    ):
+        raise CorruptStateError(f"{model_dir}: the models disagree on the reference pose")
+    if servo is None:
+        sdict = {k: v for k, v in b.get("servo", {}).items() if k in ServoConfig.__dataclass_fields__}
+        servo = ServoConfig(**sdict)
+    se3.check_rigid(f.R_world_eef, "R_world_eef")
+    return VisualServoAligner(seg, f, g, servo, reference_area_px=b.get("reference_area_px"))
