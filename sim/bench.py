@@ -19,12 +19,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco
 import numpy as np
-from skilladapt.sim.camera import SimCamera
-from skilladapt.sim.robot import SimRobot, time_ik
-from skilladapt.sim.scene import CameraConfig, SceneConfig, build_world
 
 from skilladapt import se3
 from skilladapt.errors import UnreachablePoseError
+from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.robot import SimRobot, time_ik
+from skilladapt.sim.scene import CameraConfig, SceneConfig, build_world
 
 
 @dataclass

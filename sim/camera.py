@@ -18,11 +18,11 @@ from typing import Literal
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.depth_sensor import ToFDepthModel
-from skilladapt.sim.scene import SURFACE_CODE, SimWorld
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.protocols import Frame
+from skilladapt.sim.depth_sensor import ToFDepthModel
+from skilladapt.sim.scene import SURFACE_CODE, SimWorld
 
 Modality = Literal["rgb", "depth", "rgbd"]
 _DEFAULT_TOF = ToFDepthModel()

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
 from skilladapt.sim.scene import SURFACE_CODE
 
 F32 = NDArray[np.float32]

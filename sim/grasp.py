@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.scene import ObjectModel, SimWorld
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim.scene import ObjectModel, SimWorld
 
 F64 = NDArray[np.float64]
 

@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.camera import SimCamera
-from skilladapt.sim.grasp import get_grasp
-from skilladapt.sim.scene import SimWorld
 
 from skilladapt import se3
 from skilladapt.aligner import Alignment
 from skilladapt.correction import corrective_from_grasps
 from skilladapt.protocols import Camera, Robot
+from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.grasp import get_grasp
+from skilladapt.sim.scene import SimWorld
 
 F64 = NDArray[np.float64]
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])

@@ -29,10 +29,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.scene import SimWorld
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
+from skilladapt.sim.scene import SimWorld
 
 F64 = NDArray[np.float64]
 

@@ -40,10 +40,10 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim import assets
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim import assets
 
 F64 = NDArray[np.float64]
 Surface = Literal["matte", "specular", "transparent"]

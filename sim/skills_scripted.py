@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from skilladapt.sim.tasks.base import Task
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim.tasks.base import Task
 from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
 
 F64 = NDArray[np.float64]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
+from skilladapt.errors import UnknownObjectError
 from skilladapt.sim.tasks.base import Monitor, Task, TaskResult, fixture_pose
 from skilladapt.sim.tasks.bread import BreadTask
 from skilladapt.sim.tasks.glass import GlassTask
@@ -18,8 +19,6 @@ from skilladapt.sim.tasks.peg import PEG_TASKS, PegInHoleTask
 from skilladapt.sim.tasks.screwdriver import ScrewdriverTask
 from skilladapt.sim.tasks.spoon import SpoonTask
 from skilladapt.sim.tasks.wrench import WrenchTask
-
-from skilladapt.errors import UnknownObjectError
 
 TASKS: MappingProxyType[str, Task] = MappingProxyType(
     {t.name: t for t in (*PEG_TASKS, HammerTask(), ScrewdriverTask(), BreadTask(), SpoonTask(), WrenchTask(),

@@ -29,10 +29,10 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.objects import CONTACT_SOLIMP, CONTACT_SOLREF, ObjectModel, get_object
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim.objects import CONTACT_SOLIMP, CONTACT_SOLREF, ObjectModel, get_object
 
 F64 = NDArray[np.float64]
 

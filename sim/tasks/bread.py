@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from skilladapt.sim.tasks.base import (
     GRASP_ALONG_APPROACH,
     R_DOWN,

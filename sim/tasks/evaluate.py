@@ -36,13 +36,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from skilladapt import se3
+from skilladapt.correction import corrective_from_grasps
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import TASKS, get_task
 from skilladapt.sim.tasks.base import Task, TaskResult
 from skilladapt.sim.tasks.replay import replay_on_robot
-
-from skilladapt import se3
-from skilladapt.correction import corrective_from_grasps
 
 CONDITIONS = ("skill", "no_adapt", "oracle")
 #: the hand must clear the fixtures by this much (m) along the oracle path for a deployment grasp to count

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from skilladapt.sim.objects import GLASS_FOOT_RADIUS_M
 from skilladapt.sim.tasks.base import (
     DARK_WOOD,

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
 from skilladapt.sim.tasks.base import (
     DARK_WOOD,
     METAL,

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from skilladapt.sim.objects import PEG_HALF_WIDTH_M
 from skilladapt.sim.tasks.base import (
     GRASP_ALONG_APPROACH,

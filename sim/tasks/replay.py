@@ -23,7 +23,6 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from skilladapt.sim.tasks.base import Task, TaskResult, min_jerk
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
@@ -36,6 +35,7 @@ from skilladapt.safety import (
     pose_distance,
     transition_duration,
 )
+from skilladapt.sim.tasks.base import Task, TaskResult, min_jerk
 
 F64 = NDArray[np.float64]
 
@@ -284,6 +284,10 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
     from pathlib import Path
 
     import imageio.v2 as imageio
+
+    from skilladapt import se3
+    from skilladapt.adapter import GraspAdapter
+    from skilladapt.correction import corrective_from_grasps
     from skilladapt.sim.camera import SimCamera
     from skilladapt.sim.grasp import GraspSampler
     from skilladapt.sim.oracle import OracleAligner
@@ -291,10 +295,6 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
     from skilladapt.sim.scene import CameraConfig, SceneConfig, build_world
     from skilladapt.sim.skills_scripted import record_demo
     from skilladapt.sim.tasks import get_task
-
-    from skilladapt import se3
-    from skilladapt.adapter import GraspAdapter
-    from skilladapt.correction import corrective_from_grasps
 
     task = get_task(task_name)
     rng = np.random.default_rng(seed)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from skilladapt.sim.tasks.base import (
     METAL,
     R_SIDE_DOWN,

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from skilladapt.sim.tasks.base import (
     R_SIDE_DOWN,
     Monitor,

@@ -14,11 +14,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from skilladapt.sim.objects import add_standard_materials
-from skilladapt.sim.tasks.base import DEFAULT_FIXTURE_XYZ, Task, TaskResult
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim.objects import add_standard_materials
+from skilladapt.sim.tasks.base import DEFAULT_FIXTURE_XYZ, Task, TaskResult
 
 F64 = NDArray[np.float64]
 

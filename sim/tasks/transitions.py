@@ -24,15 +24,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from skilladapt.correction import corrective_from_grasps
+from skilladapt.errors import InvalidInputError
+from skilladapt.safety import measure_profile, pose_distance
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import TASKS, get_task
 from skilladapt.sim.tasks.base import Task
 from skilladapt.sim.tasks.evaluate import RobotRunner, sample_deployment_grasp
 from skilladapt.sim.tasks.replay import replay_on_robot, sim_guard
-
-from skilladapt.correction import corrective_from_grasps
-from skilladapt.errors import InvalidInputError
-from skilladapt.safety import measure_profile, pose_distance
 
 
 def largest_change(task: Task, runner: RobotRunner, seeds: Sequence[int]) -> dict[str, Any]:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+from skilladapt import se3
 from skilladapt.sim.tasks.base import (
     METAL,
     PLASTIC_GREY,
@@ -27,8 +29,6 @@ from skilladapt.sim.tasks.base import (
     pose_at_point,
     trans,
 )
-
-from skilladapt import se3
 
 BASE_HALF = 0.04
 BASE_TOP = 0.02

@@ -13,6 +13,10 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.processor import DataProcessorPipeline, NormalizerProcessorStep, UnnormalizerProcessorStep
 from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
+
+from skilladapt import se3
+from skilladapt.correction import adapt_pose, corrective_from_grasps, virtual_eef
+from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError
 from skilladapt.integrations.lerobot import (
     AdaptedLeRobotPolicy,
     EEFPolicyActionCorrectionStep,
@@ -20,10 +24,6 @@ from skilladapt.integrations.lerobot import (
     adapt_policy,
     layout_indices,
 )
-
-from skilladapt import se3
-from skilladapt.correction import adapt_pose, corrective_from_grasps, virtual_eef
-from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError
 
 ATOL32 = 1e-5
 CHUNK = 4

@@ -26,16 +26,6 @@ from lerobot.processor.converters import (
     transition_to_robot_action,
 )
 from lerobot.robots.so_follower.robot_kinematic_processor import EEReferenceAndDelta
-from skilladapt.integrations.lerobot import (
-    EE_POSE_KEYS,
-    EE_TARGET_KEYS,
-    EEFActionCorrectionStep,
-    EEFPolicyActionCorrectionStep,
-    VirtualEEFObservationStep,
-    layout_indices,
-    map_eef_actions,
-    map_eef_state,
-)
 
 from skilladapt import se3
 from skilladapt.correction import (
@@ -47,6 +37,16 @@ from skilladapt.correction import (
     virtual_eef,
 )
 from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError, ShapeError
+from skilladapt.integrations.lerobot import (
+    EE_POSE_KEYS,
+    EE_TARGET_KEYS,
+    EEFActionCorrectionStep,
+    EEFPolicyActionCorrectionStep,
+    VirtualEEFObservationStep,
+    layout_indices,
+    map_eef_actions,
+    map_eef_state,
+)
 
 ATOL64 = 1e-9
 ATOL32 = 1e-5

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from skilladapt.sim import SimCamera, SimRobot, ToFDepthModel, build_world, randomize_appearance
-from skilladapt.sim.oracle import Oracle
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.protocols import Camera, Frame
+from skilladapt.sim import SimCamera, SimRobot, ToFDepthModel, build_world, randomize_appearance
+from skilladapt.sim.oracle import Oracle
 
 
 def test_is_a_camera_with_each_modality(box_world):

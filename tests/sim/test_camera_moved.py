@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from skilladapt.sim import SceneConfig, SimCamera, SimRobot, build_world
-from skilladapt.sim.camera import randomize_appearance
 
 from skilladapt import se3
 from skilladapt.camera_check import CameraMovedError, CameraReference
 from skilladapt.errors import CorruptStateError
+from skilladapt.sim import SceneConfig, SimCamera, SimRobot, build_world
+from skilladapt.sim.camera import randomize_appearance
 
 
 @pytest.fixture(scope="module")
@@ -68,9 +68,8 @@ def test_corrupt_reference_is_refused(tmp_path):
 
 
 def test_adapter_refuses_to_align_after_the_camera_moved(rig):
-    from skilladapt.sim import OracleAligner
-
     from skilladapt.adapter import GraspAdapter
+    from skilladapt.sim import OracleAligner
 
     world, robot, cam = rig
     robot.teleport_eef_to(world.T_world_ref)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from skilladapt.sim import GraspSampler, build_world, check_grasp, get_grasp, set_grasp
-from skilladapt.sim.grasp import grasp_geometry
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim import GraspSampler, build_world, check_grasp, get_grasp, set_grasp
+from skilladapt.sim.grasp import grasp_geometry
 
 
 def _pad_gaps(world):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from skilladapt.sim.objects import OBJECTS, ObjectModel, get_object
 
 from skilladapt.errors import UnknownObjectError
+from skilladapt.sim.objects import OBJECTS, ObjectModel, get_object
 
 NAMES = ("peg", "hammer", "screwdriver", "bread", "spoon", "wrench", "glass")
 

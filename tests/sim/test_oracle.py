@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from skilladapt.sim import GraspSampler, Oracle, OracleAligner, SimCamera, SimRobot, set_grasp
 
 from skilladapt import se3
 from skilladapt.aligner import Aligner
 from skilladapt.correction import corrective_transform
+from skilladapt.sim import GraspSampler, Oracle, OracleAligner, SimCamera, SimRobot, set_grasp
 
 
 def test_true_poses(box_world):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from skilladapt.sim import IKSolver, SimRobot
 
 from skilladapt import se3
 from skilladapt.errors import InvalidTransformError, UnreachablePoseError
 from skilladapt.protocols import Robot
+from skilladapt.sim import IKSolver, SimRobot
 
 
 def test_is_a_robot(box_world):

@@ -5,11 +5,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from skilladapt.sim import CameraConfig, ObjectModel, SceneConfig, SimCamera, SimRobot, Task, build_world
-from skilladapt.sim.oracle import Oracle
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.sim import CameraConfig, ObjectModel, SceneConfig, SimCamera, SimRobot, Task, build_world
+from skilladapt.sim.oracle import Oracle
 
 
 def test_builds_without_object_and_renders_non_blank():

@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from skilladapt.sim.skills_scripted import record_demo
-from skilladapt.sim.tasks import get_task
-from skilladapt.sim.tasks.evaluate import RobotRunner
-from skilladapt.sim.tasks.replay import plan_start_posture, replay_on_robot, sim_guard, sim_workspace, switch_path
 
 from skilladapt import se3
 from skilladapt.correction import corrective_from_grasps
 from skilladapt.safety import NonFiniteCommandError, measure_profile
+from skilladapt.sim.skills_scripted import record_demo
+from skilladapt.sim.tasks import get_task
+from skilladapt.sim.tasks.evaluate import RobotRunner
+from skilladapt.sim.tasks.replay import plan_start_posture, replay_on_robot, sim_guard, sim_workspace, switch_path
 
 TOL = 1.05  # measured (tracked) peaks may exceed the plan by a few per cent; the plan keeps a 10 % margin
 

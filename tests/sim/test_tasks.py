@@ -8,12 +8,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from skilladapt.sim.skills_scripted import eef_path, record_demo
-from skilladapt.sim.tasks import TASKS, get_task
-from skilladapt.sim.tasks.testworld import MocapWorld
 
 from skilladapt import se3
 from skilladapt.errors import UnknownObjectError
+from skilladapt.sim.skills_scripted import eef_path, record_demo
+from skilladapt.sim.tasks import TASKS, get_task
+from skilladapt.sim.tasks.testworld import MocapWorld
 
 NAMES = tuple(TASKS)
 
@@ -117,9 +117,8 @@ def test_hammer_drives_the_nail_and_reset_pulls_it_out():
 @pytest.mark.sim
 @pytest.mark.parametrize("name", ["peg_2mm", "hammer", "glass"])
 def test_scripted_run_on_the_sawyer(name):
-    from skilladapt.sim import assets
-
     from skilladapt.errors import InvalidInputError
+    from skilladapt.sim import assets
 
     try:
         assets.assets_dir()
@@ -144,10 +143,9 @@ def test_scripted_run_on_the_sawyer(name):
 
 @pytest.mark.sim
 def test_deployment_grasps_that_put_the_hand_into_the_fixture_are_redrawn():
+    from skilladapt.correction import corrective_from_grasps
     from skilladapt.sim.tasks.evaluate import RobotRunner, sample_deployment_grasp
     from skilladapt.sim.tasks.replay import hand_clearance
-
-    from skilladapt.correction import corrective_from_grasps
 
     task = get_task("glass")
     runner = RobotRunner(task)
