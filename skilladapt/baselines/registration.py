@@ -123,20 +123,23 @@ def colored_icp(
     max_corr_m: float = 0.02,
     iterations: int = 60,
 ) -> tuple[F64, float]:
-    """Open3D coloured ICP (Park et al. 2017); returns ``(T_cam, fitness)``."""
+    """Open3D coloured ICP (Park et al. 2017), started from a point-to-plane ICP (as Open3D's own
+    pipeline does: coloured ICP's basin is narrow); returns ``(T_cam, fitness)``."""
     import open3d as o3d
 
-    _need_points(source, 10, "source cloud")
-    _need_points(target, 10, "target cloud")
+    T0, _ = icp(source, target, init=init, voxel_m=voxel_m, max_corr_m=max_corr_m, iterations=iterations)
     reg = o3d.pipelines.registration
-    res = reg.registration_colored_icp(
-        _to_o3d(source, voxel_m),
-        _to_o3d(target, voxel_m),
-        max_corr_m,
-        np.eye(4) if init is None else init,
-        reg.TransformationEstimationForColoredICP(),
-        reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=iterations),
-    )
+    try:
+        res = reg.registration_colored_icp(
+            _to_o3d(source, voxel_m),
+            _to_o3d(target, voxel_m),
+            max_corr_m,
+            T0,
+            reg.TransformationEstimationForColoredICP(),
+            reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=iterations),
+        )
+    except RuntimeError as exc:  # Open3D raises when no correspondences are left
+        raise AlignmentError(f"coloured ICP failed: {str(exc).splitlines()[-1][:200]}") from exc
     return np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
 
 
