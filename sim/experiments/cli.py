@@ -1,0 +1,243 @@
+"""Command line of the experiments: ``python -m skilladapt.sim.experiments accuracy|peg|tasks [options]``.
+
+:func:`register` adds the three sub-commands to any ``argparse`` sub-parser group (the lead exposes
+them as ``skilladapt bench accuracy|peg|tasks``); :func:`main` is the module's own entry point.
+
+Outputs, under ``--out`` (default ``out/experiments``) ``/<experiment>/``: ``trials.jsonl`` (the
+per-trial cache; rerunning resumes, a finished run re-renders instantly), ``summary.json``,
+``summary.csv``, ``table.md`` (markdown, also printed) and the bar plot(s) ``*.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from skilladapt.errors import SkillAdaptError
+from skilladapt.io import atomic_write_bytes, atomic_write_json
+from skilladapt.sim.experiments import accuracy as acc
+from skilladapt.sim.experiments import tasks as tk
+from skilladapt.sim.experiments.methods import BASELINES, LEARNED, METHODS, check_methods, make_provider, method_label
+from skilladapt.sim.experiments.runner import ResultStore, run_trials
+
+EXPERIMENTS = ("accuracy", "peg", "tasks")
+DEFAULT_TRIALS = {"accuracy": 20, "peg": 20, "tasks": 20}
+QUICK_TRIALS = {"accuracy": 2, "peg": 2, "tasks": 2}
+
+
+def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
+    p.add_argument("--methods", nargs="+", default=list(METHODS), metavar="M",
+                   help=f"methods to compare (default all): {', '.join(METHODS)}")
+    if experiment == "accuracy":
+        p.add_argument("--objects", nargs="+", default=list(acc.OBJECTS), metavar="OBJ",
+                       help=f"objects (default {' '.join(acc.OBJECTS)})")
+        p.add_argument("--protocols", nargs="+", default=list(acc.PROTOCOLS), choices=acc.PROTOCOLS,
+                       help="emulated: the paper's FK protocol (EEF displaced by M, true C = M⁻¹); "
+                            "regrasp: a true regrasp (default both)")
+        p.add_argument("--skill-grasps", type=int, default=4, help="skill grasps per object (paper 4); "
+                       "--trials are spread over them")
+    else:
+        default = tk.PEG_TASKS if experiment == "peg" else tk.EVERYDAY_TASKS
+        p.add_argument("--tasks", nargs="+", default=list(default), metavar="TASK",
+                       help=f"tasks (default {' '.join(default)})")
+    p.add_argument("--trials", type=int, default=None,
+                   help=f"trials per {'object and protocol' if experiment == 'accuracy' else 'task'} and method "
+                        f"(default {DEFAULT_TRIALS[experiment]}; --quick {QUICK_TRIALS[experiment]})")
+    p.add_argument("--seed", type=int, default=0, help="run seed (grasps, fixture poses, sensor noise)")
+    p.add_argument("--quick", action="store_true", help=f"{QUICK_TRIALS[experiment]} trials per subject and "
+                   "the 'tiny' model preset unless --preset is given (minutes, not hours)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2: both cores)")
+    p.add_argument("--out", type=Path, default=Path("out/experiments"), help="output root (default out/experiments)")
+    p.add_argument("--oracle-masks", action="store_true",
+                   help="baselines segment with the simulator's perfect masks instead of the learned object "
+                        "segmenter (diagnosis; rows are labelled @oracle_masks)")
+    p.add_argument("--preset", default=None, help="model preset of the learned methods (default 'default'; "
+                   "--quick: 'tiny')")
+    p.add_argument("--models-root", type=Path, default=None, help="model cache root for skilladapt.sim.learning")
+    p.add_argument("--provider", default=None, metavar="MODULE:FUNC",
+                   help="a model provider FUNC(object_name, modality) -> (aligner, segment_fn) to use instead of "
+                        "skilladapt.sim.learning (importable by the worker processes)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNG plots")
+    p.set_defaults(func=run_command, experiment=experiment)
+
+
+def register(subparsers: Any) -> None:
+    """Add ``accuracy``, ``peg`` and ``tasks`` to an argparse sub-parser group."""
+    helps = {
+        "accuracy": "experiment 1: corrective-transform accuracy per object (paper appendix II-A)",
+        "peg": "experiment 2: peg-in-hole success at 2/4/8/12 mm tolerance",
+        "tasks": "experiment 3: everyday tasks, DOME-style replay under new grasps",
+    }
+    for name in EXPERIMENTS:
+        p = subparsers.add_parser(name, help=helps[name], description=helps[name])
+        _add_options(p, name)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m skilladapt.sim.experiments", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="experiment_cmd", metavar="EXPERIMENT", required=True)
+    register(sub)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _labels(methods: list[str], preset: str, oracle_masks: bool) -> dict[str, str]:
+    out = {}
+    for m in methods:
+        lab = method_label(m, "oracle" if oracle_masks else "learned")
+        if preset != "default" and (m in LEARNED or (m in BASELINES and not oracle_masks)):
+            lab += f"@{preset}"
+        out[m] = lab
+    return out
+
+
+def run_command(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except SkillAdaptError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    exp = args.experiment
+    methods = check_methods(args.methods)
+    n = args.trials if args.trials is not None else (QUICK_TRIALS if args.quick else DEFAULT_TRIALS)[exp]
+    preset = args.preset or ("tiny" if args.quick else "default")
+    labels = _labels(methods, preset, args.oracle_masks)
+    needs_models = any(m in LEARNED for m in methods) or (any(m in BASELINES for m in methods)
+                                                          and not args.oracle_masks)
+    provider = (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root)) \
+        if needs_models else None
+    options = {"provider": provider, "mask_source": "oracle" if args.oracle_masks else "learned"}
+    if exp == "accuracy":
+        subjects = list(args.objects)
+        specs = acc.make_specs(subjects, methods, labels, n=n, skill_grasps=args.skill_grasps, seed=args.seed,
+                               protocols=list(args.protocols), options=options)
+        fn = acc.run_trial
+        objects = subjects
+    else:
+        from skilladapt.sim.tasks import get_task
+
+        subjects = list(args.tasks)
+        objects = sorted({get_task(t).object_name for t in subjects})
+        specs = tk.make_specs(exp, subjects, methods, labels, n=n, seed=args.seed, options=options)
+        fn = tk.run_trial
+    out_dir = Path(args.out) / exp
+    store = ResultStore(out_dir / "trials.jsonl")
+    todo = [s for s in specs if s.key not in store]
+    if provider is not None and todo:
+        # train / load every model the trials need here, once, before the workers load them
+        needed = sorted({(s.subject if exp == "accuracy" else _object_of(s.subject),
+                          s.method if s.method in LEARNED else "rgb")
+                         for s in todo if s.method in LEARNED or (s.method in BASELINES and not args.oracle_masks)})
+        for obj, mod in needed:
+            print(f"[models] {obj} / {mod} (preset {preset})", file=sys.stderr, flush=True)
+            provider(obj, mod)
+    t0 = time.time()
+    records = run_trials(specs, fn, store, workers=args.workers, progress=not args.no_progress, desc=exp)
+    wall = time.time() - t0
+    label_order = [labels[m] for m in methods]
+    md_cmd = "python -m skilladapt.sim.experiments " + " ".join(shlex.quote(a) for a in _argv_of(args))
+    if exp == "accuracy":
+        summary: dict[str, Any] = acc.summarise(records)
+        md = acc.tables(summary, label_order)
+        rows = acc.csv_rows(summary)
+        plots = [] if args.no_plot else acc.plot(summary, label_order, str(out_dir / "accuracy"))
+    else:
+        summary = tk.summarise(records)
+        md = tk.table(summary, label_order, exp) + tk.targets(summary, exp, label_order)
+        rows = tk.csv_rows(summary)
+        plots = [] if args.no_plot else [tk.plot(summary, label_order, exp, str(out_dir / f"{exp}.png"))]
+    notes = []
+    codes = sorted({str(r.get("code")) for r in records})
+    if len(codes) > 1:
+        notes.append(f"the cached trials come from {len(codes)} versions of the code ({', '.join(codes)}); "
+                     f"delete {out_dir / 'trials.jsonl'} to rerun them all on the current one")
+    if args.oracle_masks and any(m in BASELINES for m in methods):
+        notes.append("baselines ran on the simulator's perfect (oracle) masks, not the learned segmenter")
+    header = (f"## {exp}: {len(records)} trials ({len(todo)} run now in {wall:.0f} s, the rest from the cache)\n\n"
+              f"command: `{md_cmd}`\n" + "".join(f"\nnote: {x}\n" for x in notes))
+    text = header + "\n" + md
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out_dir / "table.md", text.encode())
+    atomic_write_json(out_dir / "summary.json", {
+        "experiment": exp, "command": md_cmd, "trials_per_subject": n, "seed": args.seed, "methods": label_order,
+        "subjects": subjects, "objects": objects, "preset": preset, "mask_source": options["mask_source"],
+        "n_records": len(records), "code": codes, "summary": summary, "plots": plots,
+    })
+    _write_csv(out_dir / "summary.csv", rows)
+    print(text)
+    print(f"wrote {out_dir}/table.md, summary.json, summary.csv" + "".join(f", {Path(p).name}" for p in plots))
+    return 0
+
+
+def _import_provider(spec: str) -> Any:
+    import importlib
+
+    from skilladapt.errors import InvalidInputError
+
+    mod, _, fn = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(mod), fn)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise InvalidInputError(f"--provider {spec!r}: cannot import {fn!r} from {mod!r} ({exc}); "
+                                "expected MODULE:FUNC") from exc
+
+
+def _object_of(task_name: str) -> str:
+    from skilladapt.sim.tasks import get_task
+
+    return get_task(task_name).object_name
+
+
+def _argv_of(args: argparse.Namespace) -> list[str]:
+    """A command line that reproduces this run."""
+    a = [args.experiment, "--methods", *args.methods]
+    if args.experiment == "accuracy":
+        a += ["--objects", *args.objects, "--protocols", *args.protocols, "--skill-grasps", str(args.skill_grasps)]
+    else:
+        a += ["--tasks", *args.tasks]
+    if args.trials is not None:
+        a += ["--trials", str(args.trials)]
+    a += ["--seed", str(args.seed)]
+    if args.quick:
+        a.append("--quick")
+    if args.oracle_masks:
+        a.append("--oracle-masks")
+    if args.preset:
+        a += ["--preset", args.preset]
+    if args.provider:
+        a += ["--provider", args.provider]
+    a += ["--workers", str(args.workers), "--out", str(args.out)]
+    return a
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    import io
+
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_bytes(path, buf.getvalue().encode())

@@ -1,0 +1,109 @@
+"""Shared by the three experiments: the per-worker world and method context, and one alignment pair.
+
+:func:`align_pair` is what every trial does with a method: align the skill grasp (the adapter's
+``record_skill_grasp``), change to the deployment grasp (a callable: regrasp in the gripper, or the
+protocol (a) lie), align it (``deploy``) and read ``C`` from :meth:`GraspAdapter.correction`. An
+aligner that raises a :class:`~skilladapt.errors.SkillAdaptError` (servoing diverged, object lost,
+too few depth points, unreachable pose) — or lets Open3D's ``RuntimeError`` ("no correspondences
+found", coloured ICP on a sparse cloud) escape — is a failed alignment: the trial records it and falls back
+to ``C = I`` (what a robot that refuses to adapt would execute), so failures count against a method
+instead of disappearing from its statistics.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.adapter import GraspAdapter
+from skilladapt.errors import SkillAdaptError
+from skilladapt.sim.experiments.methods import CAMERA_MODALITY, MethodContext, build_aligner
+from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
+
+F64 = NDArray[np.float64]
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def method_context(spec: TrialSpec) -> MethodContext:
+    cache = worker_cache()
+    provider = spec.options.get("provider")
+    mask_source = spec.options.get("mask_source", "learned")
+    key = (repr(provider), mask_source)
+    ctx = cache.contexts.get(key)
+    if ctx is None:
+        ctx = cache.contexts[key] = MethodContext(provider, mask_source)
+    return ctx
+
+
+def camera_for(world: Any, method: str, seed: list[int]) -> Any:
+    from skilladapt.sim.camera import SimCamera
+
+    cam = SimCamera(world, CAMERA_MODALITY[method])  # type: ignore[arg-type]
+    cam.rng = np.random.default_rng(seed)  # the sensor noise of this trial, independent of the worker
+    return cam
+
+
+def sample_grasp(world: Any, around: F64, seed: list[int], attempts: int = 20, **limits: float) -> F64:
+    """A valid grasp from :class:`~skilladapt.sim.grasp.GraspSampler` around ``around``, seeded by
+    ``seed``; when its rejection sampling runs dry (a short handle, the peg's ±2.5 cm, against a ±10 cm
+    slide range) it starts again from ``seed + [attempt]`` — deterministic, the same distribution."""
+    from skilladapt.errors import InvalidInputError
+    from skilladapt.sim.grasp import GraspSampler
+
+    last: Exception | None = None
+    for attempt in range(attempts):
+        words = seed if attempt == 0 else [*seed, 1_000_003 + attempt]
+        try:
+            return GraspSampler(world, around, seed=words, **limits).sample()  # type: ignore[arg-type]
+        except InvalidInputError as exc:
+            last = exc
+    raise InvalidInputError(f"no valid grasp of {world.obj.name!r} after {attempts} sampler restarts: {last}")
+
+
+def align_pair(
+    spec: TrialSpec,
+    world: Any,
+    robot: Any,
+    camera: Any,
+    to_deployment: Callable[[], None],
+) -> dict[str, Any]:
+    """Align the grasp held now as the skill grasp, call ``to_deployment()``, align again; ``C`` and timings."""
+    ctx = method_context(spec)
+    out: dict[str, Any] = {"aligned": True, "error": None}
+    t_wall = time.perf_counter()
+    try:
+        aligner = build_aligner(spec.method, world, camera, ctx, seed=int(spec.rng_seed("aligner")[-1]))
+        adapter = GraspAdapter({world.obj.name: aligner})
+        t0 = robot.now()
+        a_s = adapter.record_skill_grasp("skill", world.obj.name, robot, camera)
+        out["skill_robot_s"] = robot.now() - t0
+        out["skill_info"] = _small_info(a_s.info)
+        to_deployment()
+        t0 = robot.now()
+        a_d = adapter.deploy(world.obj.name, robot, camera)
+        out["deploy_robot_s"] = robot.now() - t0
+        out["deploy_info"] = _small_info(a_d.info)
+        corr = adapter.correction("skill")
+        out["C_est"] = corr.C_eef
+        out["confidence"] = corr.confidence
+    except (SkillAdaptError, RuntimeError) as exc:  # RuntimeError: Open3D's "no correspondences" (coloured ICP)
+        out.update(aligned=False, error=f"{type(exc).__name__}: {_ANSI.sub('', str(exc))[:300]}", C_est=se3.identity())
+    out["align_wall_s"] = time.perf_counter() - t_wall
+    return out
+
+
+def _small_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The aligner's diagnostics without the bulky parts (servo history, matrices)."""
+    keep = {}
+    for k, v in info.items():
+        if k in ("history", "X_pose"):
+            continue
+        if isinstance(v, str | int | float | bool | type(None)):
+            keep[k] = v
+    return keep

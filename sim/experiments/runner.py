@@ -1,0 +1,255 @@
+"""Running trials: an append-only JSONL cache keyed per trial, and a process pool with a progress bar.
+
+A trial is a :class:`TrialSpec` (picklable: names, seeds and indices, never a MuJoCo object). Each
+worker process builds its own worlds (MuJoCo models and GL contexts do not pickle) and keeps the
+last few in a small cache, so consecutive trials on one object reuse a world. Results are appended
+to ``trials.jsonl`` by the parent only, one line per finished trial, flushed and fsynced: an
+interrupted run resumes where it stopped, a finished one re-renders its tables without simulating.
+A torn last line (the process was killed mid-write) is ignored on load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import zlib
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: bump when a change to the trial procedure makes old cached results incomparable
+PROCEDURE_VERSION = 2
+#: the sources whose change can change a trial's outcome (fingerprinted into every record)
+_FINGERPRINTED = ("sim/*.py", "sim/tasks/*.py", "sim/experiments/*.py", "skilladapt/*.py", "skilladapt/align/*.py",
+                  "skilladapt/baselines/*.py", "skilladapt/segment/*.py")
+_CODE: str | None = None
+
+
+def code_fingerprint() -> str:
+    """A short hash of the simulator, method and experiment sources this trial ran with. Records of one
+    key from different code are not comparable: the summary says when a cache mixes fingerprints."""
+    global _CODE
+    if _CODE is None:
+        import hashlib
+
+        root = Path(__file__).resolve().parents[2]
+        h = hashlib.sha256()
+        for pattern in _FINGERPRINTED:
+            for f in sorted(root.glob(pattern)):
+                h.update(f.relative_to(root).as_posix().encode())
+                h.update(f.read_bytes())
+        _CODE = h.hexdigest()[:12]
+    return _CODE
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial. ``key`` identifies it in the cache: experiment / protocol / subject / method label / seed / index."""
+
+    experiment: str  # "accuracy", "peg" or "tasks"
+    protocol: str  # accuracy: "emulated" | "regrasp"; peg/tasks: "replay"
+    subject: str  # object (accuracy) or task name (peg, tasks)
+    method: str
+    label: str  # method label (carries the mask source of the baselines, the preset of learned methods)
+    seed: int
+    index: tuple[int, ...]  # accuracy: (skill grasp i, deployment j); peg/tasks: (trial k,)
+    options: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+
+    @property
+    def key(self) -> str:
+        idx = ".".join(str(i) for i in self.index)
+        return f"v{PROCEDURE_VERSION}/{self.experiment}/{self.protocol}/{self.subject}/{self.label}/s{self.seed}/{idx}"
+
+    def base_seed(self, *parts: object) -> list[int]:
+        """A seed for ``np.random.default_rng`` from the run seed, the experiment, the subject and
+        ``parts``: stable across processes and runs (no ``hash()``) and independent of the method and
+        the protocol, so every method sees the same grasps and fixture poses."""
+        words = [int(self.seed), zlib.crc32(self.experiment.encode()), zlib.crc32(self.subject.encode())]
+        for p in parts:
+            words.append(int(p) if isinstance(p, int | np.integer) else zlib.crc32(str(p).encode()))
+        return words
+
+    def rng_seed(self, *parts: object) -> list[int]:
+        """:meth:`base_seed` of this trial's index, the protocol, the method and ``parts`` (sensor noise,
+        RANSAC): different for every trial."""
+        return self.base_seed(*self.index, self.protocol, self.label, *parts)
+
+
+# --------------------------------------------------------------------------------------------
+# the cache
+# --------------------------------------------------------------------------------------------
+
+
+class ResultStore:
+    """Append-only JSONL of trial records (each has ``key``); the latest record of a key wins."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.records: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            with self.path.open("r", encoding="utf-8") as fh:
+                for line in fh:
+                    line = line.strip()
+                    if not line:
+                        continue
+                    try:
+                        rec = json.loads(line)
+                    except json.JSONDecodeError:
+                        continue  # a torn line from an interrupted write
+                    if isinstance(rec, dict) and "key" in rec:
+                        self.records[rec["key"]] = rec
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.records
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def append(self, rec: dict[str, Any]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        line = json.dumps(_jsonable(rec), sort_keys=True)
+        with self.path.open("a", encoding="utf-8") as fh:
+            # a torn last line (killed mid-write) must not swallow this record
+            if fh.tell() > 0 and not self._ends_with_newline():
+                fh.write("\n")
+            fh.write(line + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.records[rec["key"]] = rec
+
+    def _ends_with_newline(self) -> bool:
+        with self.path.open("rb") as fh:
+            fh.seek(-1, os.SEEK_END)
+            return fh.read(1) == b"\n"
+
+    def get(self, specs: Iterable[TrialSpec]) -> list[dict[str, Any]]:
+        return [self.records[s.key] for s in specs if s.key in self.records]
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+# --------------------------------------------------------------------------------------------
+# per-worker state
+# --------------------------------------------------------------------------------------------
+
+
+class WorkerCache:
+    """The worlds of one process (LRU, ``maxsize`` of them) and the method context."""
+
+    def __init__(self, maxsize: int = 2) -> None:
+        self.maxsize = maxsize
+        self.worlds: OrderedDict[Any, Any] = OrderedDict()
+        self.contexts: dict[Any, Any] = {}
+
+    def world(self, key: Any, build: Callable[[], Any]) -> Any:
+        if key in self.worlds:
+            self.worlds.move_to_end(key)
+            return self.worlds[key]
+        while len(self.worlds) >= self.maxsize:
+            _, old = self.worlds.popitem(last=False)
+            close = getattr(old, "close", None)
+            if callable(close):
+                close()
+        w = build()
+        self.worlds[key] = w
+        return w
+
+
+_CACHE: WorkerCache | None = None
+
+
+def worker_cache() -> WorkerCache:
+    global _CACHE
+    if _CACHE is None:
+        _CACHE = WorkerCache()
+    return _CACHE
+
+
+def _init_worker(threads: int) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    try:
+        import torch
+
+        torch.set_num_threads(threads)
+    except ImportError:  # pragma: no cover - torch is a core dependency
+        pass
+
+
+def _execute(fn: Callable[[TrialSpec], dict[str, Any]], spec: TrialSpec) -> dict[str, Any]:
+    rec = fn(spec)
+    rec.update(code=code_fingerprint(), key=spec.key, experiment=spec.experiment, protocol=spec.protocol,
+               subject=spec.subject, method=spec.method, label=spec.label, seed=spec.seed, index=list(spec.index))
+    return rec
+
+
+def run_trials(
+    specs: Sequence[TrialSpec],
+    fn: Callable[[TrialSpec], dict[str, Any]],
+    store: ResultStore,
+    *,
+    workers: int = 2,
+    progress: bool = True,
+    desc: str = "trials",
+) -> list[dict[str, Any]]:
+    """Run the specs not yet in ``store`` (``fn`` must be a module-level function), append each result
+    as it finishes, and return the records of all ``specs`` in order."""
+    todo = [s for s in dict.fromkeys(specs) if s.key not in store]
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, disable=not progress, file=sys.stderr,
+               dynamic_ncols=True)
+    try:
+        if not todo:
+            pass
+        elif workers <= 1:
+            _init_worker(threads=max(1, os.cpu_count() or 1))
+            for s in todo:
+                store.append(_execute(fn, s))
+                bar.update(1)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no inherited GL or torch state
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                                     initargs=(1,)) as pool:
+                pending = set()
+                it = iter(todo)
+                # keep the queue short so an interrupt loses little and results stream in order-ish
+                for s in it:
+                    pending.add(pool.submit(_execute, fn, s))
+                    if len(pending) >= 2 * workers:
+                        break
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        store.append(f.result())
+                        bar.update(1)
+                        nxt = next(it, None)
+                        if nxt is not None:
+                            pending.add(pool.submit(_execute, fn, nxt))
+    finally:
+        bar.close()
+    return store.get(specs)
+
+
+def spec_dict(spec: TrialSpec) -> dict[str, Any]:
+    return asdict(spec)

@@ -1,0 +1,265 @@
+"""The experiments package: protocol (a)'s lying kinematics (true C = M⁻¹), the trial cache, and a tiny
+quick run of each experiment end to end (oracle, none, icp; one object / task; 2 trials), resumed."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import pytest
+
+from skilladapt import se3
+from skilladapt.adapter import GraspAdapter
+from skilladapt.metrics import pose_errors
+from skilladapt.sim.experiments.methods import DisplacedRobot, check_methods, method_label
+from skilladapt.sim.experiments.runner import ResultStore, TrialSpec
+
+# ------------------------------------------------------------------------------ pure algebra
+
+
+class _KinematicRobot:
+    """A perfect kinematic robot holding an object at ``T_eef_obj`` (no simulator)."""
+
+    control_dt = 0.02
+
+    def __init__(self, T_eef_obj: np.ndarray) -> None:
+        self.T = se3.identity()
+        self.G = T_eef_obj
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def eef_pose(self) -> np.ndarray:
+        return self.T.copy()
+
+    def move_eef_to(self, T: np.ndarray, *, max_duration_s: float | None = None) -> None:
+        self.T = np.asarray(T, float).copy()
+        self.t += 0.1
+
+    def servo_eef(self, T: np.ndarray) -> None:
+        self.move_eef_to(T)
+
+    def object_pose(self) -> np.ndarray:
+        return self.T @ self.G
+
+
+def _rand(rng: np.random.Generator, t: float = 0.05, r: float = 0.5) -> np.ndarray:
+    return se3.random_uniform_box(rng, t, r)
+
+
+def test_displaced_robot_shows_the_grasp_M_S():
+    """An observer trusting the reported pose T sees the object at T · (M · S): the emulated grasp is M · S."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        S, M, T = _rand(rng), _rand(rng), _rand(rng, 0.5, 2.0)
+        inner = _KinematicRobot(S)
+        bot = DisplacedRobot(inner, M)
+        bot.move_eef_to(T)
+        np.testing.assert_allclose(bot.eef_pose(), T, atol=1e-12)
+        np.testing.assert_allclose(inner.eef_pose(), T @ M, atol=1e-12)  # truly displaced by M
+        np.testing.assert_allclose(inner.object_pose(), bot.eef_pose() @ (M @ S), atol=1e-12)
+        # the corrective transform of skill grasp S to the emulated grasp M·S is M⁻¹
+        np.testing.assert_allclose(S @ se3.inverse(M @ S), se3.inverse(M), atol=1e-12)
+
+
+def test_world_motion_through_the_lie_is_unchanged():
+    """A world-frame step W, expressed in the reported EEF frame and commanded, moves the true EEF by W
+    (so the calibrated baselines servo correctly under protocol (a))."""
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        M, T0, W = _rand(rng), _rand(rng, 0.5, 2.0), _rand(rng, 0.1, 0.5)
+        inner = _KinematicRobot(se3.identity())
+        bot = DisplacedRobot(inner, M)
+        bot.move_eef_to(T0)
+        T_true_before = inner.eef_pose()
+        T_rep = bot.eef_pose()
+        V = se3.inverse(T_rep) @ W @ T_rep
+        bot.move_eef_to(T_rep @ V)
+        np.testing.assert_allclose(inner.eef_pose(), W @ T_true_before, atol=1e-10)
+
+
+def test_oracle_under_the_lie_gives_M_inverse(monkeypatch):
+    """The adapter with the apparent-grasp oracle: skill grasp aligned honestly, then M set: C = M⁻¹."""
+    import skilladapt.sim.experiments.methods as methods
+    from skilladapt.sim.grasp import get_grasp
+
+    class _World:  # stands in for the world; the oracle reads its true grasp through get_grasp
+        def __init__(self, G: np.ndarray) -> None:
+            self.G = G
+
+    monkeypatch.setattr("skilladapt.sim.grasp.get_grasp", lambda w: w.G if isinstance(w, _World) else get_grasp(w))
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        S, M = _rand(rng), _rand(rng)
+        world = _World(S)
+        bot = DisplacedRobot(_KinematicRobot(S))
+        ad = GraspAdapter({"obj": methods.ApparentOracleAligner(world)})
+        ad.record_skill_grasp("s", "obj", bot, None)  # type: ignore[arg-type]
+        bot.M = M
+        ad.deploy("obj", bot, None)  # type: ignore[arg-type]
+        C = ad.correction("s").C_eef
+        np.testing.assert_allclose(C, se3.inverse(M), atol=1e-10)
+        assert pose_errors(C, se3.inverse(M)).translation_mm[0] < 1e-6
+
+
+def test_method_names_and_labels():
+    assert check_methods(["icp", "oracle", "icp"]) == ["icp", "oracle"]
+    with pytest.raises(Exception, match="unknown method"):
+        check_methods(["dino"])
+    assert method_label("icp", "oracle") == "icp@oracle_masks"
+    assert method_label("rgb", "oracle") == "rgb"
+    assert method_label("icp", "learned") == "icp"
+
+
+def test_result_store_resumes_past_a_torn_line(tmp_path):
+    p = tmp_path / "trials.jsonl"
+    s = ResultStore(p)
+    s.append({"key": "a", "x": np.float64(1.0), "m": np.eye(2)})
+    s.append({"key": "b", "x": 2})
+    with p.open("a") as fh:
+        fh.write('{"key": "c", "x"')  # killed mid-write
+    s2 = ResultStore(p)
+    assert set(s2.records) == {"a", "b"} and s2.records["a"]["m"] == [[1.0, 0.0], [0.0, 1.0]]
+    s2.append({"key": "c", "x": 3})
+    assert set(ResultStore(p).records) == {"a", "b", "c"}
+
+
+def test_trial_seeds_are_stable_and_method_independent():
+    a = TrialSpec("accuracy", "emulated", "hammer", "icp", "icp", 0, (1, 2))
+    b = TrialSpec("accuracy", "regrasp", "hammer", "oracle", "oracle", 0, (1, 2))
+    assert a.base_seed("skill", 1) == b.base_seed("skill", 1)  # same grasps for every method and protocol
+    assert a.rng_seed("camera") != b.rng_seed("camera")
+    assert a.key != b.key and a.key.startswith("v")
+    assert TrialSpec("accuracy", "emulated", "hammer", "icp", "icp", 1, (1, 2)).base_seed("skill", 1) != a.base_seed(
+        "skill", 1)
+
+
+# ------------------------------------------------------------------------------ simulator
+
+
+def test_displaced_sim_robot_matches_the_emulated_grasp():
+    """In the simulator: with the lie M the object's true pose equals reported EEF · M · S."""
+    from skilladapt.sim import SimRobot, build_world
+    from skilladapt.sim.objects import get_object
+
+    with build_world(obj=get_object("hammer")) as world:
+        robot = SimRobot(world)
+        S = world.T_eef_obj_current
+        M = se3.from_xyz_rotvec([0.02, -0.005, 0.01, 0.1, -0.2, 0.05])
+        bot = DisplacedRobot(robot, M)
+        bot.teleport_eef_to(world.T_world_ref)
+        np.testing.assert_allclose(bot.eef_pose(), world.T_world_ref, atol=1e-4)
+        np.testing.assert_allclose(world.object_pose(), bot.eef_pose() @ M @ S, atol=1e-9)
+
+
+def _read(path):
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+@pytest.mark.slow
+def test_quick_accuracy_run_end_to_end_and_resume(tmp_path, capsys):
+    from skilladapt.sim.experiments.cli import main
+
+    argv = ["accuracy", "--methods", "oracle", "none", "icp", "--objects", "hammer", "--trials", "2", "--quick",
+            "--oracle-masks", "--out", str(tmp_path), "--no-progress", "--workers", "2"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    d = tmp_path / "accuracy"
+    for f in ("trials.jsonl", "summary.json", "summary.csv", "table.md", "accuracy_emulated.png",
+              "accuracy_regrasp.png"):
+        assert (d / f).exists(), f
+    recs = _read(d / "trials.jsonl")
+    assert len(recs) == 2 * 3 * 2  # protocols × methods × trials
+    summ = json.loads((d / "summary.json").read_text())["summary"]
+    for proto in ("emulated", "regrasp"):
+        row = summ[proto]["hammer"]
+        assert row["oracle"]["translation_norm_mm_mean"] < 1e-6
+        assert row["none"]["translation_norm_mm_mean"] > 1.0  # the grasps did change
+        assert row["icp@oracle_masks"]["translation_norm_mm_mean"] < row["none"]["translation_norm_mm_mean"]
+    for r in recs:
+        if r["protocol"] == "emulated":  # protocol (a): the true C is M⁻¹
+            np.testing.assert_allclose(r["C_true"], se3.inverse(np.array(r["M"])), atol=1e-9)
+    assert "icp@oracle_masks" in out and "| **average** |" in out
+
+    # a finished run re-renders from the cache without simulating
+    assert main(argv) == 0
+    assert "(0 run now" in capsys.readouterr().out
+    # an interrupted run (a torn last line, two trials missing) resumes and runs only what is missing
+    lines = (d / "trials.jsonl").read_text().splitlines()
+    (d / "trials.jsonl").write_text("\n".join(lines[:-2]) + "\n" + lines[-2][:20])
+    assert main(argv) == 0
+    assert "(2 run now" in capsys.readouterr().out
+    again = ResultStore(d / "trials.jsonl").records  # the torn line stays in the file and is skipped
+    assert len(again) == len(recs)
+    for r in recs:  # deterministic: the rerun trials reproduce the originals
+        np.testing.assert_allclose(again[r["key"]]["C_est"], r["C_est"], atol=1e-6)
+
+
+@pytest.mark.slow
+def test_quick_task_run_end_to_end(tmp_path, capsys):
+    from skilladapt.sim.experiments.cli import main
+
+    argv = ["tasks", "--methods", "oracle", "none", "icp", "--tasks", "hammer", "--trials", "2", "--oracle-masks",
+            "--out", str(tmp_path), "--no-progress", "--workers", "1"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    d = tmp_path / "tasks"
+    assert (d / "tasks.png").exists() and (d / "summary.csv").exists()
+    summ = json.loads((d / "summary.json").read_text())["summary"]["hammer"]
+    assert summ["oracle"]["success_rate"] == 1.0
+    assert summ["oracle"]["n"] == 2 and summ["none"]["n"] == 2 and summ["icp@oracle_masks"]["n"] == 2
+    assert "targets (paper)" in out
+    assert main(argv) == 0
+    assert "(0 run now" in capsys.readouterr().out
+
+
+def test_register_adds_the_three_commands():
+    import argparse
+
+    from skilladapt.sim.experiments.cli import register
+
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers(dest="cmd")
+    register(sub)
+    for name in ("accuracy", "peg", "tasks"):
+        a = ap.parse_args([name, "--methods", "oracle", "--trials", "3"])
+        assert a.experiment == name and a.trials == 3 and callable(a.func)
+
+
+def test_a_bad_provider_fails_clearly(tmp_path, capsys):
+    from skilladapt.sim.experiments.cli import main
+
+    assert main(["peg", "--methods", "rgb", "--tasks", "peg_8mm", "--trials", "1", "--out", str(tmp_path),
+                 "--provider", "no_such_module:provider", "--no-progress"]) == 2
+    assert "MODULE:FUNC" in capsys.readouterr().err
+
+
+def fake_provider(object_name: str, modality: str):
+    """A model provider standing in for skilladapt.sim.learning: C = I and a box mask around the image centre."""
+    from skilladapt.aligner import FixedAligner
+
+    def segment(frame):
+        h, w = frame.shape
+        m = np.zeros((h, w), bool)
+        m[h // 4 : 3 * h // 4, w // 4 : 3 * w // 4] = True
+        return m
+
+    return FixedAligner(se3.identity()), segment
+
+
+def test_learned_rows_come_from_the_provider(tmp_path, capsys):
+    """The learned methods and the baselines' segmentation come from the provider (no oracle masks)."""
+    from skilladapt.sim.experiments.cli import main
+
+    assert main(["accuracy", "--methods", "rgb", "none", "icp", "--objects", "hammer", "--protocols", "emulated",
+                 "--trials", "1", "--provider", f"{__name__}:fake_provider", "--out", str(tmp_path),
+                 "--no-progress", "--no-plot", "--workers", "1"]) == 0
+    summ = json.loads((tmp_path / "accuracy" / "summary.json").read_text())
+    row = summ["summary"]["emulated"]["hammer"]
+    assert set(row) == {"rgb", "none", "icp"} and summ["mask_source"] == "learned"
+    assert row["rgb"]["translation_norm_mm_mean"] == pytest.approx(row["none"]["translation_norm_mm_mean"])
+    assert "oracle masks" not in capsys.readouterr().out
