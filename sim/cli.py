@@ -40,4 +40,5 @@ def register(sub: Any) -> None:
         experiments_cli = importlib.import_module("skilladapt.sim.experiments.cli")
     except ModuleNotFoundError:
         return
-    experiments_cli.register(sub)
+    bench = sub.add_parser("bench", help="the paper's experiments: accuracy, peg, tasks")
+    experiments_cli.register(bench.add_subparsers(dest="experiment_cmd", metavar="EXPERIMENT", required=True))
