@@ -4,9 +4,13 @@ The method itself (``skilladapt.collect``, ``segment``, ``align``, ``pipeline``)
 Robot and Camera protocols. This module supplies them from the simulation and caches what it
 produces, one folder per object, modality and preset::
 
-    <root>/eef/<modality>-<preset>/            EEF-only dataset (once per robot and camera)
-    <root>/<object>/<modality>-<preset>/data/  the object's dataset (reference grasp held)
-    <root>/<object>/<modality>-<preset>/models/  segmenters, f, g, bundle.json, timings.json
+    <root>/eef/<modality>-<c>/                        EEF-only dataset (once per robot and camera)
+    <root>/<object>/data-<modality>-<c>/               the object's dataset (reference grasp held)
+    <root>/<object>/<modality>-<preset>-<h>/models/    segmenters, f, g, bundle.json, timings.json
+
+``<c>`` hashes the collection config, ``<h>`` the whole pipeline config (wall-clock budgets
+excluded), so a changed preset retrains and a changed collection recollects, never reusing stale
+files; datasets are shared by the presets that collect alike.
 
 Every step is resumable: a finished step is skipped, an interrupted collection or training
 continues where it stopped. Collection moves the arm kinematically (``teleport_eef_to``: IK and
@@ -15,10 +19,13 @@ set the joints, no dynamics), as a real robot would after settling at each pose.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +44,7 @@ from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
 F64 = NDArray[np.float64]
 DEFAULT_ROOT = Path("artifacts/models")
 MODALITIES = ("rgb", "depth", "rgbd")
+SEG_FILES = (".json", ".safetensors")
 
 
 def reference_grasp(object_name: str) -> F64:
@@ -52,28 +60,58 @@ def reference_grasp(object_name: str) -> F64:
     return np.eye(4)
 
 
+def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str | None = None) -> str:
+    """Short hash of a pipeline config (or any part of it, as a JSON-able dict) and the modality."""
+    d = config.to_json() if isinstance(config, pipeline.PipelineConfig) else json.loads(json.dumps(config, default=str))
+    if isinstance(d.get("collect"), dict) and modality is not None:
+        d["collect"]["modality"] = modality
+    d.pop("servo", None)  # applied when the models are loaded (ensure_models updates the bundle's copy)
+    d.get("coarse", {}).pop("budget_s", None)  # a budget only caps time: not what is learned
+    d.get("fine", {}).pop("budget_s", None)
+    d.get("segmenter", {}).pop("budget_s", None)
+    return hashlib.sha256(json.dumps([d, modality], sort_keys=True).encode()).hexdigest()[:8]
+
+
 @dataclass(frozen=True)
 class ModelPaths:
+    """Where a run's data and models live. The folder names carry a short hash of what produced
+    them (the collection config for the datasets, the whole pipeline config for the models), so a
+    changed preset never reuses stale models; ``config`` defaults to the named preset's."""
+
     root: Path
     object_name: str
     modality: str
     preset: str
+    config: pipeline.PipelineConfig | None = None
+
+    def _cfg(self) -> pipeline.PipelineConfig:
+        return self.config if self.config is not None else pipeline.preset(self.preset)
+
+    def _collect_hash(self) -> str:
+        return config_hash(asdict(self._cfg().collect) | {"modality": self.modality}, self.modality)
 
     @property
     def run(self) -> Path:
-        return self.root / self.object_name / f"{self.modality}-{self.preset}"
+        return self.root / self.object_name / f"{self.modality}-{self.preset}-{config_hash(self._cfg(), self.modality)}"
 
     @property
     def data(self) -> Path:
-        return self.run / "data"
+        return self.root / self.object_name / f"data-{self.modality}-{self._collect_hash()}"
 
     @property
     def models(self) -> Path:
         return self.run / "models"
 
     @property
+    def segmenters(self) -> Path:
+        """Cache of the segmenters, shared by the runs that collect and segment alike."""
+        c = self._cfg()
+        h = config_hash({"collect": asdict(c.collect) | {"modality": self.modality}, "seg": asdict(c.segmenter)})
+        return self.root / self.object_name / f"segmenters-{self.modality}-{h}"
+
+    @property
     def eef_data(self) -> Path:
-        return self.root / "eef" / f"{self.modality}-{self.preset}"
+        return self.root / "eef" / f"{self.modality}-{self._collect_hash()}"
 
     @property
     def timings(self) -> Path:
@@ -93,6 +131,24 @@ def _timed(timings: dict[str, float], key: str, fn: Callable[[], Any]) -> Any:
     return out
 
 
+def _update_servo(bundle: Path, cfg: pipeline.PipelineConfig) -> None:
+    """The servo settings are not learned: a cached bundle takes the preset's current ones."""
+    b = json.loads(bundle.read_text())
+    servo = json.loads(json.dumps(asdict(cfg.servo)))
+    if b.get("servo") != servo:
+        b["servo"] = servo
+        atomic_write_json(bundle, b)
+
+
+def torch_threads_for_load() -> int:
+    """Intra-op threads for training on a shared machine: torch's default (all cores) collapses
+    when the cores are oversubscribed (its OpenMP workers spin at every barrier: measured ~6 img/s
+    instead of ~130 with 2 threads on 2 busy cores), so use only the cores the load leaves free."""
+    cores = os.cpu_count() or 1
+    free = cores - os.getloadavg()[0]
+    return int(max(1, min(cores, round(free))))
+
+
 def models_ready(paths: ModelPaths) -> bool:
     return (paths.models / pipeline.BUNDLE).exists()
 
@@ -110,12 +166,31 @@ def ensure_models(
     """Collect, segment and train what ``object_name`` needs (skipping what is done); returns the model dir."""
     if modality not in MODALITIES:
         raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
-    paths = ModelPaths(Path(root), object_name, modality, preset)
-    if models_ready(paths):
-        return paths.models
     cfg = config or pipeline.preset(preset)
     cfg.collect.modality = modality
+    paths = ModelPaths(Path(root), object_name, modality, preset, cfg)
+    if models_ready(paths):
+        _update_servo(paths.models / pipeline.BUNDLE, cfg)
+        return paths.models
     scene = scene or SceneConfig()
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(min(threads, torch_threads_for_load()))
+    try:
+        return _ensure(paths, object_name, modality, cfg, scene, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _ensure(
+    paths: ModelPaths,
+    object_name: str,
+    modality: str,
+    cfg: pipeline.PipelineConfig,
+    scene: SceneConfig,
+    progress: bool,
+) -> Path:
     timings: dict[str, float] = json.loads(paths.timings.read_text()) if paths.timings.exists() else {}
 
     def collect_eef() -> None:
@@ -151,14 +226,37 @@ def ensure_models(
         finally:
             world.close()
 
+    def cached(key: str, fn: Callable[[], Any], where: Path) -> None:
+        """Run ``fn`` timed; a step whose output is shared with other runs (``where``) records the
+        time it took when it was made, so the timings are the pipeline's, reused or not."""
+        if key in timings:
+            return
+        marker = where.with_name(where.name + ".seconds.json")
+        if marker.exists():
+            fn()  # verifies / finishes it (fast when complete)
+            timings[key] = float(json.loads(marker.read_text())["seconds"])
+            timings[key.removesuffix("_s") + "_reused"] = 1.0
+            return
+        _timed(timings, key, fn)
+        atomic_write_json(marker, {"seconds": timings[key]})
+
     paths.models.mkdir(parents=True, exist_ok=True)
-    _timed(timings, "collect_eef_s", collect_eef)
-    _timed(timings, "collect_object_s", collect_object)
-    _timed(
-        timings,
-        "segmenters_s",
-        lambda: pipeline.train_segmenters(paths.data, paths.eef_data, paths.models, config=cfg, progress=progress),
-    )
+    cached("collect_eef_s", collect_eef, paths.eef_data)
+    cached("collect_object_s", collect_object, paths.data)
+
+    def segmenters() -> None:
+        names = [f"{n}{ext}" for n in (pipeline.EEF_SEGMENTER, pipeline.OBJECT_SEGMENTER) for ext in SEG_FILES]
+        cache = paths.segmenters
+        if not all((cache / n).exists() for n in names):
+            tmp = cache.with_name(cache.name + ".tmp")
+            shutil.rmtree(tmp, ignore_errors=True)
+            pipeline.train_segmenters(paths.data, paths.eef_data, tmp, config=cfg, progress=progress)
+            shutil.rmtree(cache, ignore_errors=True)
+            tmp.rename(cache)
+        for n in names:
+            shutil.copy2(cache / n, paths.models / n)
+
+    cached("segmenters_s", segmenters, paths.segmenters)
     atomic_write_json(paths.timings, timings)
     stats = _timed(
         timings,
@@ -166,6 +264,8 @@ def ensure_models(
         lambda: pipeline.train_alignment(paths.data, paths.models, config=cfg, progress=progress),
     )
     timings["total_s"] = sum(v for k, v in timings.items() if k.endswith("_s") and k != "total_s")
+    timings["cpu_load_1min"] = os.getloadavg()[0]  # the machine's load when it finished (shared CPUs)
+    timings["torch_threads"] = float(__import__("torch").get_num_threads())
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
     return paths.models

@@ -46,6 +46,7 @@ EEF_SEGMENTER = "eef_segmenter"
 OBJECT_SEGMENTER = "object_segmenter"
 COARSE = "f"
 FINE = "g"
+EEF_REFERENCE_MASK = "eef_reference_mask.npy"  # the EEF segmenter's mask on the reference frame
 
 
 #: narrower ranges for the tiny preset (a tiny model cannot cover the full range in seconds)
@@ -96,13 +97,21 @@ class PipelineConfig:
 
     @staticmethod
     def default() -> PipelineConfig:
-        """The demo: ~3000 samples, 64² crops, a few minutes per model on 2 CPU cores."""
+        """The demo: ~3000 samples; f on 48² crops (150 s), g on 64² crops (240 s), each with one
+        encoder shared by the position and orientation heads (half the compute of two: more epochs
+        in the budget, which on 2 CPU cores buys more accuracy than the second encoder)."""
         return PipelineConfig(
             collect=CollectConfig(),
             segmenter=SegmenterConfig(size=64, widths=(8, 16, 32), steps=1500, batch=16, budget_s=180.0),
-            coarse=AlignTrainConfig(size=64, epochs=40, budget_s=360.0),
-            fine=AlignTrainConfig(size=64, epochs=40, budget_s=300.0),
-            servo=ServoConfig(),
+            # f only has to bring the grasp into g's range: a cheaper 48² input, one shared encoder;
+            # g decides the final accuracy, so it gets the larger share of the time
+            coarse=AlignTrainConfig(size=48, separate=False, epochs=40, budget_s=150.0),
+            fine=AlignTrainConfig(size=64, separate=False, epochs=60, budget_s=240.0),
+            # measured (sim hammer, 20 emulated pairs): switching to g earlier (g's range is ±15 mm /
+            # ±11°) with a stiffer gain reaches the 5-s accuracy of the old settings in 2 s of robot time
+            servo=ServoConfig(
+                time_budget_s=2.0, gain=0.8, switch_tol_m=0.012, switch_tol_rad=0.1, coarse_fraction=0.35
+            ),
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -251,6 +260,7 @@ def train_alignment(
     masks = np.stack([obj.spec.unwarp_mask(m) for m in p])
     ref_frame = ds.reference_frame()
     eef_ref = eef.predict(ref_frame)
+    np.save(model_dir / EEF_REFERENCE_MASK, np.asarray(eef_ref, bool))
     ref_area = float(obj.predict(ref_frame).sum())
     base = InputSpec(
         ds.modality, ds.manifest.resolution, cfg.coarse.size, None, obj.spec.depth_far_m, obj.spec.depth_scale_m
@@ -321,4 +331,12 @@ def load_aligner(
         sdict = {k: v for k, v in b.get("servo", {}).items() if k in ServoConfig.__dataclass_fields__}
         servo = ServoConfig(**sdict)
     se3.check_rigid(f.R_world_eef, "R_world_eef")
-    return VisualServoAligner(seg, f, g, servo, reference_area_px=b.get("reference_area_px"))
+    eef_ref = None
+    if (model_dir / EEF_REFERENCE_MASK).exists():
+        try:
+            eef_ref = np.load(model_dir / EEF_REFERENCE_MASK).astype(bool)
+        except (OSError, ValueError) as e:
+            raise CorruptStateError(f"{model_dir / EEF_REFERENCE_MASK} cannot be read: {e}") from e
+    return VisualServoAligner(
+        seg, f, g, servo, reference_area_px=b.get("reference_area_px"), eef_reference_mask=eef_ref
+    )

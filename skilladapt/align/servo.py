@@ -66,6 +66,17 @@ class ServoConfig:
     diverge_factor: float = 3.0
     diverge_steps: int = 6
     max_iterations: int = 500
+    # training always hides the object where the EEF is at the reference pose (augment step 1); while
+    # servoing the EEF is elsewhere, so hide the same pixels in the live mask (no unseen pixels)
+    mask_reference_eef: bool = False  # measured: helps the regrasp protocol, hurts the emulated one
+    # test-time augmentation by motion: after the loop, g is applied at ``dither`` small known EEF
+    # offsets (uniform in ±dither_m / ±dither_rad per axis, a fixed pattern) around the final pose;
+    # X = p · P holds at every pose, so the estimates there are averaged with the last ones. Each
+    # visit takes at most ``dither_step_s`` of robot time, reserved from the time budget.
+    dither: int = 0
+    dither_m: float = 0.003
+    dither_rad: float = float(np.deg2rad(1.5))
+    dither_step_s: float = 0.12
 
 
 def _step_size(V: F64) -> tuple[float, float]:
@@ -102,8 +113,10 @@ class VisualServoAligner:
         fine: AlignmentModel | None = None,
         config: ServoConfig | None = None,
         reference_area_px: float | None = None,
+        eef_reference_mask: NDArray[np.bool_] | None = None,
     ) -> None:
         self.segmenter = segmenter
+        self.eef_reference_mask = None if eef_reference_mask is None else np.asarray(eef_reference_mask, bool)
         self.coarse = coarse
         self.fine = fine
         self.config = config or ServoConfig()
@@ -129,7 +142,11 @@ class VisualServoAligner:
     def predict(self, frame: Frame, model: AlignmentModel) -> tuple[F64, float]:
         """(p_t, segmented object area in px) for one frame."""
         mask = self.segmenter.predict(frame)
-        return model.predict(frame, mask), float(mask.sum())
+        area = float(mask.sum())
+        e = self.eef_reference_mask
+        if self.config.mask_reference_eef and e is not None and e.shape == mask.shape:
+            mask = mask & ~e
+        return model.predict(frame, mask), area
 
     def _stop(self, robot: Robot, why: str, info: dict[str, Any]) -> AlignmentError:
         try:
@@ -138,6 +155,20 @@ class VisualServoAligner:
             why += f" (and the hold command failed: {e})"
         info["failure"] = why
         return AlignmentError(f"visual servoing stopped: {why}")
+
+    def _dither(self, robot: Robot, camera: Camera, T_end: F64, model: AlignmentModel, R_inv: F64) -> list[F64]:
+        cfg = self.config
+        rng = np.random.default_rng(12345)
+        out: list[F64] = []
+        for _ in range(cfg.dither):
+            O = se3.random_uniform_box(rng, [cfg.dither_m] * 3, [cfg.dither_rad] * 3)
+            try:
+                robot.move_eef_to(T_end @ O, max_duration_s=max(robot.control_dt, cfg.dither_step_s))
+            except UnreachablePoseError:
+                continue
+            p, _ = self.predict(camera.capture(), model)
+            out.append(self._clip_to_range(p @ (R_inv @ robot.eef_pose())))
+        return out
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
         cfg = self.config
@@ -159,9 +190,11 @@ class VisualServoAligner:
         ref_area = self.reference_area_px
         it = 0
         converged = False
+        dither_model = self.fine if self.fine is not None else self.coarse
+        loop_budget = cfg.time_budget_s - (cfg.dither * cfg.dither_step_s if cfg.dither > 0 else 0.0)
         for it in range(cfg.max_iterations):  # noqa: B007 - reported below
             elapsed = robot.now() - t0
-            if elapsed >= cfg.time_budget_s:
+            if elapsed >= loop_budget:
                 break
             if phase == "coarse" and self.fine is not None and elapsed >= cfg.coarse_fraction * cfg.time_budget_s:
                 model, phase, phase_first, growing, last_size = self.fine, "fine", None, 0, np.inf
@@ -232,6 +265,8 @@ class VisualServoAligner:
         T_end = robot.eef_pose()
         X_pose = R_inv @ T_end
         recent = estimates[-cfg.average_last :] if estimates else [X_pose]
+        if cfg.dither > 0 and estimates:
+            recent = recent + self._dither(robot, camera, T_end, dither_model, R_inv)
         X = X_pose if cfg.final == "pose" else se3.project_to_se3(_mean_pose(recent))
         spread_m = float(np.mean([np.linalg.norm((se3.inverse(X) @ E)[:3, 3]) for E in recent]))
         spread_r = float(np.mean([se3.geodesic_angle((se3.inverse(X) @ E)[:3, :3]) for E in recent]))
