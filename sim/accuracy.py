@@ -43,6 +43,7 @@ from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.io import atomic_write_json
 from skilladapt.metrics import PoseErrors, format_summary_table, pose_errors
 from skilladapt.pipeline import load_aligner
+from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.learning import DEFAULT_ROOT, ensure_models, reference_grasp, timings
 
 F64 = NDArray[np.float64]
@@ -50,30 +51,6 @@ VARIANTS = ("none", "single-shot f", "f-only servo", "f->g servo")
 GRASP_RANGE = {"max_slide_m": 0.03, "max_rot_deg": 25.0, "max_depth_m": 0.006}
 M_TRANSLATION_M = (0.03, 0.01, 0.02)
 M_ROTATION_RAD = tuple(float(np.radians(a)) for a in (20.0, 20.0, 6.0))
-
-
-class _Displaced:
-    """A robot whose kinematics lie by the EEF-frame displacement ``M`` (the emulated protocol)."""
-
-    def __init__(self, robot: Any) -> None:
-        self.robot = robot
-        self.M = se3.identity()
-
-    @property
-    def control_dt(self) -> float:
-        return float(self.robot.control_dt)
-
-    def now(self) -> float:
-        return float(self.robot.now())
-
-    def eef_pose(self) -> F64:
-        return self.robot.eef_pose() @ se3.inverse(self.M)
-
-    def move_eef_to(self, T: F64, *, max_duration_s: float | None = None) -> None:
-        self.robot.move_eef_to(T @ self.M, max_duration_s=max_duration_s)
-
-    def servo_eef(self, T: F64) -> None:
-        self.robot.servo_eef(T @ self.M)
 
 
 def _sample_grasp(world: Any, around: F64, seed: int) -> F64:
@@ -166,7 +143,7 @@ def run(
     wall0 = time.perf_counter()
     try:
         robot = SimRobot(world)
-        bot = _Displaced(robot)
+        bot = DisplacedRobot(robot)
         camera = SimCamera(world, modality, seed=seed)
         rates = inference_rate(full, camera)
         methods = {"single-shot f": (single_shot, full), "f-only servo": (servo, f_only), "f->g servo": (servo, full)}
@@ -209,7 +186,7 @@ def run(
                         S_X, s_info = S_cache[v]
                         if protocol == "emulated":
                             world.set_grasp(S)
-                            bot.M = M  # type: ignore[assignment]
+                            bot.M = M
                         else:
                             world.set_grasp(D)
                             bot.M = se3.identity()
