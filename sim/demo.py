@@ -104,7 +104,8 @@ def run_demo(
     model_dir = ensure_models(object_name, modality, preset=preset, root=Path(artifacts), progress=progress)
     learn_t = timings(model_dir)
     for k, v in learn_t.items():
-        print(f"      {k:18s} {v:7.1f} s")
+        if k.endswith("_s"):  # stage times; the file also records the load and torch threads
+            print(f"      {k[:-2]:18s} {v:7.1f} s")
     aligner = load_aligner(model_dir)
 
     rng = np.random.default_rng(seed)

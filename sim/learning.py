@@ -193,38 +193,25 @@ def _ensure(
 ) -> Path:
     timings: dict[str, float] = json.loads(paths.timings.read_text()) if paths.timings.exists() else {}
 
-    def collect_eef() -> None:
-        world = _world(scene, None)
+    def collect(held: str | None) -> None:
+        """Algorithm 1 on the sim: ``held`` is the object in the gripper (None: the empty gripper)."""
+        world = _world(scene, held)
         try:
             robot = SimRobot(world)
-            pipeline.collect_eef(
-                robot,
-                SimCamera(world, modality),
-                paths.eef_data,
-                config=cfg.collect,
-                R_world_eef=world.T_world_ref,
-                move=robot.teleport_eef_to,
-                progress=progress,
-            )
+            camera = SimCamera(world, modality)
+            common = {"config": cfg.collect, "R_world_eef": world.T_world_ref, "move": robot.teleport_eef_to}
+            if held is None:
+                pipeline.collect_eef(robot, camera, paths.eef_data, progress=progress, **common)
+            else:
+                pipeline.collect_object(robot, camera, paths.data, object_name=held, progress=progress, **common)
         finally:
             world.close()
 
+    def collect_eef() -> None:
+        collect(None)
+
     def collect_object() -> None:
-        world = _world(scene, object_name)
-        try:
-            robot = SimRobot(world)
-            pipeline.collect_object(
-                robot,
-                SimCamera(world, modality),
-                paths.data,
-                object_name=object_name,
-                config=cfg.collect,
-                R_world_eef=world.T_world_ref,
-                move=robot.teleport_eef_to,
-                progress=progress,
-            )
-        finally:
-            world.close()
+        collect(object_name)
 
     def cached(key: str, fn: Callable[[], Any], where: Path) -> None:
         """Run ``fn`` timed; a step whose output is shared with other runs (``where``) records the
