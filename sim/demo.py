@@ -23,6 +23,7 @@ import argparse
 import json
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +90,7 @@ def run_demo(
     retrain: bool = False,
     video: bool = True,
     progress: bool = True,
+    servo_budget_s: float | None = 5.0,
 ) -> dict[str, Any]:
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -107,6 +109,8 @@ def run_demo(
         if k.endswith("_s"):  # stage times; the file also records the load and torch threads
             print(f"      {k[:-2]:18s} {v:7.1f} s")
     aligner = load_aligner(model_dir)
+    if servo_budget_s is not None:  # the preset's servo, with another time budget
+        aligner.config = replace(aligner.config, time_budget_s=float(servo_budget_s))
 
     rng = np.random.default_rng(seed)
     T_fix = task.sample_fixture_pose(rng)
@@ -263,6 +267,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT, help="cache of datasets and models")
     p.add_argument("--retrain", action="store_true", help="discard cached datasets and models of this run")
     p.add_argument("--no-video", action="store_true")
+    p.add_argument(
+        "--servo-budget", type=float, default=5.0, help="servoing time budget in s, per alignment (default: 5, the paper's)"
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -277,5 +284,6 @@ def main(args: argparse.Namespace) -> int:
         artifacts=args.artifacts,
         retrain=args.retrain,
         video=not args.no_video,
+        servo_budget_s=args.servo_budget,
     )
     return 0 if summary["outcomes"]["with_adaptation"] else 1
