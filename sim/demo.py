@@ -267,9 +267,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT, help="cache of datasets and models")
     p.add_argument("--retrain", action="store_true", help="discard cached datasets and models of this run")
     p.add_argument("--no-video", action="store_true")
-    p.add_argument(
-        "--servo-budget", type=float, default=5.0, help="servoing budget per alignment, s (the paper: 5)"
-    )
+    p.add_argument("--servo-budget", type=float, default=5.0, help="servoing budget per alignment, s (the paper: 5)")
 
 
 def main(args: argparse.Namespace) -> int:
