@@ -132,6 +132,39 @@ def preset(name: str) -> PipelineConfig:
 # --------------------------------------------------------------------------------------------
 
 
+def _collect(
+    robot: Robot,
+    camera: Camera,
+    out_dir: Path,
+    c: CollectConfig,
+    *,
+    kind: str,
+    object_name: str,
+    n_samples: int,
+    seed: int,
+    R_world_eef: F64 | None,
+    move: MoveFn | None,
+    progress: bool,
+) -> Dataset:
+    return collect(
+        robot,
+        camera,
+        Path(out_dir),
+        n_samples=n_samples,
+        kind=kind,
+        object_name=object_name,
+        modality=c.modality,
+        R_world_eef=R_world_eef,
+        ranges=c.ranges,
+        fine_scale=c.fine_scale,
+        fine_fraction=c.fine_fraction,
+        seed=seed,
+        chunk_size=c.chunk_size,
+        move=move,
+        progress=progress,
+    )
+
+
 def collect_object(
     robot: Robot,
     camera: Camera,
@@ -145,20 +178,16 @@ def collect_object(
 ) -> Dataset:
     """Algorithm 1's collection with the object held at its reference grasp (resumes a partial one)."""
     c = config or CollectConfig()
-    return collect(
+    return _collect(
         robot,
         camera,
-        Path(out_dir),
-        n_samples=c.n_samples,
+        out_dir,
+        c,
         kind="object",
         object_name=object_name,
-        modality=c.modality,
-        R_world_eef=R_world_eef,
-        ranges=c.ranges,
-        fine_scale=c.fine_scale,
-        fine_fraction=c.fine_fraction,
+        n_samples=c.n_samples,
         seed=c.seed,
-        chunk_size=c.chunk_size,
+        R_world_eef=R_world_eef,
         move=move,
         progress=progress,
     )
@@ -176,20 +205,16 @@ def collect_eef(
 ) -> Dataset:
     """The once-per-robot collection with nothing in the gripper (EEF segmenter data)."""
     c = config or CollectConfig()
-    return collect(
+    return _collect(
         robot,
         camera,
-        Path(out_dir),
-        n_samples=c.n_eef_samples,
+        out_dir,
+        c,
         kind="eef",
         object_name="eef",
-        modality=c.modality,
-        R_world_eef=R_world_eef,
-        ranges=c.ranges,
-        fine_scale=c.fine_scale,
-        fine_fraction=c.fine_fraction,
+        n_samples=c.n_eef_samples,
         seed=c.seed + 7919,
-        chunk_size=c.chunk_size,
+        R_world_eef=R_world_eef,
         move=move,
         progress=progress,
     )

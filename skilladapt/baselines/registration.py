@@ -86,6 +86,21 @@ def _need_points(cloud: Cloud, n: int, what: str) -> None:
         )
 
 
+def _icp_o3d(src: Any, tgt: Any, init: F64 | None, max_corr_m: float, iterations: int, point_to_plane: bool) -> Any:
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    est = reg.TransformationEstimationPointToPlane() if point_to_plane else reg.TransformationEstimationPointToPoint()
+    return reg.registration_icp(
+        src,
+        tgt,
+        max_corr_m,
+        np.eye(4) if init is None else init,
+        est,
+        reg.ICPConvergenceCriteria(max_iteration=iterations),
+    )
+
+
 def icp(
     source: Cloud,
     target: Cloud,
@@ -97,20 +112,9 @@ def icp(
     point_to_plane: bool = True,
 ) -> tuple[F64, float]:
     """Open3D ICP; returns ``(T_cam, fitness)`` with ``target ≈ T_cam · source``."""
-    import open3d as o3d
-
     _need_points(source, 10, "source cloud")
     _need_points(target, 10, "target cloud")
-    reg = o3d.pipelines.registration
-    est = reg.TransformationEstimationPointToPlane() if point_to_plane else reg.TransformationEstimationPointToPoint()
-    res = reg.registration_icp(
-        _to_o3d(source, voxel_m),
-        _to_o3d(target, voxel_m),
-        max_corr_m,
-        np.eye(4) if init is None else init,
-        est,
-        reg.ICPConvergenceCriteria(max_iteration=iterations),
-    )
+    res = _icp_o3d(_to_o3d(source, voxel_m), _to_o3d(target, voxel_m), init, max_corr_m, iterations, point_to_plane)
     return np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
 
 
@@ -127,12 +131,15 @@ def colored_icp(
     pipeline does: coloured ICP's basin is narrow); returns ``(T_cam, fitness)``."""
     import open3d as o3d
 
-    T0, _ = icp(source, target, init=init, voxel_m=voxel_m, max_corr_m=max_corr_m, iterations=iterations)
+    _need_points(source, 10, "source cloud")
+    _need_points(target, 10, "target cloud")
+    src, tgt = _to_o3d(source, voxel_m), _to_o3d(target, voxel_m)  # downsampled and normals estimated once
+    T0 = np.asarray(_icp_o3d(src, tgt, init, max_corr_m, iterations, True).transformation, dtype=np.float64)
     reg = o3d.pipelines.registration
     try:
         res = reg.registration_colored_icp(
-            _to_o3d(source, voxel_m),
-            _to_o3d(target, voxel_m),
+            src,
+            tgt,
             max_corr_m,
             T0,
             reg.TransformationEstimationForColoredICP(),
