@@ -84,8 +84,13 @@ def _read_stl(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         rec = np.frombuffer(raw[84:], dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
         tri = rec["v"].astype(np.float64).reshape(-1, 3)
     else:  # ASCII STL
-        tri = np.array([[float(x) for x in ln.split()[1:4]] for ln in raw.decode(errors="replace").splitlines()
-                        if ln.strip().startswith("vertex")])
+        tri = np.array(
+            [
+                [float(x) for x in ln.split()[1:4]]
+                for ln in raw.decode(errors="replace").splitlines()
+                if ln.strip().startswith("vertex")
+            ]
+        )
     return tri, np.arange(len(tri), dtype=np.int64).reshape(-1, 3)
 
 
@@ -157,8 +162,9 @@ def _load(path: Path, cell_m: float = 0.0) -> mujoco.MjSpec:
     spec.meshdir = ""
     spec.texturedir = ""
     if cell_m > 0:
-        visual_meshes = {g.meshname for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH
-                         and not (g.contype or g.conaffinity)}
+        visual_meshes = {
+            g.meshname for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH and not (g.contype or g.conaffinity)
+        }
         for mesh in spec.meshes:
             if mesh.name not in visual_meshes or not mesh.file:
                 continue

@@ -39,10 +39,23 @@ class _Stick:
 
     def add_to_body(self, body: mujoco.MjsBody) -> None:
         mat = {"matte": "sa_matte", "specular": "sa_metal", "transparent": "sa_glass"}[self.surface]
-        body.add_geom(name=f"{self.name}_handle", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.09, 0.01, 0.012],
-                      material=mat, density=600, group=1)
-        body.add_geom(name=f"{self.name}_head", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.12, 0, 0],
-                      size=[0.03, 0.03, 0.03], material=mat, density=600, group=1)
+        body.add_geom(
+            name=f"{self.name}_handle",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.09, 0.01, 0.012],
+            material=mat,
+            density=600,
+            group=1,
+        )
+        body.add_geom(
+            name=f"{self.name}_head",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[0.12, 0, 0],
+            size=[0.03, 0.03, 0.03],
+            material=mat,
+            density=600,
+            group=1,
+        )
 
 
 def _rate(fn, n: int) -> float:
@@ -137,10 +150,14 @@ def main(argv: list[str] | None = None) -> int:
         ("ToF depth frame, specular", f"{res['tof_depth_specular_ms']:.1f} ms"),
         ("ToF depth frame, transparent", f"{res['tof_depth_transparent_ms']:.1f} ms"),
         ("physics", f"{res['physics_steps_per_s']:.0f} steps/s ({res['physics_realtime_factor']:.1f}x real time)"),
-        ("IK (±10 cm / ±20°)", f"{res['ik_ms']:.2f} ms, {res['ik_iters']:.1f} iterations, "
-                                f"{100 * res['ik_success']:.0f}% solved"),
-        ("IK (±30 cm / ±60°)",
-         f"{res['coarse_range_ik_ms']:.1f} ms, {100 * res['coarse_range_reachable']:.0f}% reachable"),
+        (
+            "IK (±10 cm / ±20°)",
+            f"{res['ik_ms']:.2f} ms, {res['ik_iters']:.1f} iterations, {100 * res['ik_success']:.0f}% solved",
+        ),
+        (
+            "IK (±30 cm / ±60°)",
+            f"{res['coarse_range_ik_ms']:.1f} ms, {100 * res['coarse_range_reachable']:.0f}% reachable",
+        ),
         ("collection (teleport + RGB)", f"{res['collection_samples_per_s']:.1f} samples/s (target ≥ 15)"),
     ]
     width = max(len(k) for k, _ in rows)

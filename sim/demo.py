@@ -38,7 +38,14 @@ from skilladapt.metrics import pose_errors
 from skilladapt.pipeline import load_aligner
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.grasp import GraspSampler
-from skilladapt.sim.learning import DEFAULT_ROOT, ModelPaths, ensure_models, reference_grasp, timings
+from skilladapt.sim.learning import (
+    DEFAULT_ROOT,
+    ModelPaths,
+    ensure_models,
+    reference_grasp,
+    segmentation_eval,
+    timings,
+)
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
 from skilladapt.sim.skills_scripted import record_demo
@@ -108,6 +115,13 @@ def run_demo(
     for k, v in learn_t.items():
         if k.endswith("_s"):  # stage times; the file also records the load and torch threads
             print(f"      {k[:-2]:18s} {v:7.1f} s")
+    seg = segmentation_eval(model_dir)
+    if seg:
+        print(
+            f"      segmentation vs the simulator's masks (evaluation only): object segmenter IoU "
+            f"{seg['object_segmenter_iou']['mean']:.2f}, its training targets {seg['targets_iou']['mean']:.2f} "
+            f"({100 * seg['targets']['paired_fraction']:.0f} % paired)"
+        )
     aligner = load_aligner(model_dir)
     if servo_budget_s is not None:  # the preset's servo, with another time budget
         aligner.config = replace(aligner.config, time_budget_s=float(servo_budget_s))
@@ -193,6 +207,7 @@ def run_demo(
         "outcomes": outcomes,
         "alignment_info": {"skill": s_align.info, "deployment": d_align.info},
         "learning_times_s": learn_t,
+        "segmentation_eval": seg,
         "total_wall_s": time.perf_counter() - t_start,
     }
     atomic_write_json(out_dir / "summary.json", json.loads(json.dumps(summary, default=str)))

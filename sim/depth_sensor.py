@@ -117,4 +117,3 @@ class ToFDepthModel:
         drop |= ~valid | (z < self.min_range_m) | (z > self.max_range_m)
         z[drop] = 0.0
         return z.astype(np.float32)
-

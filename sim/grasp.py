@@ -92,9 +92,9 @@ def _place_object(world: SimWorld, T_eef_obj: F64) -> None:
     m.body_quat[b] = se3.matrix_to_quat(T_eef_obj[:3, :3])
 
 
-def _min_distance(world: SimWorld, geoms_a: NDArray[np.int_], geoms_b: NDArray[np.int_], distmax: float) -> tuple[
-    float, int, int
-]:
+def _min_distance(
+    world: SimWorld, geoms_a: NDArray[np.int_], geoms_b: NDArray[np.int_], distmax: float
+) -> tuple[float, int, int]:
     best, ga, gb = distmax, -1, -1
     m, d = world.model, world.scratch
     for a in geoms_a:
@@ -217,8 +217,11 @@ def set_grasp(
     if check is not None:
         q = check.finger_qpos
     else:
-        q = np.clip(world.finger_qpos_for_half_width(world.obj.grasp_half_width_m), world.finger_limits[:, 0],
-                    world.finger_limits[:, 1])
+        q = np.clip(
+            world.finger_qpos_for_half_width(world.obj.grasp_half_width_m),
+            world.finger_limits[:, 0],
+            world.finger_limits[:, 1],
+        )
     _place_object(world, T)
     world.finger_target = q
     world.data.qpos[world.finger_qpos_adr] = q

@@ -141,12 +141,18 @@ def _update_servo(bundle: Path, cfg: pipeline.PipelineConfig) -> None:
 
 
 def torch_threads_for_load() -> int:
-    """Intra-op threads for training on a shared machine: torch's default (all cores) collapses
-    when the cores are oversubscribed (its OpenMP workers spin at every barrier: measured ~6 img/s
-    instead of ~130 with 2 threads on 2 busy cores), so use only the cores the load leaves free."""
-    cores = os.cpu_count() or 1
-    free = cores - os.getloadavg()[0]
-    return int(max(1, min(cores, round(free))))
+    """Intra-op threads for training: all cores, or ``SKILLADAPT_TORCH_THREADS``.
+
+    On a shared machine set it to the cores left free: torch's OpenMP workers spin at every barrier
+    and collapse when the cores are oversubscribed (measured ~6 img/s instead of ~130 with 2
+    threads on 2 busy cores). The load average is no guide: it counts this process's own work."""
+    env = os.environ.get("SKILLADAPT_TORCH_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError as e:
+            raise InvalidInputError(f"SKILLADAPT_TORCH_THREADS must be a positive integer; got {env!r}") from e
+    return max(1, os.cpu_count() or 1)
 
 
 def models_ready(paths: ModelPaths) -> bool:
@@ -255,7 +261,29 @@ def _ensure(
     timings["torch_threads"] = float(__import__("torch").get_num_threads())
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
+    _evaluate_segmentation(paths, object_name, scene)
     return paths.models
+
+
+def _evaluate_segmentation(paths: ModelPaths, object_name: str, scene: SceneConfig, n: int = 60) -> None:
+    """Score the segmenters against the simulator's masks (evaluation only: the method never reads it)."""
+    from skilladapt.sim import segmentation
+
+    out = paths.models / segmentation.EVAL_FILE
+    if out.exists():
+        return
+    r = segmentation.evaluate(
+        paths.models, paths.data, paths.eef_data, object_name, reference_grasp(object_name), n=n, scene=scene
+    )
+    atomic_write_json(out, json.loads(json.dumps(r, default=float)))
+
+
+def segmentation_eval(model_dir: Path) -> dict[str, Any]:
+    """What :func:`ensure_models` measured of the segmentation (empty if it was not measured)."""
+    from skilladapt.sim.segmentation import EVAL_FILE
+
+    p = Path(model_dir) / EVAL_FILE
+    return json.loads(p.read_text()) if p.exists() else {}
 
 
 def object_segmenter(model_dir: Path) -> Callable[[Frame], NDArray[np.bool_]]:

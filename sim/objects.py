@@ -63,8 +63,10 @@ def add_standard_materials(spec: mujoco.MjSpec) -> None:
     """Add ``sa_matte``, ``sa_metal``, ``sa_glass`` to ``spec`` where missing (the scene has them)."""
     for name, (rgba, specular, shininess, reflectance) in _MATERIAL_LOOK.items():
         if spec.material(name) is None:
-            spec.add_material(name=name, rgba=list(rgba), specular=specular, shininess=shininess,
-                              reflectance=reflectance)
+            spec.add_material(
+                name=name, rgba=list(rgba), specular=specular, shininess=shininess, reflectance=reflectance
+            )
+
 
 # quaternions (w, x, y, z) turning a primitive's local z axis onto O's x / y axis
 Z_TO_X = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)
@@ -228,12 +230,25 @@ def _peg() -> ObjectModel:
         parts=(
             Part("body", "box", (0.06, h, h), pos=(0.03, 0.0, 0.0), rgba=orange, density=900.0),
             # black stripe on the +z face, red tip band, white top cap: orientation from RGB
-            Part("stripe", "box", (0.055, 0.004, 0.0006), pos=(0.03, 0.0, h), rgba=(0.05, 0.05, 0.05, 1.0),
-                 collide=False),
-            Part("tip_band", "box", (0.007, h + 0.0004, h + 0.0004), pos=(0.082, 0.0, 0.0),
-                 rgba=(0.8, 0.1, 0.1, 1.0), collide=False),
-            Part("top_cap", "box", (0.003, h + 0.0004, h + 0.0004), pos=(-0.028, 0.0, 0.0),
-                 rgba=(0.95, 0.95, 0.95, 1.0), collide=False),
+            Part(
+                "stripe", "box", (0.055, 0.004, 0.0006), pos=(0.03, 0.0, h), rgba=(0.05, 0.05, 0.05, 1.0), collide=False
+            ),
+            Part(
+                "tip_band",
+                "box",
+                (0.007, h + 0.0004, h + 0.0004),
+                pos=(0.082, 0.0, 0.0),
+                rgba=(0.8, 0.1, 0.1, 1.0),
+                collide=False,
+            ),
+            Part(
+                "top_cap",
+                "box",
+                (0.003, h + 0.0004, h + 0.0004),
+                pos=(-0.028, 0.0, 0.0),
+                rgba=(0.95, 0.95, 0.95, 1.0),
+                collide=False,
+            ),
         ),
         surface="matte",
         grasp_half_width_m=h,
@@ -254,16 +269,36 @@ def _hammer() -> ObjectModel:
     return ObjectModel(
         name="hammer",
         parts=(
-            Part("handle", "box", (0.14, 0.014, 0.011), pos=(0.01, 0.0, 0.0), rgba=(0.72, 0.52, 0.3, 1.0),
-                 density=WOOD),
-            Part("grip", "box", (0.04, 0.0143, 0.0113), pos=(-0.09, 0.0, 0.0), rgba=(0.55, 0.08, 0.08, 1.0),
-                 collide=False),
-            Part("head", "cylinder", (0.016, 0.042), pos=(head_x, 0.0, 0.0), rgba=(0.25, 0.25, 0.28, 1.0),
-                 density=3000.0),
-            Part("face", "cylinder", (0.0163, 0.003), pos=(head_x, 0.0, 0.042), rgba=(0.95, 0.8, 0.15, 1.0),
-                 density=3000.0),
-            Part("peen", "box", (0.009, 0.012, 0.012), pos=(head_x, 0.0, -0.052), rgba=(0.25, 0.25, 0.28, 1.0),
-                 density=3000.0),
+            Part(
+                "handle", "box", (0.14, 0.014, 0.011), pos=(0.01, 0.0, 0.0), rgba=(0.72, 0.52, 0.3, 1.0), density=WOOD
+            ),
+            Part(
+                "grip",
+                "box",
+                (0.04, 0.0143, 0.0113),
+                pos=(-0.09, 0.0, 0.0),
+                rgba=(0.55, 0.08, 0.08, 1.0),
+                collide=False,
+            ),
+            Part(
+                "head", "cylinder", (0.016, 0.042), pos=(head_x, 0.0, 0.0), rgba=(0.25, 0.25, 0.28, 1.0), density=3000.0
+            ),
+            Part(
+                "face",
+                "cylinder",
+                (0.0163, 0.003),
+                pos=(head_x, 0.0, 0.042),
+                rgba=(0.95, 0.8, 0.15, 1.0),
+                density=3000.0,
+            ),
+            Part(
+                "peen",
+                "box",
+                (0.009, 0.012, 0.012),
+                pos=(head_x, 0.0, -0.052),
+                rgba=(0.25, 0.25, 0.28, 1.0),
+                density=3000.0,
+            ),
         ),
         surface="matte",
         grasp_half_width_m=0.014,
@@ -280,16 +315,44 @@ def _screwdriver() -> ObjectModel:
     return ObjectModel(
         name="screwdriver",
         parts=(
-            Part("handle", "cylinder", (0.014, 0.05), pos=(0.0, 0.0, 0.0), quat=Z_TO_X, rgba=(0.85, 0.12, 0.1, 1.0),
-                 density=PLASTIC),
-            Part("stripe", "box", (0.045, 0.003, 0.0015), pos=(0.0, 0.0, 0.0128), rgba=(0.98, 0.85, 0.1, 1.0),
-                 collide=False),
-            Part("ferrule", "cylinder", (0.007, 0.005), pos=(0.055, 0.0, 0.0), quat=Z_TO_X,
-                 rgba=(0.1, 0.1, 0.1, 1.0), density=PLASTIC),
-            Part("shaft", "cylinder", (0.003, 0.055), pos=(0.115, 0.0, 0.0), quat=Z_TO_X,
-                 rgba=(0.78, 0.78, 0.8, 1.0), density=STEEL),
-            Part("blade", "box", (0.004, 0.0004, 0.003), pos=(0.174, 0.0, 0.0), rgba=(0.7, 0.7, 0.72, 1.0),
-                 density=STEEL),
+            Part(
+                "handle",
+                "cylinder",
+                (0.014, 0.05),
+                pos=(0.0, 0.0, 0.0),
+                quat=Z_TO_X,
+                rgba=(0.85, 0.12, 0.1, 1.0),
+                density=PLASTIC,
+            ),
+            Part(
+                "stripe",
+                "box",
+                (0.045, 0.003, 0.0015),
+                pos=(0.0, 0.0, 0.0128),
+                rgba=(0.98, 0.85, 0.1, 1.0),
+                collide=False,
+            ),
+            Part(
+                "ferrule",
+                "cylinder",
+                (0.007, 0.005),
+                pos=(0.055, 0.0, 0.0),
+                quat=Z_TO_X,
+                rgba=(0.1, 0.1, 0.1, 1.0),
+                density=PLASTIC,
+            ),
+            Part(
+                "shaft",
+                "cylinder",
+                (0.003, 0.055),
+                pos=(0.115, 0.0, 0.0),
+                quat=Z_TO_X,
+                rgba=(0.78, 0.78, 0.8, 1.0),
+                density=STEEL,
+            ),
+            Part(
+                "blade", "box", (0.004, 0.0004, 0.003), pos=(0.174, 0.0, 0.0), rgba=(0.7, 0.7, 0.72, 1.0), density=STEEL
+            ),
         ),
         surface="matte",
         grasp_half_width_m=0.014,
@@ -312,15 +375,29 @@ def _bread() -> ObjectModel:
     return ObjectModel(
         name="bread",
         parts=(
-            Part("slice", "box", (0.055, 0.008, 0.05), pos=(0.03, 0.0, zc), rgba=(0.96, 0.87, 0.66, 1.0),
-                 density=250.0),
-            Part("top_crust", "box", (0.006, 0.0085, 0.0505), pos=(-0.019, 0.0, zc), rgba=(0.4, 0.22, 0.08, 1.0),
-                 collide=False),
+            Part(
+                "slice", "box", (0.055, 0.008, 0.05), pos=(0.03, 0.0, zc), rgba=(0.96, 0.87, 0.66, 1.0), density=250.0
+            ),
+            Part(
+                "top_crust",
+                "box",
+                (0.006, 0.0085, 0.0505),
+                pos=(-0.019, 0.0, zc),
+                rgba=(0.4, 0.22, 0.08, 1.0),
+                collide=False,
+            ),
             Part("bottom_crust", "box", (0.003, 0.0085, 0.0505), pos=(0.082, 0.0, zc), rgba=crust, collide=False),
-            Part("side_crust_pos", "box", (0.055, 0.0085, 0.003), pos=(0.03, 0.0, zc + 0.047), rgba=crust,
-                 collide=False),
-            Part("side_crust_neg", "box", (0.055, 0.0085, 0.003), pos=(0.03, 0.0, zc - 0.047),
-                 rgba=(0.7, 0.45, 0.2, 1.0), collide=False),
+            Part(
+                "side_crust_pos", "box", (0.055, 0.0085, 0.003), pos=(0.03, 0.0, zc + 0.047), rgba=crust, collide=False
+            ),
+            Part(
+                "side_crust_neg",
+                "box",
+                (0.055, 0.0085, 0.003),
+                pos=(0.03, 0.0, zc - 0.047),
+                rgba=(0.7, 0.45, 0.2, 1.0),
+                collide=False,
+            ),
         ),
         surface="matte",
         grasp_half_width_m=0.008,
@@ -345,8 +422,14 @@ def _spoon() -> ObjectModel:
             Part("handle", "box", (0.065, 0.008, 0.002), pos=(-0.005, 0.0, 0.0), rgba=steel, density=STEEL),
             Part("neck", "box", (0.009, 0.004, 0.002), pos=(0.068, 0.0, -0.001), rgba=steel, density=STEEL),
             Part("bowl", "ellipsoid", (0.028, 0.019, 0.007), pos=(0.1, 0.0, -0.004), rgba=steel, density=2500.0),
-            Part("mark", "box", (0.006, 0.004, 0.0003), pos=(-0.058, 0.0, 0.002), rgba=(0.15, 0.15, 0.2, 1.0),
-                 collide=False),
+            Part(
+                "mark",
+                "box",
+                (0.006, 0.004, 0.0003),
+                pos=(-0.058, 0.0, 0.002),
+                rgba=(0.15, 0.15, 0.2, 1.0),
+                collide=False,
+            ),
         ),
         surface="specular",
         grasp_half_width_m=0.008,
@@ -370,16 +453,46 @@ def _wrench() -> ObjectModel:
     return ObjectModel(
         name="wrench",
         parts=(
-            Part("handle", "box", (0.0875, 0.01, 0.003), pos=(-0.0025, 0.0, 0.0), rgba=(0.12, 0.3, 0.75, 1.0),
-                 density=PLASTIC),
-            Part("label", "box", (0.03, 0.006, 0.0004), pos=(-0.05, 0.0, 0.003), rgba=(0.95, 0.95, 0.95, 1.0),
-                 collide=False),
-            Part("head", "box", (0.009, 0.026, 0.003), pos=(root_x - 0.009, 0.0, 0.0), rgba=(0.5, 0.52, 0.55, 1.0),
-                 density=PLASTIC),
-            Part("jaw_pos", "box", (0.017, jaw_w / 2, 0.003), pos=(root_x + 0.017, gap / 2 + jaw_w / 2, 0.0),
-                 rgba=(0.5, 0.52, 0.55, 1.0), density=PLASTIC),
-            Part("jaw_neg", "box", (0.017, jaw_w / 2, 0.003), pos=(root_x + 0.017, -gap / 2 - jaw_w / 2, 0.0),
-                 rgba=(0.35, 0.37, 0.4, 1.0), density=PLASTIC),
+            Part(
+                "handle",
+                "box",
+                (0.0875, 0.01, 0.003),
+                pos=(-0.0025, 0.0, 0.0),
+                rgba=(0.12, 0.3, 0.75, 1.0),
+                density=PLASTIC,
+            ),
+            Part(
+                "label",
+                "box",
+                (0.03, 0.006, 0.0004),
+                pos=(-0.05, 0.0, 0.003),
+                rgba=(0.95, 0.95, 0.95, 1.0),
+                collide=False,
+            ),
+            Part(
+                "head",
+                "box",
+                (0.009, 0.026, 0.003),
+                pos=(root_x - 0.009, 0.0, 0.0),
+                rgba=(0.5, 0.52, 0.55, 1.0),
+                density=PLASTIC,
+            ),
+            Part(
+                "jaw_pos",
+                "box",
+                (0.017, jaw_w / 2, 0.003),
+                pos=(root_x + 0.017, gap / 2 + jaw_w / 2, 0.0),
+                rgba=(0.5, 0.52, 0.55, 1.0),
+                density=PLASTIC,
+            ),
+            Part(
+                "jaw_neg",
+                "box",
+                (0.017, jaw_w / 2, 0.003),
+                pos=(root_x + 0.017, -gap / 2 - jaw_w / 2, 0.0),
+                rgba=(0.35, 0.37, 0.4, 1.0),
+                density=PLASTIC,
+            ),
         ),
         surface="matte",
         grasp_half_width_m=0.01,
@@ -402,8 +515,15 @@ def _glass() -> ObjectModel:
             Part("stem", "cylinder", (0.008, 0.045), quat=Z_TO_X, rgba=clear, density=2500.0),
             Part("foot", "cylinder", (0.036, 0.0025), pos=(-0.0475, 0.0, 0.0), quat=Z_TO_X, rgba=clear, density=2500.0),
             Part("bowl", "ellipsoid", (0.055, 0.04, 0.04), pos=(0.095, 0.0, 0.0), rgba=clear, density=250.0),
-            Part("rim", "cylinder", (0.0302, 0.0015), pos=(0.145, 0.0, 0.0), quat=Z_TO_X,
-                 rgba=(0.9, 0.95, 1.0, 0.6), collide=False),
+            Part(
+                "rim",
+                "cylinder",
+                (0.0302, 0.0015),
+                pos=(0.145, 0.0, 0.0),
+                quat=Z_TO_X,
+                rgba=(0.9, 0.95, 1.0, 0.6),
+                collide=False,
+            ),
         ),
         surface="transparent",
         grasp_half_width_m=0.008,

@@ -466,20 +466,43 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     H, W = config.camera.resolution
     spec.visual.global_.offwidth = max(640, int(W))
     spec.visual.global_.offheight = max(480, int(H))
-    wb.add_light(name="key", pos=[0.8, -0.6, 2.6], dir=[-0.1, 0.3, -1.0], diffuse=[0.6, 0.6, 0.6],
-                 specular=[0.3, 0.3, 0.3], castshadow=config.shadows)
-    wb.add_light(name="fill", pos=[-0.5, 0.8, 2.2], dir=[0.5, -0.3, -1.0], diffuse=[0.25, 0.25, 0.25],
-                 specular=[0.0, 0.0, 0.0], castshadow=False)
+    wb.add_light(
+        name="key",
+        pos=[0.8, -0.6, 2.6],
+        dir=[-0.1, 0.3, -1.0],
+        diffuse=[0.6, 0.6, 0.6],
+        specular=[0.3, 0.3, 0.3],
+        castshadow=config.shadows,
+    )
+    wb.add_light(
+        name="fill",
+        pos=[-0.5, 0.8, 2.2],
+        dir=[0.5, -0.3, -1.0],
+        diffuse=[0.25, 0.25, 0.25],
+        specular=[0.0, 0.0, 0.0],
+        castshadow=False,
+    )
     wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.05], rgba=list(config.floor_rgba))
     tx, ty = config.table_center
     hx, hy = config.table_half_size
     th = config.table_height
-    wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[tx, ty, th / 2.0], size=[hx, hy, th / 2.0],
-                rgba=list(config.table_rgba), friction=[1.0, 0.005, 0.0001])
+    wb.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[tx, ty, th / 2.0],
+        size=[hx, hy, th / 2.0],
+        rgba=list(config.table_rgba),
+        friction=[1.0, 0.005, 0.0001],
+    )
     wb.add_site(name="table_top", pos=[tx, ty, th], size=[0.01, 0.01, 0.01], group=COLLISION_GROUP)
     bx, by, bz = config.robot_base_pos
-    wb.add_geom(name="pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[bx, by, bz / 2.0], size=[0.12, bz / 2.0],
-                rgba=[0.2, 0.2, 0.22, 1.0])
+    wb.add_geom(
+        name="pedestal",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        pos=[bx, by, bz / 2.0],
+        size=[0.12, bz / 2.0],
+        rgba=[0.2, 0.2, 0.22, 1.0],
+    )
     # plain static backdrop behind the workspace, opposite the camera (visual only)
     cam = config.camera
     T_cam = cam.T_world_cam_mujoco()
@@ -491,16 +514,31 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     material = ""
     if config.backdrop == "textured":
         rgb = np.asarray(config.backdrop_rgba[:3])
-        spec.add_texture(name="backdrop_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                         builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=512, height=512,
-                         rgb1=(rgb * 1.15).clip(0, 1).tolist(), rgb2=(rgb * 0.85).tolist(),
-                         mark=mujoco.mjtMark.mjMARK_RANDOM, random=0.08, markrgb=[0.15, 0.15, 0.18])
+        spec.add_texture(
+            name="backdrop_tex",
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+            width=512,
+            height=512,
+            rgb1=(rgb * 1.15).clip(0, 1).tolist(),
+            rgb2=(rgb * 0.85).tolist(),
+            mark=mujoco.mjtMark.mjMARK_RANDOM,
+            random=0.08,
+            markrgb=[0.15, 0.15, 0.18],
+        )
         spec.add_material(name="backdrop_mat", textures=["", "backdrop_tex"], texrepeat=[6, 6])
         material = "backdrop_mat"
-    wb.add_geom(name="backdrop", type=mujoco.mjtGeom.mjGEOM_BOX, pos=centre.tolist(),
-                quat=se3.matrix_to_quat(R).tolist(), size=[3.0, 3.0, 0.01],
-                rgba=[1.0, 1.0, 1.0, 1.0] if material else list(config.backdrop_rgba),
-                material=material, contype=0, conaffinity=0)
+    wb.add_geom(
+        name="backdrop",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=centre.tolist(),
+        quat=se3.matrix_to_quat(R).tolist(),
+        size=[3.0, 3.0, 0.01],
+        rgba=[1.0, 1.0, 1.0, 1.0] if material else list(config.backdrop_rgba),
+        material=material,
+        contype=0,
+        conaffinity=0,
+    )
     wb.add_camera(name=cam.name, pos=list(cam.pos), quat=se3.matrix_to_quat(T_cam[:3, :3]).tolist(), fovy=cam.fovy)
 
 
@@ -573,8 +611,9 @@ def build_world(
     # grip frame E: between the pads, at the height of the pad centres (gripper-base axes)
     gbase = spec.body(GRIPPER_PREFIX + "gripper_base")
     l_pad = spec.geom(GRIPPER_PREFIX + "l_fingerpad_g0")
-    pad_z = float(spec.body(GRIPPER_PREFIX + "l_finger").pos[2] + spec.body(GRIPPER_PREFIX + "l_finger_tip").pos[2]
-                  + l_pad.pos[2])
+    pad_z = float(
+        spec.body(GRIPPER_PREFIX + "l_finger").pos[2] + spec.body(GRIPPER_PREFIX + "l_finger_tip").pos[2] + l_pad.pos[2]
+    )
     grip = gbase.add_body(name="grip", pos=[0.0, 0.0, pad_z], gravcomp=1.0)
     grip.add_site(name="eef", size=[0.005, 0.005, 0.005], group=5)
     objb = grip.add_body(name="object", gravcomp=1.0)
@@ -589,8 +628,15 @@ def build_world(
         for b in [objb, *objb.find_all(mujoco.mjtObj.mjOBJ_BODY)]:
             b.gravcomp = 1.0
     else:
-        objb.add_geom(name="object_placeholder", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.001, 0, 0],
-                      contype=0, conaffinity=0, group=COLLISION_GROUP, mass=1e-4)
+        objb.add_geom(
+            name="object_placeholder",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[0.001, 0, 0],
+            contype=0,
+            conaffinity=0,
+            group=COLLISION_GROUP,
+            mass=1e-4,
+        )
     # the grasp is a weld: no contacts between the grasped object and its own robot
     robot_body_names = [b.name for b in spec.body(ARM_PREFIX + "base").find_all(mujoco.mjtObj.mjOBJ_BODY)] + [
         ARM_PREFIX + "base"

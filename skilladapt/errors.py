@@ -53,3 +53,7 @@ class UnsafeCommandError(SkillAdaptError, RuntimeError):
 
 class LowConfidenceError(SkillAdaptError, RuntimeError):
     """An alignment is not trusted enough to rewrite a skill with it."""
+
+
+class SegmentationQualityError(SkillAdaptError, RuntimeError):
+    """Self-supervised segmentation came out too poor to train an alignment network on."""

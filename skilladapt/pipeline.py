@@ -56,7 +56,9 @@ TINY_RANGES = Ranges((0.03, 0.01, 0.02), (float(np.deg2rad(20.0)), float(np.deg2
 @dataclass
 class CollectConfig:
     n_samples: int = 3000
-    n_eef_samples: int = 600
+    #: the EEF-only collection repeats the object collection's displacement sequence (same seed,
+    #: ranges), so every object sample has a partner at the same pose (paired segmentation targets)
+    n_eef_samples: int = 3000
     modality: str = "rgb"
     ranges: Ranges = DEFAULT_RANGES
     fine_scale: float = DEFAULT_FINE_SCALE
@@ -77,19 +79,17 @@ class PipelineConfig:
     def tiny() -> PipelineConfig:
         """Seconds on one CPU thread: for tests and CI, not for accuracy. Epoch- and step-limited
         (the wall-clock budgets are only a safety net), so results do not depend on machine load."""
-        align = AlignTrainConfig(
-            size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, budget_s=600.0, n_backgrounds=64
-        )
+        align = AlignTrainConfig(size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, n_backgrounds=64)
         return PipelineConfig(
             collect=CollectConfig(
                 n_samples=400,
-                n_eef_samples=80,
+                n_eef_samples=400,
                 chunk_size=128,
                 ranges=TINY_RANGES,
                 fine_scale=0.4,
                 fine_fraction=0.6,
             ),
-            segmenter=SegmenterConfig(size=48, widths=(8, 16, 32), steps=200, batch=8, budget_s=300.0),
+            segmenter=SegmenterConfig(size=48, widths=(8, 16, 32), steps=200, batch=8),
             coarse=align,
             fine=replace(align),
             servo=ServoConfig(time_budget_s=5.0),
@@ -97,16 +97,16 @@ class PipelineConfig:
 
     @staticmethod
     def default() -> PipelineConfig:
-        """The demo: ~3000 samples; f on 48² crops (150 s), g on 64² crops (240 s), each with one
-        encoder shared by the position and orientation heads (half the compute of two: more epochs
-        in the budget, which on 2 CPU cores buys more accuracy than the second encoder)."""
+        """The demo: 3000 samples; f on 48² crops (40 epochs), g on 64² crops (60 epochs), each with
+        one encoder shared by the position and orientation heads (half the compute of two: more
+        epochs in the time, which on 2 CPU cores buys more accuracy than the second encoder)."""
         return PipelineConfig(
             collect=CollectConfig(),
-            segmenter=SegmenterConfig(size=64, widths=(8, 16, 32), steps=1500, batch=16, budget_s=180.0),
+            segmenter=SegmenterConfig(size=64, widths=(8, 16, 32), steps=1000, batch=16),
             # f only has to bring the grasp into g's range: a cheaper 48² input, one shared encoder;
             # g decides the final accuracy, so it gets the larger share of the time
-            coarse=AlignTrainConfig(size=48, separate=False, epochs=40, budget_s=150.0),
-            fine=AlignTrainConfig(size=64, separate=False, epochs=60, budget_s=240.0),
+            coarse=AlignTrainConfig(size=48, separate=False, epochs=40),
+            fine=AlignTrainConfig(size=64, separate=False, epochs=60),
             # measured (sim hammer, 20 emulated pairs): switching to g earlier (g's range is ±15 mm /
             # ±11°) with a stiffer gain reaches the 5-s accuracy of the old settings in 2 s of robot time
             servo=ServoConfig(
@@ -203,7 +203,8 @@ def collect_eef(
     move: MoveFn | None = None,
     progress: bool = True,
 ) -> Dataset:
-    """The once-per-robot collection with nothing in the gripper (EEF segmenter data)."""
+    """The once-per-robot collection with nothing in the gripper (EEF segmenter data, and the
+    partner of each object sample: the same displacement sequence as :func:`collect_object`)."""
     c = config or CollectConfig()
     return _collect(
         robot,
@@ -213,7 +214,7 @@ def collect_eef(
         kind="eef",
         object_name="eef",
         n_samples=c.n_eef_samples,
-        seed=c.seed + 7919,
+        seed=c.seed,  # the object collection's displacement sequence: pairs sample i with sample i
         R_world_eef=R_world_eef,
         move=move,
         progress=progress,
@@ -237,7 +238,10 @@ def train_segmenters(
     """Train (or reuse) the EEF segmenter, then the object segmenter, into ``model_dir``.
 
     ``eef_segmenter``: an existing EEF segmenter to reuse (it is trained once per robot); else it
-    is trained from ``eef_dataset_dir`` (or reused from ``model_dir`` if already there).
+    is trained from ``eef_dataset_dir`` (or reused from ``model_dir`` if already there). The object
+    segmenter's targets pair each object sample with the EEF-only sample at the same pose in
+    ``eef_dataset_dir`` when there is one. Raises :class:`SegmentationQualityError` when the
+    object segmentation is unusable.
     """
     cfg = config or PipelineConfig()
     model_dir = Path(model_dir)
@@ -254,7 +258,8 @@ def train_segmenters(
             raise InvalidInputError("no EEF segmenter given and no EEF dataset to train one from")
         eef = train_eef_segmenter(Dataset.open(eef_dataset_dir, require_complete=True), cfg.segmenter, progress)
         eef.save(eef_path)
-    obj, _ = train_object_segmenter(obj_ds, eef, cfg.segmenter, progress)
+    eef_ds = None if eef_dataset_dir is None else Dataset.open(eef_dataset_dir, require_complete=True)
+    obj, _ = train_object_segmenter(obj_ds, eef, cfg.segmenter, progress, eef_dataset=eef_ds)
     obj.save(model_dir / OBJECT_SEGMENTER)
     return {
         "eef_segmenter": eef_path.with_suffix(".json"),

@@ -262,8 +262,10 @@ class SafetyLimits:
         """Limits given per cycle (MoveIt Servo style) rather than per second."""
         dt = _positive("control_dt", control_dt)
         return cls(
-            control_dt=dt, max_linear_speed=_positive("step_m", step_m) / dt,
-            max_angular_speed=_positive("step_rad", step_rad) / dt, **kw,
+            control_dt=dt,
+            max_linear_speed=_positive("step_m", step_m) / dt,
+            max_angular_speed=_positive("step_rad", step_rad) / dt,
+            **kw,
         )
 
     @classmethod
@@ -385,9 +387,7 @@ FRAMES = ("world", "eef")
 def _layout(layout: object) -> CommandLayout:
     spec = LAYOUTS.get(layout) if isinstance(layout, str) else None
     if spec is None:
-        raise UnknownCommandLayoutError(
-            f"unknown command layout {layout!r}; expected one of {sorted(LAYOUTS)}"
-        )
+        raise UnknownCommandLayoutError(f"unknown command layout {layout!r}; expected one of {sorted(LAYOUTS)}")
     return spec
 
 
@@ -540,9 +540,7 @@ def validate_command(
     elif spec.name == "xyz_rotvec":
         angle = float(np.max(np.linalg.norm(arr[..., 3:], axis=-1)))
         if angle > MAX_ROTVEC_ANGLE:
-            raise ImplausibleCommandError(
-                f"{what} has a rotation vector of angle {angle:.6g} rad; expected at most 2π"
-            )
+            raise ImplausibleCommandError(f"{what} has a rotation vector of angle {angle:.6g} rad; expected at most 2π")
     return arr
 
 
@@ -964,8 +962,13 @@ class CommandGuard:
         if res.status == "ok":
             self.stats.ok += 1
             if logger.isEnabledFor(logging.DEBUG):
-                logger.debug("[%s] cycle %d ok: step %.4f mm %.4f mrad", self.name, res.cycle, res.step_m * 1e3,
-                             res.step_rad * 1e3)
+                logger.debug(
+                    "[%s] cycle %d ok: step %.4f mm %.4f mrad",
+                    self.name,
+                    res.cycle,
+                    res.step_m * 1e3,
+                    res.step_rad * 1e3,
+                )
         else:
             self.stats.clamped += 1
             logger.info("[%s] cycle %d clamped: %s", self.name, res.cycle, " | ".join(res.reasons))

@@ -312,7 +312,11 @@ def run_fuzz(n: int = 12_000, seed: int = 0) -> FuzzReport:
             else:
                 cguard.start(T_HOME)
                 cguard.accept_correction(
-                    case.value, expected_object="hammer", expected_grasp_id="g1", now=100.0, max_age_s=5.0,
+                    case.value,
+                    expected_object="hammer",
+                    expected_grasp_id="g1",
+                    now=100.0,
+                    max_age_s=5.0,
                     bounds=FUZZ_BOUNDS,
                 )
                 cguard.filter(_near_home(np.random.default_rng(rep.total)))  # never reached
@@ -385,8 +389,10 @@ def main(argv: list[str] | None = None) -> int:
     ok_us = bench_filter(args.calls)
     cl_us = bench_filter(args.calls // 4, clamped=True)
     val_us = bench_validate(args.calls)
-    print(f"CommandGuard.filter: {ok_us:.1f} µs/call within limits, {cl_us:.1f} µs/call when clamped "
-          f"(workspace box on, DEBUG logging off); validate_command('pose'): {val_us:.1f} µs/call")
+    print(
+        f"CommandGuard.filter: {ok_us:.1f} µs/call within limits, {cl_us:.1f} µs/call when clamped "
+        f"(workspace box on, DEBUG logging off); validate_command('pose'): {val_us:.1f} µs/call"
+    )
     return 0 if (rep.rejected == rep.total and rep.emitted == 0) else 1
 
 

@@ -49,8 +49,17 @@ M_TRANSLATION_M = (0.03, 0.01, 0.02)
 M_ROTATION_RAD = tuple(float(np.radians(a)) for a in (20.0, 20.0, 6.0))
 
 
-def make_specs(objects: list[str], methods: list[str], labels: dict[str, str], *, n: int, skill_grasps: int,
-               seed: int, protocols: list[str], options: dict[str, Any]) -> list[TrialSpec]:
+def make_specs(
+    objects: list[str],
+    methods: list[str],
+    labels: dict[str, str],
+    *,
+    n: int,
+    skill_grasps: int,
+    seed: int,
+    protocols: list[str],
+    options: dict[str, Any],
+) -> list[TrialSpec]:
     """``n`` trials per object: skill grasp ``i = k % K``, deployment ``j = k // K`` (so a smaller ``n``
     is a prefix of a larger one and reuses its cached trials)."""
     K = max(1, min(skill_grasps, n))
@@ -180,11 +189,17 @@ def tables(summary: dict[str, Any], labels: list[str]) -> str:
     md: list[str] = []
     for proto, per_object in summary.items():
         cols = [lab for lab in labels if any(lab in v for v in per_object.values())]
-        desc = {"emulated": "deployment grasp emulated by EEF motion M (paper's FK protocol; true C = M⁻¹)",
-                "regrasp": "true regrasp in the gripper (true C = S·D⁻¹ from the oracle)"}.get(proto, proto)
+        desc = {
+            "emulated": "deployment grasp emulated by EEF motion M (paper's FK protocol; true C = M⁻¹)",
+            "regrasp": "true regrasp in the gripper (true C = S·D⁻¹ from the oracle)",
+        }.get(proto, proto)
         for title, kp, kr, unit in (
-            ("per-DoF mean abs error (paper's table): position mm | orientation deg", "position_mm", "orientation_deg",
-             ""),
+            (
+                "per-DoF mean abs error (paper's table): position mm | orientation deg",
+                "position_mm",
+                "orientation_deg",
+                "",
+            ),
             ("translation norm mm | geodesic angle deg", "translation_norm_mm", "geodesic_deg", ""),
         ):
             md.append(f"\n### accuracy — {proto}: {desc}\n\n{title}{unit}\n")
@@ -198,8 +213,10 @@ def tables(summary: dict[str, Any], labels: list[str]) -> str:
                         cells.append("—")
                         continue
                     f = f" ({int(s['failed'])} failed)" if s["failed"] else ""
-                    cells.append(f"{s[kp + '_mean']:.2f} ± {s[kp + '_std']:.2f} \\| "
-                                 f"{s[kr + '_mean']:.2f} ± {s[kr + '_std']:.2f}{f}")
+                    cells.append(
+                        f"{s[kp + '_mean']:.2f} ± {s[kp + '_std']:.2f} \\| "
+                        f"{s[kr + '_mean']:.2f} ± {s[kr + '_std']:.2f}{f}"
+                    )
                 shown = f"{name} (symmetry-aware)" if v[next(iter(v))].get("symmetry_aware") else name
                 md.append(f"| {shown} (n={int(v[next(iter(v))]['n'])}) | " + " | ".join(cells) + " |")
             avg = []
@@ -215,8 +232,11 @@ def tables(summary: dict[str, Any], labels: list[str]) -> str:
             for lab in cols:
                 if lab in v:
                     s = v[lab]
-                    md.append(f"| {name} | {lab} | " + " | ".join(f"{s[d + '_mean']:.2f} ± {s[d + '_std']:.2f}"
-                                                                for d in DOF_NAMES) + " |")
+                    md.append(
+                        f"| {name} | {lab} | "
+                        + " | ".join(f"{s[d + '_mean']:.2f} ± {s[d + '_std']:.2f}" for d in DOF_NAMES)
+                        + " |"
+                    )
     return "\n".join(md).strip() + "\n"
 
 

@@ -35,37 +35,73 @@ QUICK_TRIALS = {"accuracy": 2, "peg": 2, "tasks": 2}
 
 
 def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
-    p.add_argument("--methods", nargs="+", default=list(METHODS), metavar="M",
-                   help=f"methods to compare (default all): {', '.join(METHODS)}")
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        default=list(METHODS),
+        metavar="M",
+        help=f"methods to compare (default all): {', '.join(METHODS)}",
+    )
     if experiment == "accuracy":
-        p.add_argument("--objects", nargs="+", default=list(acc.OBJECTS), metavar="OBJ",
-                       help=f"objects (default {' '.join(acc.OBJECTS)})")
-        p.add_argument("--protocols", nargs="+", default=list(acc.PROTOCOLS), choices=acc.PROTOCOLS,
-                       help="emulated: the paper's FK protocol (EEF displaced by M, true C = M⁻¹); "
-                            "regrasp: a true regrasp (default both)")
-        p.add_argument("--skill-grasps", type=int, default=4, help="skill grasps per object (paper 4); "
-                       "--trials are spread over them")
+        p.add_argument(
+            "--objects",
+            nargs="+",
+            default=list(acc.OBJECTS),
+            metavar="OBJ",
+            help=f"objects (default {' '.join(acc.OBJECTS)})",
+        )
+        p.add_argument(
+            "--protocols",
+            nargs="+",
+            default=list(acc.PROTOCOLS),
+            choices=acc.PROTOCOLS,
+            help="emulated: the paper's FK protocol (EEF displaced by M, true C = M⁻¹); "
+            "regrasp: a true regrasp (default both)",
+        )
+        p.add_argument(
+            "--skill-grasps",
+            type=int,
+            default=4,
+            help="skill grasps per object (paper 4); --trials are spread over them",
+        )
     else:
         default = tk.PEG_TASKS if experiment == "peg" else tk.EVERYDAY_TASKS
-        p.add_argument("--tasks", nargs="+", default=list(default), metavar="TASK",
-                       help=f"tasks (default {' '.join(default)})")
-    p.add_argument("--trials", type=int, default=None,
-                   help=f"trials per {'object and protocol' if experiment == 'accuracy' else 'task'} and method "
-                        f"(default {DEFAULT_TRIALS[experiment]}; --quick {QUICK_TRIALS[experiment]})")
+        p.add_argument(
+            "--tasks", nargs="+", default=list(default), metavar="TASK", help=f"tasks (default {' '.join(default)})"
+        )
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=None,
+        help=f"trials per {'object and protocol' if experiment == 'accuracy' else 'task'} and method "
+        f"(default {DEFAULT_TRIALS[experiment]}; --quick {QUICK_TRIALS[experiment]})",
+    )
     p.add_argument("--seed", type=int, default=0, help="run seed (grasps, fixture poses, sensor noise)")
-    p.add_argument("--quick", action="store_true", help=f"{QUICK_TRIALS[experiment]} trials per subject and "
-                   "the 'tiny' model preset unless --preset is given (minutes, not hours)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{QUICK_TRIALS[experiment]} trials per subject and "
+        "the 'tiny' model preset unless --preset is given (minutes, not hours)",
+    )
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2: both cores)")
     p.add_argument("--out", type=Path, default=Path("out/experiments"), help="output root (default out/experiments)")
-    p.add_argument("--oracle-masks", action="store_true",
-                   help="baselines segment with the simulator's perfect masks instead of the learned object "
-                        "segmenter (diagnosis; rows are labelled @oracle_masks)")
-    p.add_argument("--preset", default=None, help="model preset of the learned methods (default 'default'; "
-                   "--quick: 'tiny')")
+    p.add_argument(
+        "--oracle-masks",
+        action="store_true",
+        help="baselines segment with the simulator's perfect masks instead of the learned object "
+        "segmenter (diagnosis; rows are labelled @oracle_masks)",
+    )
+    p.add_argument(
+        "--preset", default=None, help="model preset of the learned methods (default 'default'; --quick: 'tiny')"
+    )
     p.add_argument("--models-root", type=Path, default=None, help="model cache root for skilladapt.sim.learning")
-    p.add_argument("--provider", default=None, metavar="MODULE:FUNC",
-                   help="a model provider FUNC(object_name, modality) -> (aligner, segment_fn) to use instead of "
-                        "skilladapt.sim.learning (importable by the worker processes)")
+    p.add_argument(
+        "--provider",
+        default=None,
+        metavar="MODULE:FUNC",
+        help="a model provider FUNC(object_name, modality) -> (aligner, segment_fn) to use instead of "
+        "skilladapt.sim.learning (importable by the worker processes)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=run_command, experiment=experiment)
@@ -122,15 +158,27 @@ def _run(args: argparse.Namespace) -> int:
     n = args.trials if args.trials is not None else (QUICK_TRIALS if args.quick else DEFAULT_TRIALS)[exp]
     preset = args.preset or ("tiny" if args.quick else "default")
     labels = _labels(methods, preset, args.oracle_masks)
-    needs_models = any(m in LEARNED for m in methods) or (any(m in BASELINES for m in methods)
-                                                          and not args.oracle_masks)
-    provider = (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root)) \
-        if needs_models else None
+    needs_models = any(m in LEARNED for m in methods) or (
+        any(m in BASELINES for m in methods) and not args.oracle_masks
+    )
+    provider = (
+        (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root))
+        if needs_models
+        else None
+    )
     options = {"provider": provider, "mask_source": "oracle" if args.oracle_masks else "learned"}
     if exp == "accuracy":
         subjects = list(args.objects)
-        specs = acc.make_specs(subjects, methods, labels, n=n, skill_grasps=args.skill_grasps, seed=args.seed,
-                               protocols=list(args.protocols), options=options)
+        specs = acc.make_specs(
+            subjects,
+            methods,
+            labels,
+            n=n,
+            skill_grasps=args.skill_grasps,
+            seed=args.seed,
+            protocols=list(args.protocols),
+            options=options,
+        )
         fn = acc.run_trial
         objects = subjects
     else:
@@ -145,9 +193,13 @@ def _run(args: argparse.Namespace) -> int:
     todo = [s for s in specs if s.key not in store]
     if provider is not None and todo:
         # train / load every model the trials need here, once, before the workers load them
-        needed = sorted({(s.subject if exp == "accuracy" else _object_of(s.subject),
-                          s.method if s.method in LEARNED else "rgb")
-                         for s in todo if s.method in LEARNED or (s.method in BASELINES and not args.oracle_masks)})
+        needed = sorted(
+            {
+                (s.subject if exp == "accuracy" else _object_of(s.subject), s.method if s.method in LEARNED else "rgb")
+                for s in todo
+                if s.method in LEARNED or (s.method in BASELINES and not args.oracle_masks)
+            }
+        )
         for obj, mod in needed:
             print(f"[models] {obj} / {mod} (preset {preset})", file=sys.stderr, flush=True)
             provider(obj, mod)
@@ -169,20 +221,37 @@ def _run(args: argparse.Namespace) -> int:
     notes = []
     codes = sorted({str(r.get("code")) for r in records})
     if len(codes) > 1:
-        notes.append(f"the cached trials come from {len(codes)} versions of the code ({', '.join(codes)}); "
-                     f"delete {out_dir / 'trials.jsonl'} to rerun them all on the current one")
+        notes.append(
+            f"the cached trials come from {len(codes)} versions of the code ({', '.join(codes)}); "
+            f"delete {out_dir / 'trials.jsonl'} to rerun them all on the current one"
+        )
     if args.oracle_masks and any(m in BASELINES for m in methods):
         notes.append("baselines ran on the simulator's perfect (oracle) masks, not the learned segmenter")
-    header = (f"## {exp}: {len(records)} trials ({len(todo)} run now in {wall:.0f} s, the rest from the cache)\n\n"
-              f"command: `{md_cmd}`\n" + "".join(f"\nnote: {x}\n" for x in notes))
+    header = (
+        f"## {exp}: {len(records)} trials ({len(todo)} run now in {wall:.0f} s, the rest from the cache)\n\n"
+        f"command: `{md_cmd}`\n" + "".join(f"\nnote: {x}\n" for x in notes)
+    )
     text = header + "\n" + md
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out_dir / "table.md", text.encode())
-    atomic_write_json(out_dir / "summary.json", {
-        "experiment": exp, "command": md_cmd, "trials_per_subject": n, "seed": args.seed, "methods": label_order,
-        "subjects": subjects, "objects": objects, "preset": preset, "mask_source": options["mask_source"],
-        "n_records": len(records), "code": codes, "summary": summary, "plots": plots,
-    })
+    atomic_write_json(
+        out_dir / "summary.json",
+        {
+            "experiment": exp,
+            "command": md_cmd,
+            "trials_per_subject": n,
+            "seed": args.seed,
+            "methods": label_order,
+            "subjects": subjects,
+            "objects": objects,
+            "preset": preset,
+            "mask_source": options["mask_source"],
+            "n_records": len(records),
+            "code": codes,
+            "summary": summary,
+            "plots": plots,
+        },
+    )
     _write_csv(out_dir / "summary.csv", rows)
     print(text)
     print(f"wrote {out_dir}/table.md, summary.json, summary.csv" + "".join(f", {Path(p).name}" for p in plots))
@@ -198,8 +267,9 @@ def _import_provider(spec: str) -> Any:
     try:
         return getattr(importlib.import_module(mod), fn)
     except (ImportError, AttributeError, ValueError) as exc:
-        raise InvalidInputError(f"--provider {spec!r}: cannot import {fn!r} from {mod!r} ({exc}); "
-                                "expected MODULE:FUNC") from exc
+        raise InvalidInputError(
+            f"--provider {spec!r}: cannot import {fn!r} from {mod!r} ({exc}); expected MODULE:FUNC"
+        ) from exc
 
 
 def _object_of(task_name: str) -> str:

@@ -60,8 +60,16 @@ BASELINES = ("icp", "colored_icp", "correspondence")
 REFERENCE_METHODS = ("none", "oracle")
 METHODS = (*LEARNED, *BASELINES, *REFERENCE_METHODS)
 #: the camera modality each method observes with (none / oracle look at nothing)
-CAMERA_MODALITY = {"rgb": "rgb", "depth": "depth", "rgbd": "rgbd", "icp": "rgbd", "colored_icp": "rgbd",
-                   "correspondence": "rgbd", "none": "rgb", "oracle": "rgb"}
+CAMERA_MODALITY = {
+    "rgb": "rgb",
+    "depth": "depth",
+    "rgbd": "rgbd",
+    "icp": "rgbd",
+    "colored_icp": "rgbd",
+    "correspondence": "rgbd",
+    "none": "rgb",
+    "oracle": "rgb",
+}
 #: the servoing budget of every method, robot seconds (paper: 5 s of visual servoing)
 BUDGET_S = 5.0
 
@@ -145,8 +153,9 @@ class ApparentOracleAligner:
 # --------------------------------------------------------------------------------------------
 
 
-def learned_provider(object_name: str, modality: str, *, preset: str = "default",
-                     root: str | Path | None = None) -> tuple[Aligner, SegmentFn]:
+def learned_provider(
+    object_name: str, modality: str, *, preset: str = "default", root: str | Path | None = None
+) -> tuple[Aligner, SegmentFn]:
     """The learned aligner and object segmenter from :mod:`skilladapt.sim.learning` (trains and caches)."""
     try:
         from skilladapt.sim import learning  # type: ignore[attr-defined]
@@ -188,8 +197,9 @@ class MethodContext:
         key = (object_name, modality)
         if key not in self._models:
             if self.provider is None:
-                raise InvalidInputError(f"no model provider: cannot build the learned {modality} aligner of "
-                                        f"{object_name!r}")
+                raise InvalidInputError(
+                    f"no model provider: cannot build the learned {modality} aligner of {object_name!r}"
+                )
             self._models[key] = self.provider(object_name, modality)
         return self._models[key]
 
@@ -210,10 +220,18 @@ def build_aligner(method: str, world: Any, camera: Any, ctx: MethodContext, *, s
 
         oracle = Oracle(world, camera)
         if ctx.mask_source == "oracle":
+
             def segment(frame: Frame) -> NDArray[np.bool_]:
                 return oracle.masks()["object"]
         else:
             segment = ctx.models(obj, "rgb")[1]
-        return RegistrationAligner(method, K=oracle.K(), T_world_cam=oracle.T_world_cam(), segment=segment,  # type: ignore[arg-type]
-                                   R_world_eef=world.T_world_ref, budget_s=BUDGET_S, seed=seed)
+        return RegistrationAligner(
+            method,
+            K=oracle.K(),
+            T_world_cam=oracle.T_world_cam(),
+            segment=segment,  # type: ignore[arg-type]
+            R_world_eef=world.T_world_ref,
+            budget_s=BUDGET_S,
+            seed=seed,
+        )
     raise InvalidInputError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")

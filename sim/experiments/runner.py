@@ -26,8 +26,15 @@ import numpy as np
 #: bump when a change to the trial procedure makes old cached results incomparable
 PROCEDURE_VERSION = 2
 #: the sources whose change can change a trial's outcome (fingerprinted into every record)
-_FINGERPRINTED = ("sim/*.py", "sim/tasks/*.py", "sim/experiments/*.py", "skilladapt/*.py", "skilladapt/align/*.py",
-                  "skilladapt/baselines/*.py", "skilladapt/segment/*.py")
+_FINGERPRINTED = (
+    "sim/*.py",
+    "sim/tasks/*.py",
+    "sim/experiments/*.py",
+    "skilladapt/*.py",
+    "skilladapt/align/*.py",
+    "skilladapt/baselines/*.py",
+    "skilladapt/segment/*.py",
+)
 _CODE: str | None = None
 
 
@@ -196,8 +203,17 @@ def _init_worker(threads: int) -> None:
 
 def _execute(fn: Callable[[TrialSpec], dict[str, Any]], spec: TrialSpec) -> dict[str, Any]:
     rec = fn(spec)
-    rec.update(code=code_fingerprint(), key=spec.key, experiment=spec.experiment, protocol=spec.protocol,
-               subject=spec.subject, method=spec.method, label=spec.label, seed=spec.seed, index=list(spec.index))
+    rec.update(
+        code=code_fingerprint(),
+        key=spec.key,
+        experiment=spec.experiment,
+        protocol=spec.protocol,
+        subject=spec.subject,
+        method=spec.method,
+        label=spec.label,
+        seed=spec.seed,
+        index=list(spec.index),
+    )
     return rec
 
 
@@ -215,8 +231,14 @@ def run_trials(
     todo = [s for s in dict.fromkeys(specs) if s.key not in store]
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, disable=not progress, file=sys.stderr,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=len(specs),
+        initial=len(specs) - len(todo),
+        desc=desc,
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
     try:
         if not todo:
             pass
@@ -229,8 +251,9 @@ def run_trials(
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no inherited GL or torch state
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                     initargs=(1,)) as pool:
+            with ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(1,)
+            ) as pool:
                 pending = set()
                 it = iter(todo)
                 # keep the queue short so an interrupt loses little and results stream in order-ish

@@ -32,10 +32,22 @@ DEPLOY_MAX_SLIDE_M = 0.10
 DEPLOY_MAX_ROT_DEG = 90.0
 
 
-def make_specs(experiment: str, tasks: list[str], methods: list[str], labels: dict[str, str], *, n: int, seed: int,
-               options: dict[str, Any]) -> list[TrialSpec]:
-    return [TrialSpec(experiment, "replay", t, m, labels[m], seed, (k,), dict(options))
-            for t in tasks for m in methods for k in range(n)]
+def make_specs(
+    experiment: str,
+    tasks: list[str],
+    methods: list[str],
+    labels: dict[str, str],
+    *,
+    n: int,
+    seed: int,
+    options: dict[str, Any],
+) -> list[TrialSpec]:
+    return [
+        TrialSpec(experiment, "replay", t, m, labels[m], seed, (k,), dict(options))
+        for t in tasks
+        for m in methods
+        for k in range(n)
+    ]
 
 
 class _Bundle(tuple):
@@ -49,8 +61,13 @@ def _world(task_name: str) -> _Bundle:
     from skilladapt.sim.tasks import get_task
 
     task = get_task(task_name)
-    world = build_world(SceneConfig(control_dt=task.dt), task.obj, task, task_layout=task.nominal_T_world_fixture,
-                        T_eef_obj=task.skill_grasp)
+    world = build_world(
+        SceneConfig(control_dt=task.dt),
+        task.obj,
+        task,
+        task_layout=task.nominal_T_world_fixture,
+        T_eef_obj=task.skill_grasp,
+    )
     return _Bundle((world, SimRobot(world)))
 
 
@@ -65,8 +82,9 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     (k,) = spec.index
     T_fix = task.sample_fixture_pose(np.random.default_rng(spec.base_seed("fixture", k)))
     S = np.asarray(task.skill_grasp, float)
-    D = sample_grasp(world, S, spec.base_seed("grasp", k), max_slide_m=DEPLOY_MAX_SLIDE_M,
-                     max_rot_deg=DEPLOY_MAX_ROT_DEG)
+    D = sample_grasp(
+        world, S, spec.base_seed("grasp", k), max_slide_m=DEPLOY_MAX_SLIDE_M, max_rot_deg=DEPLOY_MAX_ROT_DEG
+    )
     C_true = S @ se3.inverse(D)
     demo = record_demo(task, T_fix, S)
 
@@ -78,9 +96,16 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     camera = camera_for(world, spec.method, spec.rng_seed("camera"))
     rec = align_pair(spec, world, robot, camera, lambda: world.set_grasp(D))
     e = pose_errors(rec["C_est"], C_true)
-    rec.update(T_world_fixture=T_fix, S=S, D=D, C_true=C_true, translation_mm=float(e.translation_mm[0]),
-               angle_deg=float(e.angle_deg[0]), grasp_change_mm=float(1e3 * np.linalg.norm(C_true[:3, 3])),
-               grasp_change_deg=float(np.degrees(se3.geodesic_angle(C_true))))
+    rec.update(
+        T_world_fixture=T_fix,
+        S=S,
+        D=D,
+        C_true=C_true,
+        translation_mm=float(e.translation_mm[0]),
+        angle_deg=float(e.angle_deg[0]),
+        grasp_change_mm=float(1e3 * np.linalg.norm(C_true[:3, 3])),
+        grasp_change_deg=float(np.degrees(se3.geodesic_angle(C_true))),
+    )
 
     # replay the adapted skill with D in the gripper; the physics decides
     if rec["aligned"]:
@@ -89,8 +114,9 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
         world.set_grasp(D)
         res = replay_on_robot(robot, task, demo.eef_poses(rec["C_est"]))
         rec["success"] = bool(res.success)
-        rec["task_info"] = {k2: (float(v) if isinstance(v, int | float | np.floating) else str(v))
-                            for k2, v in res.info.items()}
+        rec["task_info"] = {
+            k2: (float(v) if isinstance(v, int | float | np.floating) else str(v)) for k2, v in res.info.items()
+        }
     else:
         rec["success"] = False
         rec["task_info"] = {"alignment_failed": 1.0}
@@ -124,8 +150,12 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, fl
         k = sum(bool(r["success"]) for r in recs)
         lo, hi = wilson(k, n)
         out.setdefault(task, {})[label] = {
-            "success_rate": k / n, "n": float(n), "successes": float(k),
-            "failed_alignments": float(sum(not r["aligned"] for r in recs)), "ci_lo": lo, "ci_hi": hi,
+            "success_rate": k / n,
+            "n": float(n),
+            "successes": float(k),
+            "failed_alignments": float(sum(not r["aligned"] for r in recs)),
+            "ci_lo": lo,
+            "ci_hi": hi,
             "C_err_mm_median": float(np.median([r["translation_mm"] for r in recs])),
             "C_err_deg_median": float(np.median([r["angle_deg"] for r in recs])),
         }
@@ -145,9 +175,12 @@ def table(summary: dict[str, Any], labels: list[str], experiment: str) -> str:
     order = PEG_TASKS if experiment == "peg" else EVERYDAY_TASKS
     cols = [lab for lab in labels if any(lab in v for v in summary.values())]
     head = "hole tolerance" if experiment == "peg" else "task"
-    md = [f"\n### {'peg-in-hole' if experiment == 'peg' else 'everyday tasks (DOME-style replay)'}: "
-          "success rate (successes/n; failed alignments in brackets)\n",
-          f"| {head} | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    md = [
+        f"\n### {'peg-in-hole' if experiment == 'peg' else 'everyday tasks (DOME-style replay)'}: "
+        "success rate (successes/n; failed alignments in brackets)\n",
+        f"| {head} | " + " | ".join(cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
     for t in ordered_tasks(summary, order):
         cells = []
         for lab in cols:
@@ -164,9 +197,18 @@ def table(summary: dict[str, Any], labels: list[str], experiment: str) -> str:
     md.append(f"| {head} | " + " | ".join(cols) + " |")
     md.append("|---|" + "---|" * len(cols))
     for t in ordered_tasks(summary, order):
-        md.append(f"| {t} | " + " | ".join(
-            (f"{summary[t][lab]['C_err_mm_median']:.1f} / {summary[t][lab]['C_err_deg_median']:.1f}"
-             if lab in summary[t] else "—") for lab in cols) + " |")
+        md.append(
+            f"| {t} | "
+            + " | ".join(
+                (
+                    f"{summary[t][lab]['C_err_mm_median']:.1f} / {summary[t][lab]['C_err_deg_median']:.1f}"
+                    if lab in summary[t]
+                    else "—"
+                )
+                for lab in cols
+            )
+            + " |"
+        )
     return "\n".join(md).strip() + "\n"
 
 
@@ -193,16 +235,19 @@ def targets(summary: dict[str, Any], experiment: str, labels: list[str]) -> str:
             row = summary.get(t, {})
             vals = {m: row.get(lab_of(m) or "", {}).get("success_rate") for m in ("rgb", "depth", "rgbd")}
             if all(v is not None for v in vals.values()):
-                lines.append(f"- depth-based methods degrade on {t}: rgb {_fmt(vals['rgb'])}, depth "
-                             f"{_fmt(vals['depth'])}, rgbd {_fmt(vals['rgbd'])}")
+                lines.append(
+                    f"- depth-based methods degrade on {t}: rgb {_fmt(vals['rgb'])}, depth "
+                    f"{_fmt(vals['depth'])}, rgbd {_fmt(vals['rgbd'])}"
+                )
             else:
                 lines.append(f"- depth-based methods degrade on {t}: n/a (rgb/depth/rgbd not all run)")
     if best_base is not None and rgb is not None:
         margin = 100 * (average(summary, rgb) - average(summary, best_base))
         lines.append(f"- margin of RGB over the best baseline ({best_base}) ≥ 28.5 points: {margin:+.1f} points")
     elif best_base is not None:
-        lines.append(f"- margin over the best baseline ({best_base}, {_fmt(average(summary, best_base))}): "
-                     "n/a (rgb not run)")
+        lines.append(
+            f"- margin over the best baseline ({best_base}, {_fmt(average(summary, best_base))}): n/a (rgb not run)"
+        )
     return "\n".join(["\ntargets (paper):", *lines]) + "\n"
 
 

@@ -21,8 +21,10 @@ from skilladapt.sim.tasks.spoon import SpoonTask
 from skilladapt.sim.tasks.wrench import WrenchTask
 
 TASKS: MappingProxyType[str, Task] = MappingProxyType(
-    {t.name: t for t in (*PEG_TASKS, HammerTask(), ScrewdriverTask(), BreadTask(), SpoonTask(), WrenchTask(),
-                         GlassTask())}
+    {
+        t.name: t
+        for t in (*PEG_TASKS, HammerTask(), ScrewdriverTask(), BreadTask(), SpoonTask(), WrenchTask(), GlassTask())
+    }
 )
 
 

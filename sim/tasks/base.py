@@ -46,6 +46,7 @@ def on_stand(height_m: float, xy: tuple[float, float] = DEFAULT_FIXTURE_XYZ[:2])
     """The nominal ``T_world_fixture`` of a fixture on a stand ``height_m`` tall (F on the stand's top)."""
     return fixture_pose(xy[0], xy[1], DEFAULT_FIXTURE_XYZ[2] + height_m)
 
+
 WOOD = (0.62, 0.45, 0.27, 1.0)
 DARK_WOOD = (0.45, 0.3, 0.17, 1.0)
 METAL = (0.7, 0.7, 0.73, 1.0)
@@ -161,7 +162,11 @@ def add_geom(
 
 
 def box_between(
-    body: mujoco.MjsBody, name: str, lo: tuple[float, float, float], hi: tuple[float, float, float], rgba: Any = WOOD,
+    body: mujoco.MjsBody,
+    name: str,
+    lo: tuple[float, float, float],
+    hi: tuple[float, float, float],
+    rgba: Any = WOOD,
     **kw: Any,
 ) -> mujoco.MjsGeom:
     """An axis-aligned box (fixture frame) spanning the corners ``lo`` .. ``hi``."""
@@ -334,8 +339,13 @@ class Task:
         h = self.stand_height_m
         hx, hy = self.stand_half_xy
         foot = 0.01
-        box_between(root, self.geom_name("stand_foot"), (-2.5 * hx, -2.5 * hy, -h), (2.5 * hx, 2.5 * hy, -h + foot),
-                    PLASTIC_GREY)
+        box_between(
+            root,
+            self.geom_name("stand_foot"),
+            (-2.5 * hx, -2.5 * hy, -h),
+            (2.5 * hx, 2.5 * hy, -h + foot),
+            PLASTIC_GREY,
+        )
         box_between(root, self.geom_name("stand_post"), (-hx, -hy, -h + foot), (hx, hy, 0.0), PLASTIC_GREY)
 
     def place_fixture(self, model: mujoco.MjModel, data: mujoco.MjData, T_world_fixture: F64) -> None:

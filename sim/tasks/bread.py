@@ -57,10 +57,12 @@ class BreadTask(Task):
         box_between(root, g("divider"), (-L, y1, FLOOR), (L, y2, TOP), body)
         box_between(root, g("back"), (-L, y3, FLOOR), (L, HALF_Y, TOP), body)
         # visual details: a dark slot floor, a lever on the +x end
-        box_between(root, g("slot_floor"), (-L, y0, FLOOR), (L, y1, FLOOR + 0.001), (0.05, 0.05, 0.05, 1.0),
-                    collide=False)
-        box_between(root, g("lever"), (HALF_X, -0.01, 0.12), (HALF_X + 0.02, 0.01, 0.135), (0.1, 0.1, 0.1, 1.0),
-                    collide=False)
+        box_between(
+            root, g("slot_floor"), (-L, y0, FLOOR), (L, y1, FLOOR + 0.001), (0.05, 0.05, 0.05, 1.0), collide=False
+        )
+        box_between(
+            root, g("lever"), (HALF_X, -0.01, 0.12), (HALF_X + 0.02, 0.01, 0.135), (0.1, 0.1, 0.1, 1.0), collide=False
+        )
 
     def _path_fixture_obj(self) -> tuple[np.ndarray, int]:
         far = self.obj.point("far_end")

@@ -57,8 +57,13 @@ class RobotRunner:
         from skilladapt.sim.scene import SceneConfig, build_world
 
         self.task = task
-        self.world = build_world(SceneConfig(control_dt=task.dt), task.obj, task,
-                                 task_layout=task.nominal_T_world_fixture, T_eef_obj=task.skill_grasp)
+        self.world = build_world(
+            SceneConfig(control_dt=task.dt),
+            task.obj,
+            task,
+            task_layout=task.nominal_T_world_fixture,
+            T_eef_obj=task.skill_grasp,
+        )
         self.robot = SimRobot(self.world)
 
     def sampler(self, seed: int) -> Any:
@@ -66,8 +71,9 @@ class RobotRunner:
 
         return GraspSampler(self.world, self.task.skill_grasp, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)
 
-    def hand_clearance(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray,
-                       with_tool: bool = False) -> float:
+    def hand_clearance(
+        self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray, with_tool: bool = False
+    ) -> float:
         """:func:`~skilladapt.sim.tasks.replay.hand_clearance` of the path under ``grasp`` (m)."""
         from skilladapt.sim.tasks.replay import hand_clearance
 
@@ -105,8 +111,9 @@ class MocapRunner:
             self._grasp_world = build_world(obj=self.task.obj, T_eef_obj=self.task.skill_grasp)
         return GraspSampler(self._grasp_world, self.task.skill_grasp, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)
 
-    def hand_clearance(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray,
-                       with_tool: bool = False) -> float:
+    def hand_clearance(
+        self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray, with_tool: bool = False
+    ) -> float:
         return float("inf")  # the mocap hand is a proxy: the robot world decides which grasps are possible
 
     def run(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray) -> TaskResult:
@@ -118,8 +125,9 @@ class MocapRunner:
         self.world.close()
 
 
-def sample_deployment_grasp(runner: Any, task: Task, T_world_fixture: np.ndarray, seed: int, *,
-                            max_draws: int = 50) -> tuple[np.ndarray, int]:
+def sample_deployment_grasp(
+    runner: Any, task: Task, T_world_fixture: np.ndarray, seed: int, *, max_draws: int = 50
+) -> tuple[np.ndarray, int]:
     """A deployment grasp D (``runner.sampler(seed)``) with which the task is physically possible: the
     hand clears the fixtures along the oracle path. Returns ``(D, redrawn)``; after ``max_draws`` the
     last draw is kept."""
@@ -128,8 +136,10 @@ def sample_deployment_grasp(runner: Any, task: Task, T_world_fixture: np.ndarray
     demo = record_demo(task, T_world_fixture, S)
     D = sampler.sample()
     for k in range(max_draws):
-        if runner.hand_clearance(T_world_fixture, D, demo.eef_poses(corrective_from_grasps(S, D))) >= \
-                MIN_HAND_CLEARANCE_M:
+        if (
+            runner.hand_clearance(T_world_fixture, D, demo.eef_poses(corrective_from_grasps(S, D)))
+            >= MIN_HAND_CLEARANCE_M
+        ):
             return D, k
         D = sampler.sample()
     return D, max_draws
@@ -160,8 +170,9 @@ def evaluate_task(task: Task, seeds: Sequence[int], world: str = "robot") -> lis
             ):
                 r = runner.run(T_fix, grasp, poses)
                 rec[cond] = bool(r.success)
-                rec[cond + "_info"] = {k: (float(v) if isinstance(v, int | float | np.floating) else v)
-                                       for k, v in r.info.items()}
+                rec[cond + "_info"] = {
+                    k: (float(v) if isinstance(v, int | float | np.floating) else v) for k, v in r.info.items()
+                }
             records.append(rec)
     finally:
         runner.close()
@@ -169,18 +180,24 @@ def evaluate_task(task: Task, seeds: Sequence[int], world: str = "robot") -> lis
 
 
 def summarise(results: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, float]]:
-    return {name: {c: float(np.mean([r[c] for r in recs])) for c in CONDITIONS}
-            | {"n": float(len(recs)), "redrawn": float(sum(r.get("grasps_redrawn", 0) for r in recs))}
-            for name, recs in results.items()}
+    return {
+        name: {c: float(np.mean([r[c] for r in recs])) for c in CONDITIONS}
+        | {"n": float(len(recs)), "redrawn": float(sum(r.get("grasps_redrawn", 0) for r in recs))}
+        for name, recs in results.items()
+    }
 
 
 def format_table(summary: dict[str, dict[str, float]], world: str) -> str:
-    lines = [f"task success rate ({world} world), n trials per task",
-             f"{'task':<12} {'n':>3} {'skill grasp':>12} {'new grasp, no adapt':>20} {'new grasp, oracle C':>20} "
-             f"{'redrawn':>8}"]
+    lines = [
+        f"task success rate ({world} world), n trials per task",
+        f"{'task':<12} {'n':>3} {'skill grasp':>12} {'new grasp, no adapt':>20} {'new grasp, oracle C':>20} "
+        f"{'redrawn':>8}",
+    ]
     for name, s in summary.items():
-        lines.append(f"{name:<12} {int(s['n']):>3} {100 * s['skill']:>11.0f}% {100 * s['no_adapt']:>19.0f}% "
-                     f"{100 * s['oracle']:>19.0f}% {int(s.get('redrawn', 0)):>8d}")
+        lines.append(
+            f"{name:<12} {int(s['n']):>3} {100 * s['skill']:>11.0f}% {100 * s['no_adapt']:>19.0f}% "
+            f"{100 * s['oracle']:>19.0f}% {int(s.get('redrawn', 0)):>8d}"
+        )
     lines.append("redrawn: deployment grasps drawn again because the hand itself would pass through a fixture")
     return "\n".join(lines)
 
@@ -199,8 +216,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         t = time.time()
         results[task.name] = evaluate_task(task, range(args.seeds), args.world)
         s = summarise({task.name: results[task.name]})[task.name]
-        print(f"{task.name:<12} skill {s['skill']:.0%}  no_adapt {s['no_adapt']:.0%}  oracle {s['oracle']:.0%}  "
-              f"({time.time() - t:.1f} s)", file=sys.stderr, flush=True)
+        print(
+            f"{task.name:<12} skill {s['skill']:.0%}  no_adapt {s['no_adapt']:.0%}  oracle {s['oracle']:.0%}  "
+            f"({time.time() - t:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
     summary = summarise(results)
     print(format_table(summary, args.world))
     print(f"({time.time() - t0:.0f} s)")

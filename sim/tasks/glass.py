@@ -87,7 +87,19 @@ class GlassTask(Task):
         foot_geom = [int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{self.object_name}_foot"))]
         touching = in_contact(model, data, foot_geom, board)
         height = foot[2] - BOARD_TOP
-        ok = (tilt <= 8.0 and abs(foot[1]) <= SPARE + 0.001 and -0.015 <= foot[0] <= SPARE + 0.001
-              and -0.002 <= height <= 0.0025)
-        return TaskResult(bool(ok), {"tilt_deg": tilt, "along_mm": 1e3 * foot[0], "across_mm": 1e3 * foot[1],
-                                     "height_mm": 1e3 * height, "touching": float(touching)})
+        ok = (
+            tilt <= 8.0
+            and abs(foot[1]) <= SPARE + 0.001
+            and -0.015 <= foot[0] <= SPARE + 0.001
+            and -0.002 <= height <= 0.0025
+        )
+        return TaskResult(
+            bool(ok),
+            {
+                "tilt_deg": tilt,
+                "along_mm": 1e3 * foot[0],
+                "across_mm": 1e3 * foot[1],
+                "height_mm": 1e3 * height,
+                "touching": float(touching),
+            },
+        )

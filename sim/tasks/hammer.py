@@ -72,8 +72,14 @@ class HammerTask(Task):
         g = self.geom_name
         B = BOARD_HALF
         box_between(root, g("board"), (-B, -B, 0.0), (B, B, BOARD_TOP), WOOD)
-        box_between(root, g("board_mark"), (-B, B - 0.015, BOARD_TOP), (B, B - 0.005, BOARD_TOP + 0.0005),
-                    DARK_WOOD, collide=False)
+        box_between(
+            root,
+            g("board_mark"),
+            (-B, B - 0.015, BOARD_TOP),
+            (B, B - 0.005, BOARD_TOP + 0.0005),
+            DARK_WOOD,
+            collide=False,
+        )
         nail = root.add_body(name=f"{self.name}_nail", pos=[0.0, 0.0, BOARD_TOP])
         j = nail.add_joint()
         j.name = self.nail_joint_name
@@ -86,8 +92,14 @@ class HammerTask(Task):
         j.armature = 0.01
         j.solref_limit = [0.004, 1.0]
         add_geom(nail, g("nail_shaft"), "cylinder", (0.004, 0.0175), (0.0, 0.0, 0.0125), METAL)  # 5 mm below the top
-        add_geom(nail, g("nail_head"), "cylinder", (NAIL_HEAD_R, NAIL_HEAD_HALF_H),
-                 (0.0, 0.0, NAIL_LENGTH_ABOVE + NAIL_HEAD_HALF_H), (0.85, 0.15, 0.1, 1.0))
+        add_geom(
+            nail,
+            g("nail_head"),
+            "cylinder",
+            (NAIL_HEAD_R, NAIL_HEAD_HALF_H),
+            (0.0, 0.0, NAIL_LENGTH_ABOVE + NAIL_HEAD_HALF_H),
+            (0.85, 0.15, 0.1, 1.0),
+        )
         # the guide sleeve around the nail
         r_mid = SLEEVE_R_IN + SLEEVE_WALL / 2
         half_t = r_mid * np.tan(np.pi / SLEEVE_SEGMENTS) + 0.0005
@@ -95,8 +107,16 @@ class HammerTask(Task):
         for i in range(SLEEVE_SEGMENTS):
             a = 2 * np.pi * i / SLEEVE_SEGMENTS
             quat = (float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2)))
-            add_geom(root, g(f"sleeve{i:02d}"), "box", (SLEEVE_WALL / 2, half_t, hz),
-                     (r_mid * np.cos(a), r_mid * np.sin(a), BOARD_TOP + hz), METAL, quat=quat, material="sa_metal")
+            add_geom(
+                root,
+                g(f"sleeve{i:02d}"),
+                "box",
+                (SLEEVE_WALL / 2, half_t, hz),
+                (r_mid * np.cos(a), r_mid * np.sin(a), BOARD_TOP + hz),
+                METAL,
+                quat=quat,
+                material="sa_metal",
+            )
         # the shaft goes into the board as it is driven: no nail-board contacts
         spec.add_exclude(bodyname1=f"{self.name}_nail", bodyname2=self.fixture_body_name)
 

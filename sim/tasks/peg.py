@@ -59,10 +59,22 @@ class PegInHoleTask(Task):
         box_between(root, g("wall_yp"), (-a, a, HOLE_BOTTOM), (a, B, BLOCK_TOP), col)
         box_between(root, g("wall_yn"), (-a, -B, HOLE_BOTTOM), (a, -a, BLOCK_TOP), (0.15, 0.35, 0.6, 1.0))
         # a dark marker at the hole's floor and a white corner mark on the top face (orientation cue)
-        box_between(root, g("floor_mark"), (-a, -a, HOLE_BOTTOM), (a, a, HOLE_BOTTOM + 0.0005),
-                    (0.05, 0.05, 0.08, 1.0), collide=False)
-        box_between(root, g("corner_mark"), (B - 0.02, B - 0.02, BLOCK_TOP), (B - 0.005, B - 0.005, BLOCK_TOP + 0.0005),
-                    (0.95, 0.95, 0.95, 1.0), collide=False)
+        box_between(
+            root,
+            g("floor_mark"),
+            (-a, -a, HOLE_BOTTOM),
+            (a, a, HOLE_BOTTOM + 0.0005),
+            (0.05, 0.05, 0.08, 1.0),
+            collide=False,
+        )
+        box_between(
+            root,
+            g("corner_mark"),
+            (B - 0.02, B - 0.02, BLOCK_TOP),
+            (B - 0.005, B - 0.005, BLOCK_TOP + 0.0005),
+            (0.95, 0.95, 0.95, 1.0),
+            collide=False,
+        )
 
     def _path_fixture_obj(self) -> tuple[np.ndarray, int]:
         tip = self.obj.point("tip")
@@ -85,7 +97,10 @@ class PegInHoleTask(Task):
 
 
 PEG_TASKS = tuple(
-    PegInHoleTask(name=f"peg_{mm}mm", clearance_m=mm / 1000.0,
-                  description=f"insert the 30 mm square peg into a hole with {mm} mm clearance per side")
+    PegInHoleTask(
+        name=f"peg_{mm}mm",
+        clearance_m=mm / 1000.0,
+        description=f"insert the 30 mm square peg into a hole with {mm} mm clearance per side",
+    )
     for mm in (2, 4, 8, 12)
 )

@@ -69,8 +69,13 @@ def hand_geoms(world: Any) -> list[int]:
             b = int(m.body_parentid[b])
         return False
 
-    return [g for g in range(m.ngeom) if (m.geom_contype[g] or m.geom_conaffinity[g])
-            and below(int(m.geom_bodyid[g]), last) and not below(int(m.geom_bodyid[g]), obj)]
+    return [
+        g
+        for g in range(m.ngeom)
+        if (m.geom_contype[g] or m.geom_conaffinity[g])
+        and below(int(m.geom_bodyid[g]), last)
+        and not below(int(m.geom_bodyid[g]), obj)
+    ]
 
 
 def hand_clearance(world: Any, task: Task, poses: F64, *, every: int = 5, with_tool: bool = False) -> float:
@@ -113,8 +118,9 @@ def hand_clearance(world: Any, task: Task, poses: F64, *, every: int = 5, with_t
     return float(best)
 
 
-def plan_start_posture(robot: Any, poses: F64, *, check_every: int = 4, n_seeds: int = 32,
-                       seed: int = 0) -> tuple[F64, bool]:
+def plan_start_posture(
+    robot: Any, poses: F64, *, check_every: int = 4, n_seeds: int = 32, seed: int = 0
+) -> tuple[F64, bool]:
     """A start posture from which the whole path ``poses`` tracks; ``(q, feasible)``."""
     world, ik = robot.world, robot.ik
     poses = np.asarray(poses, float)
@@ -136,8 +142,11 @@ def plan_start_posture(robot: Any, poses: F64, *, check_every: int = 4, n_seeds:
         q, ok, travel = r0.q, True, 0.0
         for i in idx:
             r = ik.solve(poses[i], q, max_iters=60, restarts=0)
-            if not r.success or np.abs(r.q - q).max() > max_step or (i % (4 * check_every) == 0 and
-                                                                       _robot_collides(world, r.q)):
+            if (
+                not r.success
+                or np.abs(r.q - q).max() > max_step
+                or (i % (4 * check_every) == 0 and _robot_collides(world, r.q))
+            ):
                 ok = False
                 break
             travel += float(np.abs(r.q - q).sum())
@@ -176,17 +185,22 @@ def switch_path(before: F64, after: F64, k: int, limits: SafetyLimits, *, margin
     number of cycles; the path has the length of ``before``."""
     before, after = np.asarray(before, float), np.asarray(after, float)
     if before.shape != after.shape or not 0 <= k < len(before) - 1:
-        raise InvalidInputError(f"switch_path needs two paths of one shape and 0 <= k < N - 1; got {before.shape}, "
-                                f"{after.shape}, k={k}")
+        raise InvalidInputError(
+            f"switch_path needs two paths of one shape and 0 <= k < N - 1; got {before.shape}, {after.shape}, k={k}"
+        )
     prof = measure_profile(before, limits.control_dt)
+
     def room(name: str, peak: str) -> float:
         full = getattr(limits, name)
         return max(0.1 * full, margin * full - prof[peak])
 
-    lim = replace(limits, max_linear_speed=room("max_linear_speed", "peak_linear_speed"),
-                  max_angular_speed=room("max_angular_speed", "peak_angular_speed"),
-                  max_linear_accel=room("max_linear_accel", "peak_linear_accel"),
-                  max_angular_accel=room("max_angular_accel", "peak_angular_accel"))
+    lim = replace(
+        limits,
+        max_linear_speed=room("max_linear_speed", "peak_linear_speed"),
+        max_angular_speed=room("max_angular_speed", "peak_angular_speed"),
+        max_linear_accel=room("max_linear_accel", "peak_linear_accel"),
+        max_angular_accel=room("max_angular_accel", "peak_angular_accel"),
+    )
     dp, dth = pose_distance(before[k], after[k])
     n = max(1, int(np.ceil(transition_duration(dp, dth, lim) / limits.control_dt)))
     out = after.copy()
@@ -198,10 +212,19 @@ def switch_path(before: F64, after: F64, k: int, limits: SafetyLimits, *, margin
     return out, n
 
 
-def replay_on_robot(robot: Any, task: Task, poses: F64, *, frames: list[np.ndarray] | None = None,
-                    camera: Any = None, frame_every: int = 5, guard: CommandGuard | None = None,
-                    start_pose: F64 | None = None, log: dict[str, Any] | None = None,
-                    transition_margin: float = 0.9) -> TaskResult:
+def replay_on_robot(
+    robot: Any,
+    task: Task,
+    poses: F64,
+    *,
+    frames: list[np.ndarray] | None = None,
+    camera: Any = None,
+    frame_every: int = 5,
+    guard: CommandGuard | None = None,
+    start_pose: F64 | None = None,
+    log: dict[str, Any] | None = None,
+    transition_margin: float = 0.9,
+) -> TaskResult:
     """Start at a planned posture for ``poses[0]``, stream ``poses[1:]`` with ``servo_eef`` and judge the task.
 
     The world's fixture pose and grasp must already be set. With ``frames`` (and a ``camera`` with
@@ -228,10 +251,13 @@ def replay_on_robot(robot: Any, task: Task, poses: F64, *, frames: list[np.ndarr
     if start_pose is not None:
         # plan inside the limits by ``transition_margin``: the tracked motion may overshoot the plan a little
         lim = guard.limits  # type: ignore[union-attr]
-        lim = replace(lim, max_linear_speed=lim.max_linear_speed * transition_margin,
-                      max_angular_speed=lim.max_angular_speed * transition_margin,
-                      max_linear_accel=lim.max_linear_accel * transition_margin,
-                      max_angular_accel=lim.max_angular_accel * transition_margin)
+        lim = replace(
+            lim,
+            max_linear_speed=lim.max_linear_speed * transition_margin,
+            max_angular_speed=lim.max_angular_speed * transition_margin,
+            max_linear_accel=lim.max_linear_accel * transition_margin,
+            max_angular_accel=lim.max_angular_accel * transition_margin,
+        )
         lead = plan_transition(np.asarray(start_pose, float), poses[0], lim)
         plan_path = np.concatenate([lead, poses[1:]])
     q0, feasible = plan_start_posture(robot, plan_path)
@@ -300,10 +326,12 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
     rng = np.random.default_rng(seed)
     T_fix = task.sample_fixture_pose(rng)
     fx, fy, fz = T_fix[:3, 3]
-    cam = CameraConfig(pos=(fx + 0.05, fy - 0.75, fz + 0.38), lookat=(fx - 0.02, fy, fz + 0.12), fovy=45.0,
-                       resolution=(240, 320))
-    world = build_world(SceneConfig(camera=cam, control_dt=task.dt), task.obj, task, task_layout=T_fix,
-                        T_eef_obj=task.skill_grasp)
+    cam = CameraConfig(
+        pos=(fx + 0.05, fy - 0.75, fz + 0.38), lookat=(fx - 0.02, fy, fz + 0.12), fovy=45.0, resolution=(240, 320)
+    )
+    world = build_world(
+        SceneConfig(camera=cam, control_dt=task.dt), task.obj, task, task_layout=T_fix, T_eef_obj=task.skill_grasp
+    )
     robot = SimRobot(world)
     camera = SimCamera(world, "rgb")
     S = task.skill_grasp
@@ -358,8 +386,10 @@ def example_main(task_name: str) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    ap = argparse.ArgumentParser(description=f"replay the {task_name} skill under the skill grasp, a new grasp, "
-                                             "and the new grasp with adaptation")
+    ap = argparse.ArgumentParser(
+        description=f"replay the {task_name} skill under the skill grasp, a new grasp, "
+        "and the new grasp with adaptation"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out")
     ap.add_argument("--no-gif", action="store_true")

@@ -61,15 +61,23 @@ class ScrewdriverTask(Task):
         B, h = BLOCK_HALF, HEAD_HALF
         box_between(root, g("block"), (-B, -B, 0.0), (B, B, BLOCK_TOP), WOOD)
         bottom = HEAD_TOP - SLOT_DEPTH
-        add_geom(root, g("head_base"), "cylinder", (0.0095, (bottom - BLOCK_TOP) / 2),
-                 (0.0, 0.0, (bottom + BLOCK_TOP) / 2), METAL, material="sa_metal")
+        add_geom(
+            root,
+            g("head_base"),
+            "cylinder",
+            (0.0095, (bottom - BLOCK_TOP) / 2),
+            (0.0, 0.0, (bottom + BLOCK_TOP) / 2),
+            METAL,
+            material="sa_metal",
+        )
         L, W = SLOT_HALF_LEN, SLOT_HALF_W
         box_between(root, g("head_xp"), (L, -h, bottom), (h, h, HEAD_TOP), METAL, material="sa_metal")
         box_between(root, g("head_xn"), (-h, -h, bottom), (-L, h, HEAD_TOP), METAL, material="sa_metal")
         box_between(root, g("head_yp"), (-L, W, bottom), (L, h, HEAD_TOP), METAL, material="sa_metal")
         box_between(root, g("head_yn"), (-L, -h, bottom), (L, -W, HEAD_TOP), METAL, material="sa_metal")
-        box_between(root, g("slot_floor"), (-L, -W, bottom), (L, W, bottom + 0.0003), (0.1, 0.1, 0.1, 1.0),
-                    collide=False)
+        box_between(
+            root, g("slot_floor"), (-L, -W, bottom), (L, W, bottom + 0.0003), (0.1, 0.1, 0.1, 1.0), collide=False
+        )
 
     def _path_fixture_obj(self) -> tuple[np.ndarray, int]:
         tip = self.obj.point("tip")
@@ -89,6 +97,8 @@ class ScrewdriverTask(Task):
         depth = HEAD_TOP - tip[2]
         blade_dir = T[:3, 2]  # the blade's width runs along O z
         turn = float(np.degrees(np.arccos(min(1.0, abs(blade_dir[0]) / max(np.linalg.norm(blade_dir[:2]), 1e-9)))))
-        ok = (depth >= SUCCESS_DEPTH and abs(tip[0]) <= 0.0015 and abs(tip[1]) <= 0.0013 and turn <= 15.0)
-        return TaskResult(bool(ok), {"depth_mm": 1e3 * depth, "along_mm": 1e3 * tip[0], "across_mm": 1e3 * tip[1],
-                                     "blade_turn_deg": turn})
+        ok = depth >= SUCCESS_DEPTH and abs(tip[0]) <= 0.0015 and abs(tip[1]) <= 0.0013 and turn <= 15.0
+        return TaskResult(
+            bool(ok),
+            {"depth_mm": 1e3 * depth, "along_mm": 1e3 * tip[0], "across_mm": 1e3 * tip[1], "blade_turn_deg": turn},
+        )

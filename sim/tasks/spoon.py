@@ -65,16 +65,29 @@ class SpoonTask(Task):
         for i in range(N_SEGMENTS):
             a = 2 * np.pi * i / N_SEGMENTS
             quat = (float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2)))
-            add_geom(root, g(f"wall{i:02d}"), "box", (WALL / 2, half_t, hz),
-                     (r_mid * np.cos(a), r_mid * np.sin(a), BOTTOM + hz), col if i % 4 else (0.95, 0.95, 0.9, 1.0),
-                     quat=quat)
+            add_geom(
+                root,
+                g(f"wall{i:02d}"),
+                "box",
+                (WALL / 2, half_t, hz),
+                (r_mid * np.cos(a), r_mid * np.sin(a), BOTTOM + hz),
+                col if i % 4 else (0.95, 0.95, 0.9, 1.0),
+                quat=quat,
+            )
         # handle on +x: a C of three boxes
         x0 = INNER_R + WALL
         box_between(root, g("handle_top"), (x0, -0.006, 0.055), (x0 + 0.03, 0.006, 0.065), col)
         box_between(root, g("handle_bottom"), (x0, -0.006, 0.015), (x0 + 0.03, 0.006, 0.025), col)
         box_between(root, g("handle_side"), (x0 + 0.02, -0.006, 0.025), (x0 + 0.03, 0.006, 0.055), col)
-        add_geom(root, g("coffee"), "cylinder", (INNER_R - 0.001, 0.0005), (0.0, 0.0, 0.025), (0.3, 0.18, 0.1, 1.0),
-                 collide=False)
+        add_geom(
+            root,
+            g("coffee"),
+            "cylinder",
+            (INNER_R - 0.001, 0.0005),
+            (0.0, 0.0, 0.025),
+            (0.3, 0.18, 0.1, 1.0),
+            collide=False,
+        )
 
     def _stir_points(self, n: int) -> np.ndarray:
         t = np.arange(1, n + 1) / n
@@ -118,5 +131,3 @@ class SpoonTask(Task):
         result.info["inside_fraction"] = frac
         result.success = bool(result.success and frac >= INSIDE_FRACTION)
         return result
-
-

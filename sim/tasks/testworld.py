@@ -59,13 +59,22 @@ class MocapWorld:
         top = DEFAULT_FIXTURE_XYZ[2]
         wb.add_light(name="key", pos=[0.6, -0.6, 2.4], dir=[0.0, 0.4, -1.0], diffuse=[0.7, 0.7, 0.7])
         wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.05], rgba=[0.3, 0.3, 0.32, 1])
-        wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[*TABLE_CENTER, top / 2],
-                    size=[*TABLE_HALF, top / 2], rgba=[0.45, 0.36, 0.28, 1.0])
+        wb.add_geom(
+            name="table",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[*TABLE_CENTER, top / 2],
+            size=[*TABLE_HALF, top / 2],
+            rgba=[0.45, 0.36, 0.28, 1.0],
+        )
         wb.add_site(name="table_top", pos=[*TABLE_CENTER, top], size=[0.01, 0.01, 0.01], group=3)
         if camera:
             fx, fy, _ = DEFAULT_FIXTURE_XYZ
-            wb.add_camera(name="external", pos=[fx + 0.05, fy - 0.62, top + 0.32],
-                          xyaxes=[1.0, 0.0, 0.0, 0.0, 0.45, 0.9], fovy=45.0)
+            wb.add_camera(
+                name="external",
+                pos=[fx + 0.05, fy - 0.62, top + 0.32],
+                xyaxes=[1.0, 0.0, 0.0, 0.0, 0.45, 0.9],
+                fovy=45.0,
+            )
         mocap = wb.add_body(name="target", mocap=True)
         mocap.add_site(name="target_site", size=[0.004, 0.004, 0.004], group=5)
         hand = wb.add_body(name="grip", gravcomp=1.0)
@@ -98,15 +107,40 @@ class MocapWorld:
         """Boxes the size of the Rethink gripper's pads, fingers and palm (E frame: z approach, y closing)."""
         col = [0.15, 0.15, 0.17, 1.0]
         for side in (1.0, -1.0):
-            hand.add_geom(name=f"finger_{'l' if side > 0 else 'r'}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                          size=[0.008, 0.005, 0.035], pos=[0.0, side * (half_width + 0.005), -0.018],
-                          rgba=col, contype=2, conaffinity=1, density=2000.0, group=1)
-        hand.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.029, 0.05],
-                      pos=[0.0, 0.0, -0.062], quat=[np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0], rgba=col,
-                      contype=2, conaffinity=1, density=500.0, group=1)
-        hand.add_geom(name="wrist", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.04, 0.04],
-                      pos=[0.0, 0.0, -0.13], rgba=[0.6, 0.1, 0.1, 1.0], contype=2, conaffinity=1, density=300.0,
-                      group=1)
+            hand.add_geom(
+                name=f"finger_{'l' if side > 0 else 'r'}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[0.008, 0.005, 0.035],
+                pos=[0.0, side * (half_width + 0.005), -0.018],
+                rgba=col,
+                contype=2,
+                conaffinity=1,
+                density=2000.0,
+                group=1,
+            )
+        hand.add_geom(
+            name="palm",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.029, 0.05],
+            pos=[0.0, 0.0, -0.062],
+            quat=[np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0],
+            rgba=col,
+            contype=2,
+            conaffinity=1,
+            density=500.0,
+            group=1,
+        )
+        hand.add_geom(
+            name="wrist",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.04, 0.04],
+            pos=[0.0, 0.0, -0.13],
+            rgba=[0.6, 0.1, 0.1, 1.0],
+            contype=2,
+            conaffinity=1,
+            density=300.0,
+            group=1,
+        )
 
     # ---- state --------------------------------------------------------------------------------
     def set_grasp(self, T_eef_obj: ArrayLike) -> None:
@@ -127,7 +161,7 @@ class MocapWorld:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         quat, pos = se3.to_quat_xyz(T)
-        d.qpos[self.hand_qpos_adr: self.hand_qpos_adr + 7] = [*pos, *quat]
+        d.qpos[self.hand_qpos_adr : self.hand_qpos_adr + 7] = [*pos, *quat]
         d.mocap_pos[self.mocap_id] = pos
         d.mocap_quat[self.mocap_id] = quat
         self.task.reset(m, d)
@@ -140,8 +174,14 @@ class MocapWorld:
         return se3.make(self.data.xmat[self.object_body].reshape(3, 3), self.data.xpos[self.object_body])
 
     # ---- running ------------------------------------------------------------------------------
-    def run(self, T_world_eef: ArrayLike, *, frames: list[np.ndarray] | None = None, frame_every: int = 5,
-            size: tuple[int, int] = (240, 320)) -> TaskResult:
+    def run(
+        self,
+        T_world_eef: ArrayLike,
+        *,
+        frames: list[np.ndarray] | None = None,
+        frame_every: int = 5,
+        size: tuple[int, int] = (240, 320),
+    ) -> TaskResult:
         """Command the EEF poses ``(N, 4, 4)`` (one per control step) from rest at the first one; returns
         the task's verdict. With ``frames`` a list, appends RGB frames of the external camera."""
         poses = se3.check_rigid(T_world_eef, "T_world_eef", batch=True)
@@ -150,7 +190,7 @@ class MocapWorld:
         m, d = self.model, self.data
         self.reset(poses[0])
         mon = self.task.monitor(m)
-        s = (np.arange(1, self.substeps + 1) / self.substeps)
+        s = np.arange(1, self.substeps + 1) / self.substeps
         for i in range(1, len(poses)):
             sub = se3.interpolate(poses[i - 1], poses[i], s)
             quats, pos = se3.to_quat_xyz(sub)

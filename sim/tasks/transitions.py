@@ -72,18 +72,28 @@ def measure_task(task: Task, seeds: Sequence[int]) -> dict[str, Any]:
         log: dict[str, list[Any]] = {}
         res = replay_on_robot(runner.robot, task, demo.eef_poses(b["C"]), guard=guard, start_pose=T0, log=log)
         n = int(log["transition_steps"])  # type: ignore[call-overload]
-        measured = np.asarray(log["measured"][:n + 1])  # the transition, and the first cycle of the skill
+        measured = np.asarray(log["measured"][: n + 1])  # the transition, and the first cycle of the skill
         prof = measure_profile(np.concatenate([T0[None], measured]), runner.robot.control_dt)
         lim = guard.limits
         return {
-            "task": task.name, "seed": b["seed"], "start_shift_mm": 1e3 * b["dp"],
-            "start_shift_deg": float(np.degrees(b["dth"])), "transition_s": n * runner.robot.control_dt,
-            **prof, "limits": {"linear_speed": lim.max_linear_speed, "angular_speed": lim.max_angular_speed,
-                               "linear_accel": lim.max_linear_accel, "angular_accel": lim.max_angular_accel},
-            "within_limits": bool(prof["peak_linear_speed"] <= lim.max_linear_speed
-                                  and prof["peak_angular_speed"] <= lim.max_angular_speed
-                                  and prof["peak_linear_accel"] <= lim.max_linear_accel
-                                  and prof["peak_angular_accel"] <= lim.max_angular_accel),
+            "task": task.name,
+            "seed": b["seed"],
+            "start_shift_mm": 1e3 * b["dp"],
+            "start_shift_deg": float(np.degrees(b["dth"])),
+            "transition_s": n * runner.robot.control_dt,
+            **prof,
+            "limits": {
+                "linear_speed": lim.max_linear_speed,
+                "angular_speed": lim.max_angular_speed,
+                "linear_accel": lim.max_linear_accel,
+                "angular_accel": lim.max_angular_accel,
+            },
+            "within_limits": bool(
+                prof["peak_linear_speed"] <= lim.max_linear_speed
+                and prof["peak_angular_speed"] <= lim.max_angular_speed
+                and prof["peak_linear_accel"] <= lim.max_linear_accel
+                and prof["peak_angular_accel"] <= lim.max_angular_accel
+            ),
             "guard": {"ok": guard.stats.ok, "clamped": guard.stats.clamped, "rejected": guard.stats.rejected},
             "task_success": bool(res.success),
         }
@@ -93,17 +103,24 @@ def measure_task(task: Task, seeds: Sequence[int]) -> dict[str, Any]:
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     lim = rows[0]["limits"] if rows else {}
-    head = (f"first-command transition to the adapted start pose (largest sampled grasp change), measured EEF; "
-            f"limits {lim.get('linear_speed', 0):g} m/s, {lim.get('angular_speed', 0):g} rad/s, "
-            f"{lim.get('linear_accel', 0):g} m/s², {lim.get('angular_accel', 0):g} rad/s²")
-    lines = [head, f"{'task':<12} {'seed':>4} {'shift mm':>8} {'shift °':>7} {'dur s':>5} {'v m/s':>6} {'w rad/s':>7} "
-                   f"{'a m/s²':>7} {'α rad/s²':>8} {'in lim':>6} {'clamp':>5} {'task':>5}"]
+    head = (
+        f"first-command transition to the adapted start pose (largest sampled grasp change), measured EEF; "
+        f"limits {lim.get('linear_speed', 0):g} m/s, {lim.get('angular_speed', 0):g} rad/s, "
+        f"{lim.get('linear_accel', 0):g} m/s², {lim.get('angular_accel', 0):g} rad/s²"
+    )
+    lines = [
+        head,
+        f"{'task':<12} {'seed':>4} {'shift mm':>8} {'shift °':>7} {'dur s':>5} {'v m/s':>6} {'w rad/s':>7} "
+        f"{'a m/s²':>7} {'α rad/s²':>8} {'in lim':>6} {'clamp':>5} {'task':>5}",
+    ]
     for r in rows:
-        lines.append(f"{r['task']:<12} {r['seed']:>4} {r['start_shift_mm']:>8.1f} {r['start_shift_deg']:>7.1f} "
-                     f"{r['transition_s']:>5.2f} {r['peak_linear_speed']:>6.3f} {r['peak_angular_speed']:>7.3f} "
-                     f"{r['peak_linear_accel']:>7.3f} {r['peak_angular_accel']:>8.3f} "
-                     f"{'yes' if r['within_limits'] else 'NO':>6} {r['guard']['clamped']:>5d} "
-                     f"{'ok' if r['task_success'] else 'fail':>5}")
+        lines.append(
+            f"{r['task']:<12} {r['seed']:>4} {r['start_shift_mm']:>8.1f} {r['start_shift_deg']:>7.1f} "
+            f"{r['transition_s']:>5.2f} {r['peak_linear_speed']:>6.3f} {r['peak_angular_speed']:>7.3f} "
+            f"{r['peak_linear_accel']:>7.3f} {r['peak_angular_accel']:>8.3f} "
+            f"{'yes' if r['within_limits'] else 'NO':>6} {r['guard']['clamped']:>5d} "
+            f"{'ok' if r['task_success'] else 'fail':>5}"
+        )
     return "\n".join(lines)
 
 

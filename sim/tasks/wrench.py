@@ -55,17 +55,43 @@ class WrenchTask(Task):
         g = self.geom_name
         B = BASE_HALF
         box_between(root, g("base"), (-B, -B, 0.0), (B, B, BASE_TOP), PLASTIC_GREY)
-        add_geom(root, g("standoff"), "cylinder", (0.006, (NUT_BOTTOM - BASE_TOP) / 2),
-                 (0.0, 0.0, (NUT_BOTTOM + BASE_TOP) / 2), METAL)
+        add_geom(
+            root,
+            g("standoff"),
+            "cylinder",
+            (0.006, (NUT_BOTTOM - BASE_TOP) / 2),
+            (0.0, 0.0, (NUT_BOTTOM + BASE_TOP) / 2),
+            METAL,
+        )
         side = NUT_AF / np.sqrt(3.0)
         for i, a in enumerate((0.0, np.pi / 3, 2 * np.pi / 3)):
             quat = (float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2)))
-            add_geom(root, g(f"nut{i}"), "box", (side / 2, NUT_AF / 2, NUT_HALF_H), (0.0, 0.0, NUT_Z),
-                     (0.85, 0.7, 0.1, 1.0), quat=quat)
-        add_geom(root, g("bolt"), "cylinder", (0.006, 0.003), (0.0, 0.0, NUT_BOTTOM + 2 * NUT_HALF_H + 0.003), METAL,
-                 collide=False)
-        box_between(root, g("arrow"), (-B, -0.004, BASE_TOP), (-B + 0.02, 0.004, BASE_TOP + 0.0005),
-                    (0.95, 0.95, 0.95, 1.0), collide=False)
+            add_geom(
+                root,
+                g(f"nut{i}"),
+                "box",
+                (side / 2, NUT_AF / 2, NUT_HALF_H),
+                (0.0, 0.0, NUT_Z),
+                (0.85, 0.7, 0.1, 1.0),
+                quat=quat,
+            )
+        add_geom(
+            root,
+            g("bolt"),
+            "cylinder",
+            (0.006, 0.003),
+            (0.0, 0.0, NUT_BOTTOM + 2 * NUT_HALF_H + 0.003),
+            METAL,
+            collide=False,
+        )
+        box_between(
+            root,
+            g("arrow"),
+            (-B, -0.004, BASE_TOP),
+            (-B + 0.02, 0.004, BASE_TOP + 0.0005),
+            (0.95, 0.95, 0.95, 1.0),
+            collide=False,
+        )
 
     def _path_fixture_obj(self) -> tuple[np.ndarray, int]:
         jaw = self.obj.point("jaw_centre")
@@ -88,5 +114,13 @@ class WrenchTask(Task):
         turn = float(np.degrees(abs(np.arctan2(T_fo[1, 0], T_fo[0, 0]))))
         turn = min(turn % 60.0, 60.0 - turn % 60.0)
         ok = d[0] >= -0.006 and abs(d[1]) <= 0.003 and abs(d[2]) <= 0.004 and tilt <= 10.0 and turn <= 10.0
-        return TaskResult(bool(ok), {"along_mm": 1e3 * d[0], "across_mm": 1e3 * d[1], "height_mm": 1e3 * d[2],
-                                     "tilt_deg": tilt, "turn_deg": turn})
+        return TaskResult(
+            bool(ok),
+            {
+                "along_mm": 1e3 * d[0],
+                "across_mm": 1e3 * d[1],
+                "height_mm": 1e3 * d[2],
+                "tilt_deg": tilt,
+                "turn_deg": turn,
+            },
+        )

@@ -9,9 +9,10 @@ the reference pose (EEF segmenter on the reference frame). Per model:
   model's window is smaller (the object moves less near the reference), i.e. finer pixels.
 * **Loss**: smooth-L1 on the displacement ``N`` normalised per axis by the sampling range
   (translation in range units: the coarse x range ±6 cm makes 1 unit = 60 mm; rotation-vector
-  components likewise); AdamW; cosine decay with warm-up over ``max(step / planned steps,
-  elapsed / budget)``; stops at ``epochs`` or the wall-clock budget, whichever comes first; the
-  epoch with the lowest held-out error is kept.
+  components likewise); AdamW; cosine decay with warm-up over the planned steps (``epochs`` × steps per
+  epoch), so what is learned does not depend on the machine's speed or load; the wall-clock
+  ``budget_s`` is only a safety net (a run it stops is marked ``stopped_by_budget``); the epoch
+  with the lowest held-out error is kept.
 * **Checkpoint**: after every epoch (atomically) — an interrupted training resumes from it.
 """
 
@@ -60,7 +61,7 @@ class AlignTrainConfig:
     lr: float = 2e-3
     weight_decay: float = 1e-4
     epochs: int = 40
-    budget_s: float = 300.0
+    budget_s: float = 3600.0  # safety net only (training is epoch-limited)
     val_fraction: float = 0.1
     seed: int = 0
     crop_margin: float = 0.12
@@ -268,7 +269,7 @@ def train_alignment_model(
             if elapsed > config.budget_s:
                 stop = True
                 break
-            prog = max(state["step"] / max(planned, 1), elapsed / config.budget_s)
+            prog = state["step"] / max(planned, 1)
             for pg in opt.param_groups:
                 pg["lr"] = config.lr * _lr_factor(prog)
             idx = torch.from_numpy(order[b * config.batch : (b + 1) * config.batch])
@@ -304,6 +305,7 @@ def train_alignment_model(
     stats = {
         "epochs": state["epoch"],
         "steps": state["step"],
+        "stopped_by_budget": bool(state["epoch"] < config.epochs),
         "seconds": round(float(state["elapsed"]), 2),
         "img_per_s": round(seen / max(train_s, 1e-9), 1),
         "n_train": len(tr),

@@ -2,8 +2,21 @@
 
 1. EEF segmenter (once per robot): motion masks (:func:`skilladapt.segment.flow.dataset_masks`) of
    the EEF-only dataset are the targets of a small UNet.
-2. Object segmenter (per object): motion masks of the object dataset show EEF + object; minus the
-   EEF segmenter's prediction they leave the object; a second UNet learns those masks.
+2. Object segmenter (per object): a second UNet learns the object's masks, its targets made in one
+   of two ways (:func:`object_masks`):
+
+   * **paired** (preferred): the EEF-only collection visits the same displacement sequence as the
+     object collection (same seed and ranges: :func:`skilladapt.collect.sample_displacement`), so
+     object sample ``i`` and EEF sample ``i`` show the gripper at the same pose, once with and once
+     without the object. What changed between the two frames is the object, wherever it lies
+     (in front of the background or of the fingers). Measured on the sim (300 frames, IoU against
+     the true object mask): hammer 0.95, spoon 0.62, glass 0.62 (semi-transparent);
+   * **subtracted** (the paper's, for samples without a partner): motion masks (EEF + object) minus
+     the EEF segmenter's prediction. A segmenter trained only on EEF images over one static
+     background may learn "everything that is not the background" and then erases the object too:
+     in one measured run it labelled 82 % of the hammer as EEF and the targets had IoU 0.07.
+
+:func:`check_segmentation` refuses (``SegmentationQualityError``) what cannot be trained on.
 
 Both run on the whole frame resized to ``size``² (the crop of the alignment network is derived
 from the object masks afterwards).
@@ -16,6 +29,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -23,10 +37,10 @@ from torch.nn import functional as F  # noqa: N812
 from tqdm.auto import tqdm
 
 from skilladapt.dataset import Dataset, Samples, modality_streams
-from skilladapt.errors import InvalidInputError
+from skilladapt.errors import InvalidInputError, SegmentationQualityError
 from skilladapt.modelio import InputSpec, load_model, save_model
 from skilladapt.protocols import Frame
-from skilladapt.segment.flow import clean_mask, dataset_masks, iou
+from skilladapt.segment.flow import changed, clean_mask, dataset_masks, iou
 from skilladapt.segment.unet import UNet
 
 Mask = NDArray[np.bool_]
@@ -39,10 +53,14 @@ class SegmenterConfig:
     steps: int = 600
     batch: int = 16
     lr: float = 3e-3
-    budget_s: float = 120.0
+    budget_s: float = 1200.0  # a safety net only: training is step-limited so results do not depend on load
     val_fraction: float = 0.1
     n_partners: int = 6
     seed: int = 0
+    #: quality gate (:func:`check_segmentation`)
+    min_val_iou: float = 0.5  # the object segmenter against its held-out targets
+    max_empty_fraction: float = 0.2  # object targets with no pixel at all
+    max_pair_background_change: float = 0.02  # paired frames differing far from anything that moves
 
 
 class Segmenter:
@@ -168,8 +186,10 @@ def fit_unet(
         if time.monotonic() - t0 > config.budget_s:
             break
     net.eval()
+    stopped_early = step + 1 < config.steps
     stats: dict[str, Any] = {
         "steps": step + 1,
+        "stopped_by_budget": stopped_early,
         "seconds": round(time.monotonic() - t0, 2),
         "final_loss": float(np.mean(losses[-20:])),
         "n_train": len(tr),
@@ -209,33 +229,147 @@ def train_eef_segmenter(
     return Segmenter(net, spec, "eef", "eef", stats)
 
 
-def object_masks(samples: Samples, eef: Segmenter, config: SegmenterConfig | None = None) -> Mask:
-    """Motion masks of the object dataset minus the EEF segmenter's output (camera-sized)."""
-    config = config or SegmenterConfig()
-    moving = dataset_masks(primary_images(samples), n_partners=config.n_partners, seed=config.seed)
-    x = np.stack([eef.spec.prepare(samples.frame(i)) for i in range(len(samples))])
-    p = eef.predict_small(x) > eef.threshold
-    out = np.zeros_like(moving)
-    for i in range(len(samples)):
-        out[i] = clean_mask(moving[i] & ~eef.spec.unwarp_mask(p[i]), open_px=1, close_px=1)
+PAIR_ATOL_N = 1e-6  # displacements of paired samples are the same draws
+PAIR_ATOL_M = 1e-3  # measured EEF positions of paired samples (1 mm)
+
+
+def paired_indices(samples: Samples, eef_samples: Samples) -> NDArray[np.int64]:
+    """For each object sample, the index of the EEF-only sample at the same pose (-1: none).
+
+    Two samples pair when they are the same draw of the displacement sequence (same ``index``,
+    same ``N``) and the robot measured the same EEF pose for both (1 mm, 1 mrad)."""
+    pos = {int(k): j for j, k in enumerate(eef_samples.index)}
+    out = np.full(len(samples), -1, np.int64)
+    for i, k in enumerate(samples.index):
+        j = pos.get(int(k))
+        if j is None:
+            continue
+        if not np.allclose(samples.N[i], eef_samples.N[j], atol=PAIR_ATOL_N):
+            continue
+        dT = samples.T_world_eef[i] - eef_samples.T_world_eef[j]
+        if np.abs(dT[:3, 3]).max() > PAIR_ATOL_M or np.abs(dT[:3, :3]).max() > 1e-3:
+            continue
+        out[i] = j
     return out
 
 
+def _stream_pairs(samples: Samples, eef_samples: Samples) -> tuple[NDArray[Any], NDArray[Any]]:
+    a, b = primary_images(samples), primary_images(eef_samples)
+    if a.shape[1:] != b.shape[1:]:
+        raise InvalidInputError(
+            f"object frames {a.shape[1:]} and EEF-only frames {b.shape[1:]} differ: same camera and modality needed"
+        )
+    return a, b
+
+
+def object_masks(
+    samples: Samples,
+    eef: Segmenter | None,
+    config: SegmenterConfig | None = None,
+    eef_samples: Samples | None = None,
+) -> tuple[Mask, dict[str, Any]]:
+    """Object target masks (camera-sized) and how they were made (module docstring).
+
+    Paired samples (with ``eef_samples``) take what changed against their EEF-only partner; the
+    rest take the motion mask minus ``eef``'s prediction (``eef`` is then required)."""
+    config = config or SegmenterConfig()
+    n = len(samples)
+    pairs = np.full(n, -1, np.int64) if eef_samples is None else paired_indices(samples, eef_samples)
+    moving = dataset_masks(primary_images(samples), n_partners=config.n_partners, seed=config.seed)
+    out = np.zeros_like(moving)
+    far_change: list[float] = []
+    if (pairs >= 0).any():
+        assert eef_samples is not None
+        imgs, eef_imgs = _stream_pairs(samples, eef_samples)
+        near = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (15, 15))
+        for i in np.flatnonzero(pairs >= 0):
+            d = changed(imgs[i], eef_imgs[pairs[i]])
+            # a change far from anything that moves means the scene (light, background) changed
+            # between the two collections, not the object
+            nearby = cv2.dilate(moving[i].astype(np.uint8), near).astype(bool)
+            far_change.append(float((d & ~nearby).mean()))
+            out[i] = clean_mask(d, open_px=1, close_px=1)
+    rest = np.flatnonzero(pairs < 0)
+    if len(rest):
+        if eef is None:
+            raise InvalidInputError(
+                f"{len(rest)} of {n} object samples have no EEF-only partner at the same pose and no EEF "
+                "segmenter was given to subtract; collect the EEF-only data with the same seed and ranges"
+            )
+        x = np.stack([eef.spec.prepare(samples.frame(int(i))) for i in rest])
+        p = eef.predict_small(x) > eef.threshold
+        for row, i in enumerate(rest):
+            out[i] = clean_mask(moving[i] & ~eef.spec.unwarp_mask(p[row]), open_px=1, close_px=1)
+    area = out.reshape(n, -1).sum(1)
+    info: dict[str, Any] = {
+        "paired_fraction": float((pairs >= 0).mean()),
+        "empty_fraction": float((area == 0).mean()),
+        "median_area_px": float(np.median(area)),
+        "median_moving_area_px": float(np.median(moving.reshape(n, -1).sum(1))),
+        "pair_background_change": float(np.median(far_change)) if far_change else None,
+    }
+    return out, info
+
+
+def check_segmentation(stats: dict[str, Any], config: SegmenterConfig, what: str) -> None:
+    """Raise :class:`SegmentationQualityError` when the targets or the trained segmenter are unusable."""
+    problems = []
+    t = stats.get("targets", {})
+    if t.get("empty_fraction", 0.0) > config.max_empty_fraction:
+        problems.append(
+            f"{100 * t['empty_fraction']:.0f} % of the object target masks are empty (at most "
+            f"{100 * config.max_empty_fraction:.0f} % expected): is the object in view and held?"
+        )
+    if (t.get("pair_background_change") or 0.0) > config.max_pair_background_change:
+        problems.append(
+            f"the paired object and EEF-only frames differ on {100 * t['pair_background_change']:.1f} % of the "
+            f"frame away from the robot (at most {100 * config.max_pair_background_change:.1f} % expected): the "
+            "light or the background changed between the two collections; collect the EEF-only data again"
+        )
+    v = stats.get("val_iou_vs_targets")
+    if v is not None and v < config.min_val_iou:
+        problems.append(
+            f"the segmenter reaches IoU {v:.2f} on its held-out targets (at least {config.min_val_iou:.2f} "
+            "expected): train longer (SegmenterConfig.steps) or check the targets"
+        )
+    if problems:
+        raise SegmentationQualityError(f"{what}: " + "; ".join(problems))
+
+
 def train_object_segmenter(
-    object_dataset: Dataset, eef: Segmenter, config: SegmenterConfig | None = None, progress: bool = True
+    object_dataset: Dataset,
+    eef: Segmenter | None,
+    config: SegmenterConfig | None = None,
+    progress: bool = True,
+    eef_dataset: Dataset | None = None,
 ) -> tuple[Segmenter, Mask]:
-    """Object segmenter; also returns the (camera-sized) target masks it was trained on."""
+    """Object segmenter; also returns the (camera-sized) target masks it was trained on.
+
+    With ``eef_dataset`` (the EEF-only collection of the same displacement sequence) the targets
+    are paired differences; samples without a partner fall back on subtracting ``eef``'s masks.
+    Raises :class:`SegmentationQualityError` when the result is unusable (:func:`check_segmentation`)."""
     config = config or SegmenterConfig()
     if object_dataset.manifest.kind != "object":
         raise InvalidInputError(f"{object_dataset.root} is a {object_dataset.manifest.kind!r} dataset, not 'object'")
     _ = modality_streams(object_dataset.modality)
-    if eef.spec.modality != object_dataset.modality:
+    if eef is not None and eef.spec.modality != object_dataset.modality:
         raise InvalidInputError(
             f"EEF segmenter is for modality {eef.spec.modality!r}, the dataset is {object_dataset.modality!r}"
         )
+    eef_samples = None
+    if eef_dataset is not None:
+        if eef_dataset.manifest.kind != "eef":
+            raise InvalidInputError(f"{eef_dataset.root} is a {eef_dataset.manifest.kind!r} dataset, not 'eef'")
+        if eef_dataset.modality != object_dataset.modality:
+            raise InvalidInputError(
+                f"EEF-only dataset is {eef_dataset.modality!r}, the object dataset {object_dataset.modality!r}"
+            )
+        eef_samples = eef_dataset.load()
     samples = object_dataset.load()
-    targets = object_masks(samples, eef, config)
+    targets, info = object_masks(samples, eef, config, eef_samples)
     spec = _spec(object_dataset, samples, config)
     net, stats = fit_unet(prepare_all(samples, spec), _small_masks(targets, spec), config, "object segmenter", progress)
     stats["dataset"] = str(object_dataset.root)
+    stats["targets"] = info
+    check_segmentation(stats, config, f"object segmenter of {object_dataset.manifest.object!r}")
     return Segmenter(net, spec, "object", object_dataset.manifest.object, stats), targets
