@@ -40,6 +40,7 @@ from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 DEFAULT_ROOT = Path("artifacts/models")
@@ -58,6 +59,12 @@ def reference_grasp(object_name: str) -> F64:
         if task.object_name == object_name:
             return np.array(task.skill_grasp, dtype=np.float64)
     return np.eye(4)
+
+
+def object_symmetry(object_name: str) -> Symmetry | None:
+    """The symmetry an object declares (in the EEF frame of its reference grasp), or None."""
+    axis = get_object(object_name).symmetry_axis
+    return None if axis is None else Symmetry.from_object(axis, reference_grasp(object_name))
 
 
 def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str | None = None) -> str:
@@ -92,7 +99,11 @@ class ModelPaths:
 
     @property
     def run(self) -> Path:
-        return self.root / self.object_name / f"{self.modality}-{self.preset}-{config_hash(self._cfg(), self.modality)}"
+        h = config_hash(self._cfg(), self.modality)
+        sym = object_symmetry(self.object_name)
+        if sym is not None:  # trained with canonical labels: not the same models
+            h = config_hash({"config": h, "symmetry": sym.to_json()})
+        return self.root / self.object_name / f"{self.modality}-{self.preset}-{h}"
 
     @property
     def data(self) -> Path:
@@ -175,10 +186,11 @@ def ensure_models(
     cfg = config or pipeline.preset(preset)
     cfg.collect.modality = modality
     paths = ModelPaths(Path(root), object_name, modality, preset, cfg)
+    scene = scene or SceneConfig()
     if models_ready(paths):
         _update_servo(paths.models / pipeline.BUNDLE, cfg)
+        _finish(paths, object_name, modality, scene)  # models made before these steps existed
         return paths.models
-    scene = scene or SceneConfig()
     import torch
 
     threads = torch.get_num_threads()
@@ -254,15 +266,41 @@ def _ensure(
     stats = _timed(
         timings,
         "alignment_s",
-        lambda: pipeline.train_alignment(paths.data, paths.models, config=cfg, progress=progress),
+        lambda: pipeline.train_alignment(
+            paths.data, paths.models, config=cfg, progress=progress, symmetry=object_symmetry(object_name)
+        ),
     )
     timings["total_s"] = sum(v for k, v in timings.items() if k.endswith("_s") and k != "total_s")
     timings["cpu_load_1min"] = os.getloadavg()[0]  # the machine's load when it finished (shared CPUs)
     timings["torch_threads"] = float(__import__("torch").get_num_threads())
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
-    _evaluate_segmentation(paths, object_name, scene)
+    _finish(paths, object_name, modality, scene)
     return paths.models
+
+
+def _finish(paths: ModelPaths, object_name: str, modality: str, scene: SceneConfig) -> None:
+    """The steps after training: the object's reference mask, the self-supervised confidence
+    calibration (timed: part of the pipeline) and the segmentation evaluation (not timed: evaluation only)."""
+    m = paths.models
+    if not (m / pipeline.OBJECT_REFERENCE_MASK).exists():
+        from skilladapt.dataset import Dataset
+        from skilladapt.segment.train import Segmenter
+
+        seg = Segmenter.load(m / pipeline.OBJECT_SEGMENTER, role="object", object_name=object_name)
+        ref = seg.predict(Dataset.open(paths.data).reference_frame())
+        np.save(m / pipeline.OBJECT_REFERENCE_MASK, ref)
+    if not (m / pipeline.CONFIDENCE).exists():
+        t = timings(m)
+        world = _world(scene, object_name)
+        try:
+            robot, camera = SimRobot(world), SimCamera(world, modality)
+            _timed(t, "calibrate_s", lambda: pipeline.calibrate_confidence(m, robot, camera))
+        finally:
+            world.close()
+        t["total_s"] = sum(v for k, v in t.items() if k.endswith("_s") and k != "total_s")
+        atomic_write_json(paths.timings, t)
+    _evaluate_segmentation(paths, object_name, scene)
 
 
 def _evaluate_segmentation(paths: ModelPaths, object_name: str, scene: SceneConfig, n: int = 60) -> None:

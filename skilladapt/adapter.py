@@ -51,6 +51,13 @@ from skilladapt.protocols import Camera, Robot
 from skilladapt.skills import Skill, adapt
 
 log = logging.getLogger(__name__)
+
+#: EEF-frame start offsets (x, y, z m; rotation vector rad) for asking an aligner again
+REALIGN_OFFSETS = (
+    (0.015, 0.0, 0.01, 0.0, 0.09, 0.0),
+    (-0.015, 0.0, -0.01, 0.09, 0.0, 0.0),
+    (0.0, 0.005, 0.015, -0.09, -0.09, 0.0),
+)
 F64 = NDArray[np.float64]
 
 CommandKind = Literal["pose", "delta_eef", "twist_eef", "twist_world", "xyz_rotvec"]
@@ -140,6 +147,10 @@ class GraspAdapter:
 
     ``min_confidence``: alignments whose confidence is below it raise :class:`LowConfidenceError`
     (the alignment is still recorded in ``rejected_alignments`` for inspection) — 0 disables it.
+    A calibrated :class:`skilladapt.confidence.ConfidenceModel` puts 0.5 at its thresholds.
+    ``realign_attempts``: before refusing, ask the aligner again that many times from other EEF
+    start poses (:data:`REALIGN_OFFSETS`; only aligners whose ``align`` takes ``start_offset``);
+    the most confident answer is kept. Every decision is logged with its confidence and signals.
     ``camera_reference``: a :class:`skilladapt.camera_check.CameraReference` captured when the
     models were trained; every alignment first checks the camera has not moved since, and raises
     :class:`skilladapt.camera_check.CameraMovedError` (before moving the robot) if it has.
@@ -150,9 +161,13 @@ class GraspAdapter:
         aligners: Mapping[str, Aligner] | None = None,
         *,
         min_confidence: float = 0.0,
+        realign_attempts: int = 0,
         camera_reference: Any | None = None,
         clock: Callable[[], float] = time.time,
     ) -> None:
+        if realign_attempts < 0:
+            raise InvalidInputError(f"realign_attempts must be >= 0; got {realign_attempts}")
+        self.realign_attempts = int(realign_attempts)
         self._aligners: dict[str, Aligner] = {}
         self._skills: dict[str, _AlignmentRecord] = {}
         self._deployments: dict[str, _AlignmentRecord] = {}
@@ -202,17 +217,54 @@ class GraspAdapter:
                 log.error("alignment of %s refused: the camera moved since collection", obj)
                 raise
             log.info("camera check before aligning %s: %s", obj, check.describe())
-        result = self.aligner(obj).align(robot, camera)
+        aligner = self.aligner(obj)
+        result = self._checked(obj, aligner.align(robot, camera))
+        tried = [result]
+        can_restart = "start_offset" in inspect.signature(aligner.align).parameters
+        while result.confidence < self.min_confidence and can_restart and len(tried) <= self.realign_attempts:
+            offset = REALIGN_OFFSETS[(len(tried) - 1) % len(REALIGN_OFFSETS)]
+            log.warning(
+                "alignment of %s not trusted (confidence %.3f < %.3f, flags %s): asking again from another EEF pose",
+                obj,
+                result.confidence,
+                self.min_confidence,
+                result.info.get("flags"),
+            )
+            again = self._checked(obj, aligner.align(robot, camera, start_offset=offset))  # type: ignore[call-arg]
+            tried.append(again)
+            if again.confidence > result.confidence:
+                result = again
+        if result.confidence < self.min_confidence:
+            self.rejected_alignments.extend(tried)
+            log.warning(
+                "alignment of %s refused: confidence %.3f < %.3f after %d attempt(s); signals %s, flags %s",
+                obj,
+                result.confidence,
+                self.min_confidence,
+                len(tried),
+                result.info.get("signals"),
+                result.info.get("flags"),
+            )
+            raise LowConfidenceError(
+                f"alignment of {obj!r} has confidence {result.confidence:.3f}, below the adapter's "
+                f"min_confidence {self.min_confidence:.3f} after {len(tried)} attempt(s) (flags: "
+                f"{result.info.get('flags', 'n/a')}); nothing was adapted. Check the grasp, the view and "
+                "the lighting, or align again from another EEF pose"
+            )
+        log.info(
+            "alignment of %s accepted: confidence %.3f (min %.3f), signals %s",
+            obj,
+            result.confidence,
+            self.min_confidence,
+            result.info.get("signals"),
+        )
+        return result
+
+    @staticmethod
+    def _checked(obj: str, result: Any) -> Alignment:
         if not isinstance(result, Alignment):
             raise InvalidInputError(f"aligner for {obj!r} returned {type(result).__name__}; expected an Alignment")
         se3.check_rigid(result.X_eef, f"alignment of {obj!r}")
-        if result.confidence < self.min_confidence:
-            self.rejected_alignments.append(result)
-            log.warning("alignment of %s refused: confidence %.3f < %.3f", obj, result.confidence, self.min_confidence)
-            raise LowConfidenceError(
-                f"alignment of {obj!r} has confidence {result.confidence:.3f}, below the adapter's "
-                f"min_confidence {self.min_confidence:.3f}; align again (e.g. from another EEF pose)"
-            )
         return result
 
     def record_skill_grasp(self, skill: str, obj: str, robot: Robot, camera: Camera) -> Alignment:

@@ -15,6 +15,7 @@ Configs are dataclasses; :meth:`PipelineConfig.tiny` is for tests/CI (seconds),
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -23,12 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt import se3
+from skilladapt.align.calibrate import calibrate_confidence as _calibrate
 from skilladapt.align.model import AlignmentModel
 from skilladapt.align.servo import ServoConfig, VisualServoAligner
 from skilladapt.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
 from skilladapt.collect import DEFAULT_FINE_FRACTION, DEFAULT_FINE_SCALE, DEFAULT_RANGES, MoveFn, collect
+from skilladapt.confidence import ConfidenceModel
 from skilladapt.dataset import Dataset, Ranges
-from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
 from skilladapt.io import atomic_write_json
 from skilladapt.modelio import InputSpec
 from skilladapt.protocols import Camera, Robot
@@ -39,14 +42,18 @@ from skilladapt.segment.train import (
     train_eef_segmenter,
     train_object_segmenter,
 )
+from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
+log = logging.getLogger(__name__)
 BUNDLE = "bundle.json"
 EEF_SEGMENTER = "eef_segmenter"
 OBJECT_SEGMENTER = "object_segmenter"
 COARSE = "f"
 FINE = "g"
 EEF_REFERENCE_MASK = "eef_reference_mask.npy"  # the EEF segmenter's mask on the reference frame
+OBJECT_REFERENCE_MASK = "object_reference_mask.npy"  # the object segmenter's mask on the reference frame
+CONFIDENCE = "confidence.json"  # the calibrated confidence model (calibrate_confidence)
 
 
 #: narrower ranges for the tiny preset (a tiny model cannot cover the full range in seconds)
@@ -274,9 +281,12 @@ def train_alignment(
     config: PipelineConfig | None = None,
     progress: bool = True,
     train_fine: bool = True,
+    symmetry: Symmetry | None = None,
 ) -> dict[str, Any]:
     """Train f (coarse) and g (fine) with the segmenters in ``model_dir``; writes ``bundle.json``.
 
+    ``symmetry``: the object's declared symmetry (:mod:`skilladapt.symmetry`); every label is
+    replaced by its canonical equivalent, so the unobservable rotation is never learned or punished.
     Resumes an interrupted training from ``model_dir/<f|g>.ckpt``.
     """
     cfg = config or PipelineConfig()
@@ -286,12 +296,16 @@ def train_alignment(
     eef = Segmenter.load(model_dir / EEF_SEGMENTER, role="eef", modality=ds.modality)
     obj = Segmenter.load(model_dir / OBJECT_SEGMENTER, role="object", object_name=name, modality=ds.modality)
     samples = ds.load()
+    if symmetry is not None:
+        samples = replace(samples, label=symmetry.canonical(samples.label))
     p = obj.predict_small(prepare_all(samples, obj.spec)) > obj.threshold
     masks = np.stack([obj.spec.unwarp_mask(m) for m in p])
     ref_frame = ds.reference_frame()
     eef_ref = eef.predict(ref_frame)
     np.save(model_dir / EEF_REFERENCE_MASK, np.asarray(eef_ref, bool))
-    ref_area = float(obj.predict(ref_frame).sum())
+    obj_ref = obj.predict(ref_frame)
+    np.save(model_dir / OBJECT_REFERENCE_MASK, np.asarray(obj_ref, bool))
+    ref_area = float(obj_ref.sum())
     base = InputSpec(
         ds.modality, ds.manifest.resolution, cfg.coarse.size, None, obj.spec.depth_far_m, obj.spec.depth_scale_m
     )
@@ -324,6 +338,7 @@ def train_alignment(
             "coarse": COARSE,
             "fine": FINE if train_fine else None,
             "servo": asdict(cfg.servo),
+            "symmetry": None if symmetry is None else symmetry.to_json(),
         },
     )
     return out
@@ -361,12 +376,47 @@ def load_aligner(
         sdict = {k: v for k, v in b.get("servo", {}).items() if k in ServoConfig.__dataclass_fields__}
         servo = ServoConfig(**sdict)
     se3.check_rigid(f.R_world_eef, "R_world_eef")
-    eef_ref = None
-    if (model_dir / EEF_REFERENCE_MASK).exists():
-        try:
-            eef_ref = np.load(model_dir / EEF_REFERENCE_MASK).astype(bool)
-        except (OSError, ValueError) as e:
-            raise CorruptStateError(f"{model_dir / EEF_REFERENCE_MASK} cannot be read: {e}") from e
+    eef_ref, obj_ref = _load_mask(model_dir / EEF_REFERENCE_MASK), _load_mask(model_dir / OBJECT_REFERENCE_MASK)
+    conf = ConfidenceModel.load(model_dir / CONFIDENCE) if (model_dir / CONFIDENCE).exists() else None
     return VisualServoAligner(
-        seg, f, g, servo, reference_area_px=b.get("reference_area_px"), eef_reference_mask=eef_ref
+        seg,
+        f,
+        g,
+        servo,
+        reference_area_px=b.get("reference_area_px"),
+        eef_reference_mask=eef_ref,
+        object_reference_mask=obj_ref,
+        confidence_model=conf,
     )
+
+
+def _load_mask(path: Path) -> NDArray[np.bool_] | None:
+    if not path.exists():
+        return None
+    try:
+        return np.load(path).astype(bool)
+    except (OSError, ValueError) as e:
+        raise CorruptStateError(f"{path} cannot be read: {e}") from e
+
+
+def calibrate_confidence(
+    model_dir: Path, robot: Robot, camera: Camera, *, n: int = 12, seed: int = 0, strict: bool = False
+) -> ConfidenceModel:
+    """Calibrate the aligner's confidence thresholds (:mod:`skilladapt.align.calibrate`) with the
+    object held at its reference grasp; writes ``confidence.json`` that :func:`load_aligner` uses.
+
+    When too few calibration alignments are right, the models cannot be trusted: the file then
+    keeps the uncalibrated defaults, says so in ``source`` (the aligner reports it with every
+    alignment) and the warning is logged; the error is re-raised with ``strict``."""
+    model_dir = Path(model_dir)
+    aligner = load_aligner(model_dir)
+    try:
+        model, records = _calibrate(aligner, robot, camera, n=n, seed=seed)
+        model.calibration["records"] = records
+    except AlignmentError as e:
+        if strict:
+            raise
+        log.warning("confidence calibration of %s failed: %s", model_dir, e)
+        model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
+    model.save(model_dir / CONFIDENCE)
+    return model

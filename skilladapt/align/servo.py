@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from skilladapt import se3
 from skilladapt.align.model import AlignmentModel
 from skilladapt.aligner import Alignment
+from skilladapt.confidence import ConfidenceModel
 from skilladapt.dataset import Ranges
 from skilladapt.errors import AlignmentError, UnreachablePoseError
 from skilladapt.protocols import Camera, Frame, Robot
@@ -114,8 +115,12 @@ class VisualServoAligner:
         config: ServoConfig | None = None,
         reference_area_px: float | None = None,
         eef_reference_mask: NDArray[np.bool_] | None = None,
+        object_reference_mask: NDArray[np.bool_] | None = None,
+        confidence_model: ConfidenceModel | None = None,
     ) -> None:
         self.segmenter = segmenter
+        self.object_reference_mask = None if object_reference_mask is None else np.asarray(object_reference_mask, bool)
+        self.confidence_model = confidence_model or ConfidenceModel()
         self.eef_reference_mask = None if eef_reference_mask is None else np.asarray(eef_reference_mask, bool)
         self.coarse = coarse
         self.fine = fine
@@ -141,12 +146,34 @@ class VisualServoAligner:
 
     def predict(self, frame: Frame, model: AlignmentModel) -> tuple[F64, float]:
         """(p_t, segmented object area in px) for one frame."""
+        p, mask = self._predict_masked(frame, model)
+        return p, float(mask.sum())
+
+    def _predict_masked(self, frame: Frame, model: AlignmentModel) -> tuple[F64, NDArray[np.bool_]]:
         mask = self.segmenter.predict(frame)
-        area = float(mask.sum())
         e = self.eef_reference_mask
-        if self.config.mask_reference_eef and e is not None and e.shape == mask.shape:
-            mask = mask & ~e
-        return model.predict(frame, mask), area
+        inp = mask & ~e if self.config.mask_reference_eef and e is not None and e.shape == mask.shape else mask
+        return model.predict(frame, inp), mask
+
+    def signals(self, robot: Robot, camera: Camera, X: F64, ref_area: float | None) -> dict[str, float]:
+        """The confidence signals of an answer ``X`` with the EEF at its final pose
+        (:mod:`skilladapt.confidence`): one more frame, segmented, through f."""
+        frame = camera.capture()
+        P = se3.inverse(self.R_world_eef) @ robot.eef_pose()
+        p_f, mask = self._predict_masked(frame, self.coarse)
+        out: dict[str, float] = {}
+        if self.fine is not None:
+            E = se3.inverse(X) @ self._clip_to_range(p_f @ P)
+            out["fg_mm"] = float(np.linalg.norm(E[:3, 3]) * 1000)
+            out["fg_deg"] = float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
+        area = float(mask.sum())
+        if ref_area:
+            out["area_dev"] = float(abs(np.log(max(area, 1.0) / max(ref_area, 1.0))))
+        ref = self.object_reference_mask
+        if ref is not None and ref.shape == mask.shape:
+            union = int((ref | mask).sum())
+            out["ref_mask_miss"] = 1.0 - (float((ref & mask).sum()) / union if union else 1.0)
+        return out
 
     def _stop(self, robot: Robot, why: str, info: dict[str, Any]) -> AlignmentError:
         try:
@@ -170,11 +197,19 @@ class VisualServoAligner:
             out.append(self._clip_to_range(p @ (R_inv @ robot.eef_pose())))
         return out
 
-    def align(self, robot: Robot, camera: Camera) -> Alignment:
+    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None) -> Alignment:
+        """Servo to the alignment; ``start_offset`` (x, y, z m, rotation vector rad in the EEF
+        frame, or a 4x4) starts from another pose near the reference (asking again: the network
+        sees other views)."""
         cfg = self.config
         R = self.R_world_eef
         R_inv = se3.inverse(R)
-        robot.move_eef_to(R)
+        if start_offset is None:
+            robot.move_eef_to(R)
+        else:
+            O = np.asarray(start_offset, dtype=np.float64)
+            O = se3.check_rigid(O, "start_offset") if O.shape == (4, 4) else se3.from_xyz_rotvec(O)
+            robot.move_eef_to(R @ O)
         t0 = robot.now()
         wall0 = time.perf_counter()
         model = self.coarse
@@ -270,7 +305,9 @@ class VisualServoAligner:
         X = X_pose if cfg.final == "pose" else se3.project_to_se3(_mean_pose(recent))
         spread_m = float(np.mean([np.linalg.norm((se3.inverse(X) @ E)[:3, 3]) for E in recent]))
         spread_r = float(np.mean([se3.geodesic_angle((se3.inverse(X) @ E)[:3, :3]) for E in recent]))
-        conf = float(np.exp(-(spread_m / cfg.tol_m + spread_r / cfg.tol_rad) / 4.0)) * (1.0 if converged else 0.5)
+        signals = {"spread_mm": spread_m * 1000, "spread_deg": float(np.rad2deg(spread_r))}
+        signals.update(self.signals(robot, camera, X, ref_area))
+        conf, flags = self.confidence_model.score(signals)
         info.update(
             iterations=it + 1,
             converged=converged,
@@ -281,6 +318,8 @@ class VisualServoAligner:
             residual_deg=round(float(np.rad2deg(spread_r)), 3),
             X_pose=X_pose.tolist(),
             history=history[-100:],
-            confidence_model="spread of the last estimates / tolerance; halved when not converged",
+            signals={k: round(v, 4) for k, v in signals.items()},
+            flags=flags,
+            confidence_model=self.confidence_model.source,
         )
         return Alignment(X_eef=X, confidence=conf, info=info)

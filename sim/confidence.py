@@ -1,0 +1,307 @@
+"""Does the aligner know when it is wrong? Flag rates of the confidence model on the simulated rig.
+
+``python -m skilladapt.sim.confidence --object hammer --modality rgb --preset default --n 12``
+loads (or trains and self-calibrates) the models, then runs alignments in these conditions and
+records each one's error against the truth and its confidence signals:
+
+* ``emulated``: the reference grasp, the EEF displaced by an unknown ``M`` (the paper's protocol);
+* ``regrasp``: a true new grasp in the gripper (the fingers hide other parts of the tool);
+* ``unseen:<object>``: another object in the gripper (every answer is wrong by definition);
+* ``occluded``: a static patch covering ``--occlusion`` of the object's reference-view box;
+* ``moved camera``: the camera bumped by 1.5 cm / 2° after collection — refused by the camera
+  check (:mod:`skilladapt.camera_check`) before aligning, and, to see what confidence alone does,
+  also aligned without that check;
+* ``wrong modality``: the models of another modality given this camera's frames (refused).
+
+An alignment is bad beyond 5 mm (translation norm) or 3° (geodesic); one that raised instead of
+answering is bad and flagged. Printed: per condition, the number of alignments, bad ones, the
+fraction of bad ones flagged (target >= 90 %) and of good ones flagged (target <= 10 %), for the
+calibrated model (``confidence.json``) and for each signal alone. JSON in ``out/confidence/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.align.servo import VisualServoAligner
+from skilladapt.camera_check import CameraReference
+from skilladapt.confidence import SIGNALS, ConfidenceModel, flag_rates, is_bad
+from skilladapt.emulate import DisplacedRobot
+from skilladapt.errors import SkillAdaptError
+from skilladapt.io import atomic_write_json
+from skilladapt.pipeline import load_aligner
+from skilladapt.protocols import Frame
+from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
+from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.learning import DEFAULT_ROOT, ModelPaths, ensure_models, models_ready, reference_grasp
+from skilladapt.sim.objects import get_object
+from skilladapt.sim.oracle import Oracle
+from skilladapt.sim.robot import SimRobot
+from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+
+F64 = NDArray[np.float64]
+_ = GRASP_RANGE  # the regrasp condition samples grasps like the accuracy benchmark
+
+
+class OccludedCamera:
+    """A camera with a static occluder: a flat grey patch over a fixed image box (RGB and depth)."""
+
+    def __init__(self, camera: SimCamera, box: tuple[int, int, int, int]) -> None:
+        self.camera = camera
+        self.box = box
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        return self.camera.resolution
+
+    def capture(self) -> Frame:
+        f = self.camera.capture()
+        y0, y1, x0, x1 = self.box
+        rgb = None if f.rgb is None else f.rgb.copy()
+        depth = None if f.depth is None else f.depth.copy()
+        if rgb is not None:
+            rgb[y0:y1, x0:x1] = (128, 128, 128)
+        if depth is not None:
+            depth[y0:y1, x0:x1] = float(np.median(depth[depth > 0])) * 0.8 if (depth > 0).any() else 0.5
+        return Frame(rgb=rgb, depth=depth, timestamp=f.timestamp)
+
+
+def _occluder_box(world: SimWorld, camera: SimCamera, fraction: float) -> tuple[int, int, int, int]:
+    """A box over ``fraction`` of the object's bounding box (its far end from the gripper) at the reference pose."""
+    m = Oracle(world, camera).masks()["object"]
+    ys, xs = np.nonzero(m)
+    y0, y1, x0, x1 = int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1
+    if (x1 - x0) >= (y1 - y0):
+        w = round((x1 - x0) * fraction)
+        return y0, y1, x1 - w, x1
+    h = round((y1 - y0) * fraction)
+    return y1 - h, y1, x0, x1
+
+
+def _bump(world: SimWorld, translation_m: tuple[float, float, float], yaw_rad: float) -> None:
+    cid = world.camera_id
+    world.model.cam_pos[cid] = world.model.cam_pos[cid] + np.asarray(translation_m)
+    R = se3.quat_to_matrix(world.model.cam_quat[cid]) @ se3.so3_exp([0.0, yaw_rad, 0.0])
+    world.model.cam_quat[cid] = se3.matrix_to_quat(R)
+    world.forward()
+
+
+def _row(a_X: F64 | None, X_true: F64 | None, info: dict[str, Any] | None, why: str | None = None) -> dict[str, Any]:
+    if a_X is None:
+        return {"refused": True, "why": (why or "")[:200], "err_mm": float("inf"), "err_deg": float("inf")}
+    if X_true is None:  # no right answer exists (another object)
+        err_mm = err_deg = float("inf")
+    else:
+        E = se3.inverse(X_true) @ a_X
+        err_mm = float(np.linalg.norm(E[:3, 3]) * 1000)
+        err_deg = float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
+    info = info or {}
+    return {
+        "err_mm": err_mm,
+        "err_deg": err_deg,
+        "signals": dict(info.get("signals", {})),
+        "converged": bool(info.get("converged", False)),
+        "confidence": info.get("confidence"),
+    }
+
+
+def _align(aligner: VisualServoAligner, robot: Any, camera: Any, X_true: F64 | None) -> dict[str, Any]:
+    try:
+        a = aligner.align(robot, camera)
+    except SkillAdaptError as e:
+        return _row(None, None, None, f"{type(e).__name__}: {e}")
+    r = _row(a.X_eef, X_true, dict(a.info))
+    r["confidence"] = a.confidence
+    return r
+
+
+def run(
+    object_name: str = "hammer",
+    modality: str = "rgb",
+    preset: str = "default",
+    *,
+    n: int = 12,
+    unseen: tuple[str, ...] = ("screwdriver", "wrench"),
+    occlusion: float = 0.45,
+    seed: int = 1,
+    root: Path = DEFAULT_ROOT,
+) -> dict[str, Any]:
+    model_dir = ensure_models(object_name, modality, preset=preset, root=root)
+    aligner = load_aligner(model_dir)
+    R_grasp = reference_grasp(object_name)
+    rows: dict[str, list[dict[str, Any]]] = {}
+    t0 = time.perf_counter()
+
+    def world_with(obj: str, grasp: F64) -> SimWorld:
+        return build_world(SceneConfig(), obj=get_object(obj), T_eef_obj=grasp)
+
+    # emulated, regrasp, occluded, moved camera: the object itself
+    world = world_with(object_name, R_grasp)
+    try:
+        robot = SimRobot(world)
+        camera = SimCamera(world, modality, seed=seed)
+        bot = DisplacedRobot(robot)
+        rng = np.random.default_rng(seed)
+        rows["emulated"] = []
+        for _ in range(n):
+            M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
+            bot.M = M
+            rows["emulated"].append(_align(aligner, bot, camera, se3.inverse(M)))
+        bot.M = se3.identity()
+        rows["regrasp"] = []
+        for i in range(n):
+            world.reset()
+            D = _sample_grasp(world, R_grasp, 31337 + seed * 101 + i)
+            world.set_grasp(D)
+            robot.teleport_eef_to(world.T_world_ref)
+            rows["regrasp"].append(_align(aligner, robot, camera, R_grasp @ se3.inverse(D)))
+        world.reset()
+        world.set_grasp(R_grasp)
+        robot.teleport_eef_to(world.T_world_ref)
+        occ = OccludedCamera(camera, _occluder_box(world, camera, occlusion))
+        rows["occluded"] = []
+        for _ in range(n):
+            M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
+            bot.M = M
+            rows["occluded"].append(_align(aligner, bot, occ, se3.inverse(M)))
+        bot.M = se3.identity()
+        # moved camera: the reference view is taken before the bump (at collection time)
+        robot.teleport_eef_to(world.T_world_ref)
+        ref = CameraReference.capture(camera)
+        _bump(world, (0.015, -0.01, 0.005), float(np.deg2rad(2.0)))
+        rows["moved camera (camera check)"] = []
+        rows["moved camera (confidence alone)"] = []
+        for _ in range(max(3, n // 2)):
+            M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
+            res = ref.measure(camera.capture())
+            bot.M = M
+            if res.moved:
+                rows["moved camera (camera check)"].append(_row(None, None, None, res.describe()))
+            else:
+                rows["moved camera (camera check)"].append(_align(aligner, bot, camera, se3.inverse(M)))
+            rows["moved camera (confidence alone)"].append(_align(aligner, bot, camera, se3.inverse(M)))
+        bot.M = se3.identity()
+    finally:
+        world.close()
+    for other in unseen:
+        world = world_with(other, reference_grasp(other))
+        try:
+            robot = SimRobot(world)
+            camera = SimCamera(world, modality, seed=seed)
+            bot = DisplacedRobot(robot)
+            key = f"unseen:{other}"
+            rows[key] = []
+            for _ in range(max(3, n // 2)):
+                bot.M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
+                rows[key].append(_align(aligner, bot, camera, None))
+        finally:
+            world.close()
+    # wrong modality: another modality's models, if trained, given this camera's frames
+    for other_mod in ("depth", "rgb"):
+        if other_mod == modality or not models_ready(ModelPaths(Path(root), object_name, other_mod, preset)):
+            continue
+        wrong = load_aligner(ModelPaths(Path(root), object_name, other_mod, preset).models)
+        world = world_with(object_name, R_grasp)
+        try:
+            robot = SimRobot(world)
+            camera = SimCamera(world, modality, seed=seed)
+            rows[f"wrong modality ({other_mod} models)"] = [_align(wrong, robot, camera, np.eye(4)) for _ in range(2)]
+        finally:
+            world.close()
+        break
+    model = aligner.confidence_model
+    return {
+        "object": object_name,
+        "modality": modality,
+        "preset": preset,
+        "model_dir": str(model_dir),
+        "confidence_model": model.to_json(),
+        "rows": rows,
+        "rates": _rates(rows, model),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def _rates(rows: dict[str, list[dict[str, Any]]], model: ConfidenceModel) -> dict[str, Any]:
+    every = [r for v in rows.values() for r in v]
+    out: dict[str, Any] = {k: flag_rates(v, model) for k, v in rows.items()}
+    out["all"] = flag_rates(every, model)
+    single = {}
+    for s in SIGNALS:
+        if s in model.thresholds:
+            single[s] = flag_rates(every, ConfidenceModel({s: model.thresholds[s]}, f"{s} alone"))
+    out["each signal alone (all conditions)"] = single
+    unconv = [r for r in every if not r.get("refused")]
+    out["not converged"] = {
+        "bad_flagged": _frac([not r["converged"] for r in unconv if is_bad(r["err_mm"], r["err_deg"])]),
+        "good_flagged": _frac([not r["converged"] for r in unconv if not is_bad(r["err_mm"], r["err_deg"])]),
+    }
+    return out
+
+
+def _frac(v: list[bool]) -> float | None:
+    return float(np.mean(v)) if v else None
+
+
+def format_rates(rates: dict[str, Any]) -> str:
+    def pct(x: float | None) -> str:
+        return "   -" if x is None else f"{100 * x:4.0f}%"
+
+    head = f"{'condition':36s} {'n':>3s} {'bad':>4s} {'bad flagged':>12s} {'good flagged':>13s}"
+    lines = [head, "-" * len(head)]
+    for k, r in rates.items():
+        if "n" in r:
+            lines.append(
+                f"{k:36s} {r['n']:3d} {r['n_bad']:4d} {pct(r['bad_flagged']):>12s} {pct(r['good_flagged']):>13s}"
+            )
+    lines.append("")
+    lines.append("each signal alone, all conditions:")
+    for k, r in rates["each signal alone (all conditions)"].items():
+        lines.append(f"  {k:34s} {'':3s} {'':4s} {pct(r['bad_flagged']):>12s} {pct(r['good_flagged']):>13s}")
+    nc = rates["not converged"]
+    nc_cells = f"{pct(nc['bad_flagged']):>12s} {pct(nc['good_flagged']):>13s}"
+    lines.append(f"  {'not converged':34s} {'':3s} {'':4s} {nc_cells}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m skilladapt.sim.confidence", description=__doc__.split("\n")[0])
+    p.add_argument("--object", default="hammer")
+    p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
+    p.add_argument("--preset", default="default")
+    p.add_argument("--n", type=int, default=12, help="alignments per condition (half for unseen / moved camera)")
+    p.add_argument("--unseen", nargs="*", default=["screwdriver", "wrench"])
+    p.add_argument("--occlusion", type=float, default=0.45, help="fraction of the object's box hidden")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT)
+    p.add_argument("--out", type=Path, default=None)
+    a = p.parse_args(argv)
+    s = run(
+        a.object,
+        a.modality,
+        a.preset,
+        n=a.n,
+        unseen=tuple(a.unseen),
+        occlusion=a.occlusion,
+        seed=a.seed,
+        root=a.artifacts,
+    )
+    out = a.out or Path("out/confidence") / f"{a.object}-{a.modality}-{a.preset}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out, json.loads(json.dumps(s, default=str)))
+    print(f"\n{a.object} ({a.modality}, preset {a.preset}); confidence model: {s['confidence_model']['source']}")
+    print(format_rates(s["rates"]))
+    print(f"wrote {out} ({s['wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

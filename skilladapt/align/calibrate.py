@@ -1,0 +1,83 @@
+"""Self-supervised calibration of an aligner's confidence thresholds (no ground truth needed).
+
+With the object held at its reference grasp (as during collection), the EEF is displaced by
+known random ``M`` that the aligner is not told about (:class:`skilladapt.emulate.DisplacedRobot`),
+so it sees the emulated grasp ``M · R_eef_obj`` and the right answer is ``X = M⁻¹``. The signals of
+the alignments that came out right (within :data:`skilladapt.confidence.BAD_MM` /
+:data:`~skilladapt.confidence.BAD_DEG`) set the thresholds of a
+:class:`~skilladapt.confidence.ConfidenceModel`; the calibration also reports how accurate those
+alignments were.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skilladapt import se3
+from skilladapt.align.servo import VisualServoAligner
+from skilladapt.confidence import ConfidenceModel, calibrate, is_bad
+from skilladapt.emulate import DisplacedRobot
+from skilladapt.errors import AlignmentError, InvalidInputError
+from skilladapt.protocols import Camera, Robot
+
+F64 = NDArray[np.float64]
+
+#: emulated grasp changes for calibration: inside the fine-to-coarse range the models were trained on
+CALIBRATION_TRANSLATION_M = (0.025, 0.008, 0.015)
+CALIBRATION_ROTATION_RAD = tuple(float(np.deg2rad(a)) for a in (15.0, 15.0, 5.0))
+
+
+def calibrate_confidence(
+    aligner: VisualServoAligner,
+    robot: Robot,
+    camera: Camera,
+    *,
+    n: int = 12,
+    seed: int = 0,
+    translation_m: Sequence[float] = CALIBRATION_TRANSLATION_M,
+    rotation_rad: Sequence[float] = CALIBRATION_ROTATION_RAD,
+) -> tuple[ConfidenceModel, list[dict[str, Any]]]:
+    """Run ``n`` alignments of emulated grasps; returns the calibrated model and the records.
+
+    The object must be held at the reference grasp the models were trained with."""
+    if n < 3:
+        raise InvalidInputError(f"calibration needs at least 3 alignments; got {n}")
+    rng = np.random.default_rng(seed)
+    records: list[dict[str, Any]] = []
+    shifted = DisplacedRobot(robot)
+    for _ in range(n):
+        M = se3.random_uniform_box(rng, translation_m, rotation_rad)
+        shifted.M = M
+        try:
+            a = aligner.align(shifted, camera)
+        except AlignmentError as e:
+            records.append({"refused": True, "why": str(e)})
+            continue
+        E = M @ a.X_eef  # (M⁻¹)⁻¹ · X: the error of X against the truth M⁻¹
+        records.append(
+            {
+                "err_mm": float(np.linalg.norm(E[:3, 3]) * 1000),
+                "err_deg": float(np.rad2deg(se3.geodesic_angle(E[:3, :3]))),
+                "signals": dict(a.info.get("signals", {})),  # type: ignore[call-overload]
+            }
+        )
+    shifted.M = se3.identity()
+    robot.move_eef_to(aligner.R_world_eef)
+    good = [r for r in records if not r.get("refused") and not is_bad(r["err_mm"], r["err_deg"])]
+    if len(good) < max(3, n // 2):
+        raise AlignmentError(
+            f"only {len(good)} of {n} calibration alignments were within 5 mm / 3 deg of the truth: the models "
+            "do not align this object reliably (is it held at its reference grasp?); retrain before trusting them"
+        )
+    model = calibrate([r["signals"] for r in good], source=f"self-calibrated on {len(good)} emulated grasps")
+    model.calibration.update(
+        n=n,
+        n_refused=sum(1 for r in records if r.get("refused")),
+        err_mm_mean=float(np.mean([r["err_mm"] for r in good])),
+        err_deg_mean=float(np.mean([r["err_deg"] for r in good])),
+    )
+    return model, records

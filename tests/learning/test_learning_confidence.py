@@ -1,0 +1,56 @@
+"""On a tiny trained model, the confidence separates a correct alignment from a corrupted one."""
+
+from __future__ import annotations
+
+import numpy as np
+import synthetic_rig as sr
+
+from skilladapt import pipeline, se3
+from skilladapt.confidence import SIGNALS, calibrate
+from skilladapt.errors import AlignmentError
+from skilladapt.protocols import Frame
+
+
+class _Occluded:
+    """The rig's camera with a grey box over the right half of the image (where the tool is)."""
+
+    def __init__(self, cam):
+        self.cam = cam
+
+    @property
+    def resolution(self):
+        return self.cam.resolution
+
+    def capture(self):
+        f = self.cam.capture()
+        rgb = f.rgb.copy()
+        rgb[:, rgb.shape[1] // 2 :] = 128
+        return Frame(rgb=rgb, depth=None, timestamp=f.timestamp)
+
+
+def _signals(aligner, grasp, occluded=False):
+    robot, cam = sr.make_rig(T_eef_obj=grasp)
+    try:
+        a = aligner.align(robot, _Occluded(cam) if occluded else cam)
+    except AlignmentError:
+        return None  # refused: the strongest flag
+    return a.info["signals"]
+
+
+def test_confidence_separates_correct_from_corrupted_alignments(tiny_models):
+    model_dir, _ = tiny_models
+    aligner = pipeline.load_aligner(model_dir)
+    rng = np.random.default_rng(11)
+    grasps = [se3.random_uniform_box(rng, [0.01, 0.003, 0.006], np.deg2rad([6, 6, 2])) for _ in range(6)]
+    good = [_signals(aligner, g) for g in grasps]
+    assert all(s is not None and set(s) == set(SIGNALS) for s in good), good
+    model = calibrate(good[:4])  # thresholds from alignments known to be right
+    kept = [model.score(s)[0] >= 0.5 for s in good[4:]]
+    bad = [_signals(aligner, g, occluded=True) for g in grasps[:4]]
+    flagged = [s is None or model.score(s)[0] < 0.5 for s in bad]
+    assert all(flagged), bad
+    assert sum(kept) >= 1, [model.score(s) for s in good[4:]]
+    # the confidence ranks every corrupted alignment below every correct one
+    good_conf = [model.score(s)[0] for s in good]
+    bad_conf = [0.0 if s is None else model.score(s)[0] for s in bad]
+    assert max(bad_conf) < min(good_conf), (good_conf, bad_conf)

@@ -1,0 +1,132 @@
+"""Confidence models, refusal before any command is sent, and asking again from another pose."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import numpy as np
+import pytest
+
+from skilladapt import se3
+from skilladapt.adapter import REALIGN_OFFSETS, GraspAdapter
+from skilladapt.aligner import Alignment
+from skilladapt.confidence import FLOORS, ConfidenceModel, calibrate, flag_rates
+from skilladapt.errors import CorruptStateError, InvalidInputError, LowConfidenceError
+from tests.mock_rig import BlankCamera, KinematicRobot
+
+GOOD = {"spread_mm": 0.2, "spread_deg": 0.1, "fg_mm": 1.0, "fg_deg": 0.5, "ref_mask_miss": 0.1, "area_dev": 0.05}
+
+
+def test_score_is_half_at_a_threshold_and_flags_what_exceeds_it():
+    m = ConfidenceModel({"fg_mm": 4.0, "area_dev": 0.2}, "test")
+    conf, flags = m.score({"fg_mm": 4.0, "area_dev": 0.0})
+    assert conf == pytest.approx(0.5) and flags == []
+    conf, flags = m.score({"fg_mm": 1.0, "area_dev": 0.5})
+    assert conf < 0.5 and flags == ["area_dev"]
+    assert m.score({})[0] == 1.0  # missing signals are skipped
+    assert m.score({"fg_mm": float("nan")}) == (0.0, ["fg_mm"])
+
+
+def test_calibration_puts_thresholds_above_the_good_alignments_with_floors():
+    rng = np.random.default_rng(0)
+    rows = [{k: v * rng.uniform(0.5, 1.5) for k, v in GOOD.items()} for _ in range(40)]
+    m = calibrate(rows)
+    for k, t in m.thresholds.items():
+        assert t >= FLOORS[k]
+        assert t >= 1.25 * np.quantile([r[k] for r in rows], 0.95) - 1e-12
+    assert np.mean([m.score(r)[0] >= 0.5 for r in rows]) >= 0.95
+    worse = {k: 5 * v for k, v in GOOD.items()}
+    assert m.score(worse)[0] < 0.5
+    with pytest.raises(InvalidInputError):
+        calibrate([])
+
+
+def test_flag_rates_count_refusals_as_flagged_bad_alignments():
+    m = ConfidenceModel({"fg_mm": 3.0}, "t")
+    rows = [
+        {"err_mm": 1.0, "err_deg": 0.5, "signals": {"fg_mm": 1.0}},  # good, kept
+        {"err_mm": 1.0, "err_deg": 0.5, "signals": {"fg_mm": 9.0}},  # good, false alarm
+        {"err_mm": 9.0, "err_deg": 0.5, "signals": {"fg_mm": 9.0}},  # bad, flagged
+        {"err_mm": 0.5, "err_deg": 4.0, "signals": {"fg_mm": 1.0}},  # bad, missed
+        {"refused": True, "err_mm": float("inf"), "err_deg": float("inf")},
+    ]
+    r = flag_rates(rows, m)
+    assert (r["n_bad"], r["n_good"]) == (3, 2)
+    assert r["bad_flagged"] == pytest.approx(2 / 3) and r["good_flagged"] == pytest.approx(0.5)
+
+
+def test_confidence_model_round_trips_and_refuses_corrupt_files(tmp_path):
+    m = ConfidenceModel({"fg_mm": 3.0}, "calibrated", {"n_good": 5})
+    back = ConfidenceModel.load(m.save(tmp_path / "c.json"))
+    assert back.thresholds == m.thresholds and back.source == "calibrated"
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(CorruptStateError, match="not a skilladapt-confidence"):
+        ConfidenceModel.load(tmp_path / "bad.json")
+    with pytest.raises(InvalidInputError, match="unknown confidence signals"):
+        ConfidenceModel({"nonsense": 1.0})
+    with pytest.raises(InvalidInputError, match="positive"):
+        ConfidenceModel({"fg_mm": 0.0})
+
+
+class _Restartable:
+    """Low confidence from the reference start; from any other start pose, ``later``."""
+
+    def __init__(self, later: float) -> None:
+        self.later = later
+        self.starts: list[object] = []
+
+    def align(self, robot, camera, *, start_offset=None):
+        self.starts.append(start_offset)
+        conf = 0.1 if start_offset is None else self.later
+        return Alignment(np.eye(4), conf, {"signals": {"fg_mm": 9.0}, "flags": ["fg_mm"]})
+
+
+def test_an_untrusted_alignment_is_asked_again_from_other_poses_and_the_confident_one_kept(caplog):
+    al = _Restartable(later=0.9)
+    adapter = GraspAdapter({"hammer": al}, min_confidence=0.5, realign_attempts=2)
+    with caplog.at_level(logging.INFO, logger="skilladapt.adapter"):
+        a = adapter.deploy("hammer", KinematicRobot(), BlankCamera())
+    assert a.confidence == 0.9
+    assert al.starts == [None, REALIGN_OFFSETS[0]]
+    assert "asking again from another EEF pose" in caplog.text and "accepted" in caplog.text
+
+
+def test_refusal_stops_a_wrapped_skill_before_any_command_is_sent(caplog):
+    al = _Restartable(later=0.2)
+    robot = KinematicRobot()
+    adapter = GraspAdapter({"hammer": al}, min_confidence=0.5, realign_attempts=2)
+    adapter.set_skill_alignment("nail", "hammer", np.eye(4))
+    sent = []
+
+    @adapter.adapts("nail", command="pose")
+    def policy(T_world_eef):
+        sent.append(T_world_eef)
+        return T_world_eef
+
+    with caplog.at_level(logging.WARNING, logger="skilladapt.adapter"), pytest.raises(
+        LowConfidenceError, match="after 3 attempt"
+    ):
+        adapter.deploy("hammer", robot, BlankCamera())
+    assert len(al.starts) == 3 and len(adapter.rejected_alignments) == 3
+    assert "refused" in caplog.text and "fg_mm" in caplog.text
+    # with no trusted deployment grasp the wrapped skill cannot emit a single command
+    with pytest.raises(Exception, match="deploy"):
+        policy(se3.identity())
+    assert sent == []
+
+
+def test_aligners_without_start_offset_are_not_asked_again():
+    class Plain:
+        calls = 0
+
+        def align(self, robot, camera):
+            Plain.calls += 1
+            return Alignment(np.eye(4), 0.1, {})
+
+    adapter = GraspAdapter({"hammer": Plain()}, min_confidence=0.5, realign_attempts=3)
+    with pytest.raises(LowConfidenceError):
+        adapter.deploy("hammer", KinematicRobot(), BlankCamera())
+    assert Plain.calls == 1
+    with pytest.raises(InvalidInputError, match="realign_attempts"):
+        GraspAdapter(realign_attempts=-1)
