@@ -20,7 +20,7 @@ from skilladapt.segment.train import (
 
 
 def _truth(samples: Samples) -> np.ndarray:
-    r, c = sr.make_rig()
+    _, c = sr.make_rig()
     return np.stack([c.true_masks(T) == 2 for T in samples.T_world_eef])
 
 
