@@ -250,8 +250,64 @@ def run(
     return summary
 
 
+def errors_from_records(summary: dict[str, Any], variant: str, symmetric: bool = False) -> PoseErrors | None:
+    """C errors of one variant from a saved summary's records (symmetry-aware for a symmetric object)."""
+    from skilladapt.metrics import symmetric_pose_errors
+    from skilladapt.sim.objects import get_object
+
+    recs = [r for r in summary["records"] if "C" in r.get(variant, {})]
+    if not recs:
+        return None
+    C = np.array([r[variant]["C"] for r in recs], float)
+    C_true = np.array([r["C_true"] for r in recs], float)
+    axis = get_object(summary["object"]).symmetry_axis if symmetric else None
+    if axis is None:
+        return pose_errors(C, C_true)
+    return symmetric_pose_errors(C, C_true, np.array([r["D"] for r in recs], float), axis)
+
+
+def table_of(files: list[Path], variant: str = "f->g servo") -> str:
+    """Markdown table of saved accuracy summaries: per-DoF mean ± std, averages, norms, failures."""
+    from skilladapt.metrics import DOF_NAMES
+    from skilladapt.sim.objects import get_object
+
+    head = "| object | modality | protocol | n | " + " | ".join(DOF_NAMES) + " | pos mm | rot deg | norm mm | geo deg |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for f in sorted(files):
+        s = json.loads(Path(f).read_text())
+        kinds = [False] + ([True] if get_object(s["object"]).symmetry_axis is not None else [])
+        for sym in kinds:
+            e = errors_from_records(s, variant, sym)
+            if e is None:
+                continue
+            m = e.summary()
+            cells = " | ".join(f"{m[f'{n}_mean']:.2f} ± {m[f'{n}_std']:.2f}" for n in DOF_NAMES)
+            fails = s["failures"].get(variant, 0)
+            name = s["object"] + (" (symmetry-aware)" if sym else "")
+            lines.append(
+                f"| {name} | {s['modality']} | {s['protocol']} | {len(e)}{f' ({fails} failed)' if fails else ''} | "
+                f"{cells} | **{m['position_mm_mean']:.2f}** | **{m['orientation_deg_mean']:.2f}** | "
+                f"{m['translation_norm_mm_mean']:.2f} | {m['geodesic_deg_mean']:.2f} |"
+            )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m skilladapt.sim.accuracy", description=__doc__.split("\n")[0])
+    if argv is None:
+        import sys
+
+        argv = sys.argv[1:]
+    if argv and argv[0] == "table":
+        t = argparse.ArgumentParser(prog="python -m skilladapt.sim.accuracy table")
+        t.add_argument("files", nargs="+", type=Path, help="summaries written by the accuracy runs")
+        t.add_argument("--variant", default="f->g servo", choices=VARIANTS)
+        ta = t.parse_args(argv[1:])
+        print(table_of(ta.files, ta.variant))
+        return 0
+    p = argparse.ArgumentParser(
+        prog="python -m skilladapt.sim.accuracy",
+        description=__doc__.split("\n")[0] + " ('table FILES...' prints the Markdown table of saved runs)",
+    )
     p.add_argument("--object", default="hammer")
     p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
     p.add_argument("--preset", default="default")

@@ -181,6 +181,7 @@ def run(
         rows["moved camera (confidence alone)"] = []
         for _ in range(max(3, n // 2)):
             M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
+            robot.teleport_eef_to(world.T_world_ref)  # as GraspAdapter does before its camera check
             res = ref.measure(camera.capture())
             bot.M = M
             if res.moved:

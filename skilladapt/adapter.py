@@ -211,6 +211,9 @@ class GraspAdapter:
     # ---------------------------------------------------------------- alignments
     def _run_aligner(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
         if self.camera_reference is not None:
+            R = getattr(self.aligner(obj), "R_world_eef", None)
+            if R is not None:  # view the scene as the reference view did: the robot at the reference pose
+                robot.move_eef_to(np.asarray(R, dtype=np.float64))
             try:
                 check = self.camera_reference.check(camera)
             except LowConfidenceError:

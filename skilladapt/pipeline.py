@@ -400,7 +400,7 @@ def _load_mask(path: Path) -> NDArray[np.bool_] | None:
 
 
 def calibrate_confidence(
-    model_dir: Path, robot: Robot, camera: Camera, *, n: int = 12, seed: int = 0, strict: bool = False
+    model_dir: Path, robot: Robot, camera: Camera, *, n: int = 24, seed: int = 0, strict: bool = False
 ) -> ConfidenceModel:
     """Calibrate the aligner's confidence thresholds (:mod:`skilladapt.align.calibrate`) with the
     object held at its reference grasp; writes ``confidence.json`` that :func:`load_aligner` uses.

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 #: bump when a change to the trial procedure makes old cached results incomparable
-PROCEDURE_VERSION = 2
+PROCEDURE_VERSION = 3  # 3: hand-impossible deployment grasps redrawn in the task experiments
 #: the sources whose change can change a trial's outcome (fingerprinted into every record)
 _FINGERPRINTED = (
     "sim/*.py",

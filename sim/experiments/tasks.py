@@ -4,12 +4,14 @@ A trial of task ``t`` (paper §V-B, §V-C): a random fixture pose (``task.sample
 task's scripted demonstration recorded under its skill grasp ``S`` (``record_demo``: a pose
 trajectory for the pegs, an approach + bottleneck + EEF twists for the DOME tasks); a deployment
 grasp ``D`` within ~10 cm / ~90° of ``S`` on the axes the fingers do not constrain
-(:class:`~skilladapt.sim.grasp.GraspSampler`, as ``sim/tasks/evaluate.py``). The method aligns ``S``
-(``record_skill_grasp``) and, after the regrasp, ``D`` (``deploy``), at the reference pose in front
-of the camera; the adapted skill (``demo.eef_poses(C)``: the approach by ``T · C``, the interaction as
-the adapted DOME skill) is replayed on the simulated Sawyer with ``D`` in the gripper and the task's
-physical success test decides. The approach may use the fixture pose (DOME servoes to the target with
-its wrist camera); the grasp is never given to a method. A failed alignment is a failed trial.
+(:class:`~skilladapt.sim.grasp.GraspSampler`, as ``sim/tasks/evaluate.py``), redrawn when the hand
+itself would have to pass through a fixture (as ``skilladapt task-eval`` does; the count is
+recorded per trial). The method aligns ``S`` (``record_skill_grasp``) and, after the regrasp, ``D``
+(``deploy``), at the reference pose in front of the camera; the adapted skill
+(``demo.eef_poses(C)``: the approach by ``T · C``, the interaction as the adapted DOME skill) is
+replayed on the simulated Sawyer with ``D`` in the gripper and the task's physical success test
+decides. The approach may use the fixture pose (DOME servoes to the target with its wrist camera);
+the grasp is never given to a method. A failed alignment is a failed trial.
 
 Every method sees the same fixture poses and grasps (they are seeded per trial, not per method).
 """
@@ -30,6 +32,7 @@ PEG_TASKS = ("peg_2mm", "peg_4mm", "peg_8mm", "peg_12mm")
 EVERYDAY_TASKS = ("hammer", "screwdriver", "bread", "spoon", "wrench", "glass")
 DEPLOY_MAX_SLIDE_M = 0.10
 DEPLOY_MAX_ROT_DEG = 90.0
+MAX_GRASP_DRAWS = 50
 
 
 def make_specs(
@@ -71,6 +74,26 @@ def _world(task_name: str) -> _Bundle:
     return _Bundle((world, SimRobot(world)))
 
 
+def _possible_grasp(world: Any, task: Any, T_fix: Any, S: Any, demo: Any, seed: list[int]) -> tuple[Any, int]:
+    """A deployment grasp with which the task is physically possible: the hand clears the fixtures
+    along the oracle path (as ``skilladapt task-eval`` draws them,
+    :func:`~skilladapt.sim.tasks.evaluate.sample_deployment_grasp`). Returns ``(D, redraws)``; after
+    :data:`MAX_GRASP_DRAWS` the last draw is kept."""
+    from skilladapt.sim.tasks.evaluate import MIN_HAND_CLEARANCE_M
+    from skilladapt.sim.tasks.replay import hand_clearance
+
+    D = S
+    for draw in range(MAX_GRASP_DRAWS):
+        words = seed if draw == 0 else [*seed, 7_000_001 + draw]
+        D = sample_grasp(world, S, words, max_slide_m=DEPLOY_MAX_SLIDE_M, max_rot_deg=DEPLOY_MAX_ROT_DEG)
+        world.reset()
+        task.place_fixture(world.model, world.data, T_fix)
+        world.set_grasp(D)
+        if hand_clearance(world, task, demo.eef_poses(S @ se3.inverse(D))) >= MIN_HAND_CLEARANCE_M:
+            return D, draw
+    return D, MAX_GRASP_DRAWS
+
+
 def run_trial(spec: TrialSpec) -> dict[str, Any]:
     """One adaptation trial of a peg or everyday task (runs in a worker process)."""
     from skilladapt.sim.skills_scripted import record_demo
@@ -82,11 +105,9 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     (k,) = spec.index
     T_fix = task.sample_fixture_pose(np.random.default_rng(spec.base_seed("fixture", k)))
     S = np.asarray(task.skill_grasp, float)
-    D = sample_grasp(
-        world, S, spec.base_seed("grasp", k), max_slide_m=DEPLOY_MAX_SLIDE_M, max_rot_deg=DEPLOY_MAX_ROT_DEG
-    )
-    C_true = S @ se3.inverse(D)
     demo = record_demo(task, T_fix, S)
+    D, redrawn = _possible_grasp(world, task, T_fix, S, demo, spec.base_seed("grasp", k))
+    C_true = S @ se3.inverse(D)
 
     # align the skill grasp, regrasp, align the deployment grasp (in the air, at the reference pose)
     world.reset()
@@ -105,6 +126,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
         angle_deg=float(e.angle_deg[0]),
         grasp_change_mm=float(1e3 * np.linalg.norm(C_true[:3, 3])),
         grasp_change_deg=float(np.degrees(se3.geodesic_angle(C_true))),
+        grasp_redrawn=redrawn,
     )
 
     # replay the adapted skill with D in the gripper; the physics decides

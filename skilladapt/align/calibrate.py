@@ -36,16 +36,18 @@ def calibrate_confidence(
     robot: Robot,
     camera: Camera,
     *,
-    n: int = 12,
+    n: int = 24,
     seed: int = 0,
+    min_good: int = 6,
     translation_m: Sequence[float] = CALIBRATION_TRANSLATION_M,
     rotation_rad: Sequence[float] = CALIBRATION_ROTATION_RAD,
 ) -> tuple[ConfidenceModel, list[dict[str, Any]]]:
     """Run ``n`` alignments of emulated grasps; returns the calibrated model and the records.
 
-    The object must be held at the reference grasp the models were trained with."""
-    if n < 3:
-        raise InvalidInputError(f"calibration needs at least 3 alignments; got {n}")
+    The object must be held at the reference grasp the models were trained with. Raises
+    :class:`AlignmentError` when fewer than ``min_good`` alignments are right."""
+    if n < 3 or not 1 <= min_good <= n:
+        raise InvalidInputError(f"calibration needs n >= 3 alignments and 1 <= min_good <= n; got {n}, {min_good}")
     rng = np.random.default_rng(seed)
     records: list[dict[str, Any]] = []
     shifted = DisplacedRobot(robot)
@@ -68,14 +70,16 @@ def calibrate_confidence(
     shifted.M = se3.identity()
     robot.move_eef_to(aligner.R_world_eef)
     good = [r for r in records if not r.get("refused") and not is_bad(r["err_mm"], r["err_deg"])]
-    if len(good) < max(3, n // 2):
+    if len(good) < min_good:
         raise AlignmentError(
-            f"only {len(good)} of {n} calibration alignments were within 5 mm / 3 deg of the truth: the models "
-            "do not align this object reliably (is it held at its reference grasp?); retrain before trusting them"
+            f"only {len(good)} of {n} calibration alignments were within 5 mm / 3 deg of the truth (at least "
+            f"{min_good} needed): the models do not align this object reliably (is it held at its reference "
+            "grasp?); retrain before trusting them"
         )
     model = calibrate([r["signals"] for r in good], source=f"self-calibrated on {len(good)} emulated grasps")
     model.calibration.update(
         n=n,
+        n_good=len(good),
         n_refused=sum(1 for r in records if r.get("refused")),
         err_mm_mean=float(np.mean([r["err_mm"] for r in good])),
         err_deg_mean=float(np.mean([r["err_deg"] for r in good])),

@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -171,9 +172,21 @@ class VisualServoAligner:
             out["area_dev"] = float(abs(np.log(max(area, 1.0) / max(ref_area, 1.0))))
         ref = self.object_reference_mask
         if ref is not None and ref.shape == mask.shape:
-            union = int((ref | mask).sum())
-            out["ref_mask_miss"] = 1.0 - (float((ref & mask).sum()) / union if union else 1.0)
+            # the fingers hide other parts of the object under another grasp: compare away from them
+            keep = ~self._near_eef(ref.shape)
+            a, b = ref & keep, mask & keep
+            union = int((a | b).sum())
+            out["ref_mask_miss"] = 1.0 - (float((a & b).sum()) / union if union else 1.0)
         return out
+
+    def _near_eef(self, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+        """The reference EEF mask grown by 4 % of the image side (all False without one)."""
+        e = self.eef_reference_mask
+        if e is None or e.shape != shape:
+            return np.zeros(shape, bool)
+        k = max(3, 2 * round(0.04 * max(shape)) + 1)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        return cv2.dilate(e.astype(np.uint8), kernel).astype(bool)
 
     def _stop(self, robot: Robot, why: str, info: dict[str, Any]) -> AlignmentError:
         try:
