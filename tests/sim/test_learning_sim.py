@@ -1,0 +1,81 @@
+"""The learning pipeline on the simulated Sawyer, tiny preset: collect, segment, train, calibrate,
+then adapt through the GraspAdapter (about two minutes on one core)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from skilladapt import pipeline, se3
+from skilladapt.adapter import GraspAdapter
+from skilladapt.confidence import ConfidenceModel
+
+
+@pytest.fixture(scope="module")
+def tiny_sim_models(tmp_path_factory):
+    import torch
+
+    from skilladapt.sim.learning import ensure_models
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("sim_models")
+    return ensure_models("hammer", "rgb", preset="tiny", root=root, progress=False), root
+
+
+def test_pipeline_writes_every_artifact_and_its_timings(tiny_sim_models):
+    model_dir, _ = tiny_sim_models
+    for name in (
+        "bundle.json",
+        "f.safetensors",
+        "g.safetensors",
+        "object_segmenter.safetensors",
+        "object_reference_mask.npy",
+        "confidence.json",
+        "segmentation_eval.json",
+        "timings.json",
+    ):
+        assert (model_dir / name).exists(), name
+    t = json.loads((model_dir / "timings.json").read_text())
+    for k in ("collect_eef_s", "collect_object_s", "segmenters_s", "alignment_s", "calibrate_s", "total_s"):
+        assert t[k] > 0, k
+
+
+def test_paired_segmentation_targets_match_the_simulators_masks(tiny_sim_models):
+    """The method never sees the simulator's masks; measured against them, the paired targets are
+    near-perfect and the tiny segmenter is far better than nothing (a shortcut EEF segmenter gave 0.07)."""
+    model_dir, _ = tiny_sim_models
+    e = json.loads((model_dir / "segmentation_eval.json").read_text())
+    assert e["targets"]["paired_fraction"] == 1.0
+    assert e["targets_iou"]["mean"] > 0.85, e["targets_iou"]
+    assert e["object_segmenter_iou"]["mean"] > 0.6, e["object_segmenter_iou"]
+
+
+def test_sim_models_adapt_through_the_grasp_adapter(tiny_sim_models):
+    from skilladapt.sim.camera import SimCamera
+    from skilladapt.sim.learning import reference_grasp
+    from skilladapt.sim.objects import get_object
+    from skilladapt.sim.robot import SimRobot
+    from skilladapt.sim.scene import SceneConfig, build_world
+
+    model_dir, _ = tiny_sim_models
+    aligner = pipeline.load_aligner(model_dir, object_name="hammer", modality="rgb")
+    assert isinstance(aligner.confidence_model, ConfidenceModel)
+    R = reference_grasp("hammer")
+    S = R @ se3.from_xyz_rotvec([0.01, 0.0, 0.0, 0.0, 0.1, 0.0])
+    D = R @ se3.from_xyz_rotvec([-0.01, 0.0, 0.0, 0.0, -0.1, 0.0])
+    with build_world(SceneConfig(), obj=get_object("hammer"), T_eef_obj=R) as world:
+        robot, camera = SimRobot(world), SimCamera(world, "rgb")
+        adapter = GraspAdapter({"hammer": aligner})
+        world.set_grasp(S)
+        s = adapter.record_skill_grasp("hammer_nail", "hammer", robot, camera)
+        world.set_grasp(D)
+        d = adapter.deploy("hammer", robot, camera)
+        C = adapter.correction("hammer_nail").C_eef
+    C_true = S @ se3.inverse(D)
+    err = se3.inverse(C_true) @ C
+    assert np.isfinite(C).all() and 0.0 <= s.confidence <= 1.0 and "signals" in d.info
+    # a tiny model: better than no correction (the true C is 2 cm / 11.5 deg)
+    assert np.linalg.norm(err[:3, 3]) < 0.8 * np.linalg.norm(C_true[:3, 3])
+    assert se3.geodesic_angle(err[:3, :3]) < 0.8 * se3.geodesic_angle(C_true[:3, :3])
