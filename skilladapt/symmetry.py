@@ -46,7 +46,9 @@ class Symmetry:
         n = float(np.linalg.norm(a))
         if n < 1e-9:
             raise InvalidInputError("the symmetry axis must not be the zero vector")
-        object.__setattr__(self, "axis_eef", tuple(float(v) for v in a / n))
+        if abs(n - 1.0) > 1e-12:  # normalise, but leave a unit axis bit-identical (JSON round trip)
+            a = a / n
+        object.__setattr__(self, "axis_eef", tuple(float(v) for v in a))
         object.__setattr__(self, "point_eef_m", tuple(float(v) for v in p))
 
     @staticmethod
