@@ -53,6 +53,8 @@ from skilladapt.sim.tasks import get_task
 from skilladapt.sim.tasks.replay import replay_on_robot
 
 F64 = NDArray[np.float64]
+#: the confidence below which the demo reports that a refusing adapter would not run the skill
+REFUSE_BELOW = 0.5
 
 
 def _task_view(world: SimWorld, T_world_fixture: F64, size: tuple[int, int] = (240, 320)) -> Any:
@@ -170,6 +172,14 @@ def run_demo(
             f"{_servo_time(d_align.info):.2f} s ({t_skill:.1f} s / {t_deploy:.1f} s wall); "
             f"confidence {s_align.confidence:.2f} / {d_align.confidence:.2f}"
         )
+        for which, a in (("skill", s_align), ("deployment", d_align)):
+            if a.confidence < REFUSE_BELOW:
+                flags = ", ".join(a.info.get("flags", [])) or "-"
+                print(
+                    f"    the {which} alignment is below confidence {REFUSE_BELOW} (signals beyond their "
+                    f"thresholds: {flags}): GraspAdapter(min_confidence={REFUSE_BELOW}) would refuse it; "
+                    "this demo runs the skill anyway, to show the outcome"
+                )
 
         outcomes: dict[str, bool] = {}
         frames: dict[str, list[NDArray[np.uint8]]] = {}
@@ -205,6 +215,7 @@ def run_demo(
             zip(("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"), map(float, err.per_dof[0]), strict=True)
         ),
         "outcomes": outcomes,
+        "confidence": {"skill": float(s_align.confidence), "deployment": float(d_align.confidence)},
         "alignment_info": {"skill": s_align.info, "deployment": d_align.info},
         "learning_times_s": learn_t,
         "segmentation_eval": seg,

@@ -79,3 +79,17 @@ def test_sim_models_adapt_through_the_grasp_adapter(tiny_sim_models):
     # a tiny model: better than no correction (the true C is 2 cm / 11.5 deg)
     assert np.linalg.norm(err[:3, 3]) < 0.8 * np.linalg.norm(C_true[:3, 3])
     assert se3.geodesic_angle(err[:3, :3]) < 0.8 * se3.geodesic_angle(C_true[:3, :3])
+
+
+def test_demo_runs_on_the_tiny_models_and_reports_what_it_measured(tiny_sim_models, tmp_path):
+    """The README's main job, on the tiny models of this module (reused, not retrained)."""
+    from skilladapt.sim.demo import run_demo
+
+    _, root = tiny_sim_models
+    s = run_demo(preset="tiny", artifacts=root, out_dir=tmp_path, video=False, progress=False, servo_budget_s=2.0)
+    assert set(s["outcomes"]) == {"without_adaptation", "with_adaptation"}
+    assert all(isinstance(v, bool) for v in s["outcomes"].values())
+    assert np.isfinite(s["C_error_translation_mm"]) and np.isfinite(s["C_error_angle_deg"])
+    assert all(0.0 <= c <= 1.0 for c in s["confidence"].values())
+    assert s["learning_times_s"]["total_s"] > 0
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "demo.png").exists()
