@@ -273,6 +273,8 @@ def table_of(files: list[Path], variant: str = "f->g servo") -> str:
 
     head = "| object | modality | protocol | n | " + " | ".join(DOF_NAMES) + " | pos mm | rot deg | norm mm | geo deg |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    # per (modality, protocol): each object's (pos, rot) means, symmetry-aware where it declares one
+    per_group: dict[tuple[str, str], list[tuple[float, float]]] = {}
     for f in sorted(files):
         s = json.loads(Path(f).read_text())
         kinds = [False] + ([True] if get_object(s["object"]).symmetry_axis is not None else [])
@@ -284,11 +286,22 @@ def table_of(files: list[Path], variant: str = "f->g servo") -> str:
             cells = " | ".join(f"{m[f'{n}_mean']:.2f} ± {m[f'{n}_std']:.2f}" for n in DOF_NAMES)
             fails = s["failures"].get(variant, 0)
             name = s["object"] + (" (symmetry-aware)" if sym else "")
+            if sym == kinds[-1]:
+                per_group.setdefault((s["modality"], s["protocol"]), []).append(
+                    (m["position_mm_mean"], m["orientation_deg_mean"])
+                )
             lines.append(
                 f"| {name} | {s['modality']} | {s['protocol']} | {len(e)}{f' ({fails} failed)' if fails else ''} | "
                 f"{cells} | **{m['position_mm_mean']:.2f}** | **{m['orientation_deg_mean']:.2f}** | "
                 f"{m['translation_norm_mm_mean']:.2f} | {m['geodesic_deg_mean']:.2f} |"
             )
+    blank = " | ".join("" for _ in DOF_NAMES)
+    for (modality, protocol), vals in sorted(per_group.items()):
+        pos, rot = np.mean(vals, axis=0)
+        lines.append(
+            f"| **average of {len(vals)} objects** | {modality} | {protocol} | | {blank} | **{pos:.2f}** | "
+            f"**{rot:.2f}** | | |"
+        )
     return "\n".join(lines)
 
 
