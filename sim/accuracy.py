@@ -298,8 +298,9 @@ def table_of(files: list[Path], variant: str = "f->g servo") -> str:
     blank = " | ".join("" for _ in DOF_NAMES)
     for (modality, protocol), vals in sorted(per_group.items()):
         pos, rot = np.mean(vals, axis=0)
+        name = f"average of {len(vals)} object{'s' if len(vals) != 1 else ''}"
         lines.append(
-            f"| **average of {len(vals)} objects** | {modality} | {protocol} | | {blank} | **{pos:.2f}** | "
+            f"| **{name}** | {modality} | {protocol} | | {blank} | **{pos:.2f}** | "
             f"**{rot:.2f}** | | |"
         )
     return "\n".join(lines)
