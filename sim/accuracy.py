@@ -299,10 +299,7 @@ def table_of(files: list[Path], variant: str = "f->g servo") -> str:
     for (modality, protocol), vals in sorted(per_group.items()):
         pos, rot = np.mean(vals, axis=0)
         name = f"average of {len(vals)} object{'s' if len(vals) != 1 else ''}"
-        lines.append(
-            f"| **{name}** | {modality} | {protocol} | | {blank} | **{pos:.2f}** | "
-            f"**{rot:.2f}** | | |"
-        )
+        lines.append(f"| **{name}** | {modality} | {protocol} | | {blank} | **{pos:.2f}** | **{rot:.2f}** | | |")
     return "\n".join(lines)
 
 
