@@ -411,7 +411,11 @@ def calibrate_confidence(
     model_dir = Path(model_dir)
     aligner = load_aligner(model_dir)
     try:
-        model, records = _calibrate(aligner, robot, camera, n=n, seed=seed)
+        symmetry = Symmetry.from_json(json.loads((model_dir / BUNDLE).read_text()).get("symmetry"))
+    except (OSError, json.JSONDecodeError) as e:
+        raise CorruptStateError(f"{model_dir / BUNDLE} cannot be read: {e}") from e
+    try:
+        model, records = _calibrate(aligner, robot, camera, n=n, seed=seed, symmetry=symmetry)
         model.calibration["records"] = records
     except AlignmentError as e:
         if strict:

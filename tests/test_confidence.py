@@ -130,3 +130,28 @@ def test_aligners_without_start_offset_are_not_asked_again():
     assert Plain.calls == 1
     with pytest.raises(InvalidInputError, match="realign_attempts"):
         GraspAdapter(realign_attempts=-1)
+
+
+class _SpinningAligner:
+    """Answers the truth ``M⁻¹`` of the displaced robot up to a random spin about a symmetry axis."""
+
+    R_world_eef = np.eye(4)
+
+    def __init__(self, symmetry, seed=0):
+        self.symmetry, self.rng = symmetry, np.random.default_rng(seed)
+
+    def align(self, robot, camera):
+        X = self.symmetry.rotation(self.rng.uniform(-np.pi, np.pi)) @ se3.inverse(robot.M)
+        return Alignment(X_eef=X, confidence=1.0, info={"signals": dict(GOOD)})
+
+
+def test_calibration_of_a_symmetric_object_ignores_the_rotation_no_image_can_observe():
+    from skilladapt.align.calibrate import calibrate_confidence
+    from skilladapt.errors import AlignmentError
+    from skilladapt.symmetry import Symmetry
+
+    sym = Symmetry((0.0, 0.0, 1.0), (0.0, 0.0, 0.1))
+    model, records = calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8, symmetry=sym)
+    assert model.calibration["n_good"] == 8 and model.calibration["err_deg_mean"] < 1e-6
+    with pytest.raises(AlignmentError, match="0 of 8"):  # judged without the symmetry, every answer is wrong
+        calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8)

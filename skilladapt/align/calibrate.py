@@ -4,7 +4,8 @@ With the object held at its reference grasp (as during collection), the EEF is d
 known random ``M`` that the aligner is not told about (:class:`skilladapt.emulate.DisplacedRobot`),
 so it sees the emulated grasp ``M · R_eef_obj`` and the right answer is ``X = M⁻¹``. The signals of
 the alignments that came out right (within :data:`skilladapt.confidence.BAD_MM` /
-:data:`~skilladapt.confidence.BAD_DEG`) set the thresholds of a
+:data:`~skilladapt.confidence.BAD_DEG`, up to the object's declared symmetry, which no alignment
+can observe) set the thresholds of a
 :class:`~skilladapt.confidence.ConfidenceModel`; the calibration also reports how accurate those
 alignments were.
 """
@@ -23,6 +24,7 @@ from skilladapt.confidence import ConfidenceModel, calibrate, is_bad
 from skilladapt.emulate import DisplacedRobot
 from skilladapt.errors import AlignmentError, InvalidInputError
 from skilladapt.protocols import Camera, Robot
+from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 
@@ -41,11 +43,14 @@ def calibrate_confidence(
     min_good: int = 6,
     translation_m: Sequence[float] = CALIBRATION_TRANSLATION_M,
     rotation_rad: Sequence[float] = CALIBRATION_ROTATION_RAD,
+    symmetry: Symmetry | None = None,
 ) -> tuple[ConfidenceModel, list[dict[str, Any]]]:
     """Run ``n`` alignments of emulated grasps; returns the calibrated model and the records.
 
-    The object must be held at the reference grasp the models were trained with. Raises
-    :class:`AlignmentError` when fewer than ``min_good`` alignments are right."""
+    The object must be held at the reference grasp the models were trained with. ``symmetry``: the
+    object's declared symmetry (as trained with): an answer that differs from the truth only by a
+    rotation about it is right. Raises :class:`AlignmentError` when fewer than ``min_good``
+    alignments are right."""
     if n < 3 or not 1 <= min_good <= n:
         raise InvalidInputError(f"calibration needs n >= 3 alignments and 1 <= min_good <= n; got {n}, {min_good}")
     rng = np.random.default_rng(seed)
@@ -59,7 +64,10 @@ def calibrate_confidence(
         except AlignmentError as e:
             records.append({"refused": True, "why": str(e)})
             continue
-        E = M @ a.X_eef  # (M⁻¹)⁻¹ · X: the error of X against the truth M⁻¹
+        if symmetry is None:
+            E = M @ a.X_eef  # (M⁻¹)⁻¹ · X: the error of X against the truth M⁻¹
+        else:  # the answers equivalent to M⁻¹ are Sym(φ) · M⁻¹: X · M is a pure Sym(φ) when right
+            E = symmetry.canonical(a.X_eef @ M)
         records.append(
             {
                 "err_mm": float(np.linalg.norm(E[:3, 3]) * 1000),
