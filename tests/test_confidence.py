@@ -151,7 +151,7 @@ def test_calibration_of_a_symmetric_object_ignores_the_rotation_no_image_can_obs
     from skilladapt.symmetry import Symmetry
 
     sym = Symmetry((0.0, 0.0, 1.0), (0.0, 0.0, 0.1))
-    model, records = calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8, symmetry=sym)
+    model, _ = calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8, symmetry=sym)
     assert model.calibration["n_good"] == 8 and model.calibration["err_deg_mean"] < 1e-6
     with pytest.raises(AlignmentError, match="0 of 8"):  # judged without the symmetry, every answer is wrong
         calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8)

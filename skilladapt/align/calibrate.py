@@ -64,10 +64,9 @@ def calibrate_confidence(
         except AlignmentError as e:
             records.append({"refused": True, "why": str(e)})
             continue
-        if symmetry is None:
-            E = M @ a.X_eef  # (M⁻¹)⁻¹ · X: the error of X against the truth M⁻¹
-        else:  # the answers equivalent to M⁻¹ are Sym(φ) · M⁻¹: X · M is a pure Sym(φ) when right
-            E = symmetry.canonical(a.X_eef @ M)
+        # the error of X against the truth M⁻¹; with a symmetry, the answers equivalent to M⁻¹ are
+        # Sym(φ) · M⁻¹, so X · M is a pure Sym(φ) when X is right
+        E = M @ a.X_eef if symmetry is None else symmetry.canonical(a.X_eef @ M)
         records.append(
             {
                 "err_mm": float(np.linalg.norm(E[:3, 3]) * 1000),
