@@ -41,13 +41,23 @@ from skilladapt.pipeline import load_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
 from skilladapt.sim.camera import SimCamera
-from skilladapt.sim.learning import DEFAULT_ROOT, ModelPaths, ensure_models, models_ready, reference_grasp
+from skilladapt.sim.learning import (
+    DEFAULT_ROOT,
+    ModelPaths,
+    ensure_models,
+    models_ready,
+    object_symmetry,
+    reference_grasp,
+)
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.oracle import Oracle
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
+#: objects held for the "unseen object" condition: the first two that are not the object itself
+DEFAULT_UNSEEN = ("screwdriver", "wrench", "hammer")
 _ = GRASP_RANGE  # the regrasp condition samples grasps like the accuracy benchmark
 
 
@@ -94,13 +104,21 @@ def _bump(world: SimWorld, translation_m: tuple[float, float, float], yaw_rad: f
     world.forward()
 
 
-def _row(a_X: F64 | None, X_true: F64 | None, info: dict[str, Any] | None, why: str | None = None) -> dict[str, Any]:
+def _row(
+    a_X: F64 | None,
+    X_true: F64 | None,
+    info: dict[str, Any] | None,
+    why: str | None = None,
+    symmetry: Symmetry | None = None,
+) -> dict[str, Any]:
+    """One alignment's record; with a ``symmetry``, its error is the part the images can observe
+    (answers equivalent to ``X_true`` are ``Sym(φ) · X_true``)."""
     if a_X is None:
         return {"refused": True, "why": (why or "")[:200], "err_mm": float("inf"), "err_deg": float("inf")}
     if X_true is None:  # no right answer exists (another object)
         err_mm = err_deg = float("inf")
     else:
-        E = se3.inverse(X_true) @ a_X
+        E = se3.inverse(X_true) @ a_X if symmetry is None else symmetry.canonical(a_X @ se3.inverse(X_true))
         err_mm = float(np.linalg.norm(E[:3, 3]) * 1000)
         err_deg = float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
     info = info or {}
@@ -113,12 +131,14 @@ def _row(a_X: F64 | None, X_true: F64 | None, info: dict[str, Any] | None, why: 
     }
 
 
-def _align(aligner: VisualServoAligner, robot: Any, camera: Any, X_true: F64 | None) -> dict[str, Any]:
+def _align(
+    aligner: VisualServoAligner, robot: Any, camera: Any, X_true: F64 | None, symmetry: Symmetry | None = None
+) -> dict[str, Any]:
     try:
         a = aligner.align(robot, camera)
     except SkillAdaptError as e:
         return _row(None, None, None, f"{type(e).__name__}: {e}")
-    r = _row(a.X_eef, X_true, dict(a.info))
+    r = _row(a.X_eef, X_true, dict(a.info), symmetry=symmetry)
     r["confidence"] = a.confidence
     return r
 
@@ -129,13 +149,17 @@ def run(
     preset: str = "default",
     *,
     n: int = 12,
-    unseen: tuple[str, ...] = ("screwdriver", "wrench"),
+    unseen: tuple[str, ...] | None = None,
     occlusion: float = 0.45,
     seed: int = 1,
     root: Path = DEFAULT_ROOT,
 ) -> dict[str, Any]:
     model_dir = ensure_models(object_name, modality, preset=preset, root=root)
     aligner = load_aligner(model_dir)
+    sym = object_symmetry(object_name)  # as the models were trained: errors judged up to it
+    others = [o for o in (unseen if unseen is not None else DEFAULT_UNSEEN) if o != object_name]
+    if unseen is None:
+        others = others[:2]
     R_grasp = reference_grasp(object_name)
     rows: dict[str, list[dict[str, Any]]] = {}
     t0 = time.perf_counter()
@@ -154,7 +178,7 @@ def run(
         for _ in range(n):
             M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
             bot.M = M
-            rows["emulated"].append(_align(aligner, bot, camera, se3.inverse(M)))
+            rows["emulated"].append(_align(aligner, bot, camera, se3.inverse(M), sym))
         bot.M = se3.identity()
         rows["regrasp"] = []
         for i in range(n):
@@ -162,7 +186,7 @@ def run(
             D = _sample_grasp(world, R_grasp, 31337 + seed * 101 + i)
             world.set_grasp(D)
             robot.teleport_eef_to(world.T_world_ref)
-            rows["regrasp"].append(_align(aligner, robot, camera, R_grasp @ se3.inverse(D)))
+            rows["regrasp"].append(_align(aligner, robot, camera, R_grasp @ se3.inverse(D), sym))
         world.reset()
         world.set_grasp(R_grasp)
         robot.teleport_eef_to(world.T_world_ref)
@@ -171,7 +195,7 @@ def run(
         for _ in range(n):
             M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
             bot.M = M
-            rows["occluded"].append(_align(aligner, bot, occ, se3.inverse(M)))
+            rows["occluded"].append(_align(aligner, bot, occ, se3.inverse(M), sym))
         bot.M = se3.identity()
         # moved camera: the reference view is taken before the bump (at collection time)
         robot.teleport_eef_to(world.T_world_ref)
@@ -187,12 +211,12 @@ def run(
             if res.moved:
                 rows["moved camera (camera check)"].append(_row(None, None, None, res.describe()))
             else:
-                rows["moved camera (camera check)"].append(_align(aligner, bot, camera, se3.inverse(M)))
-            rows["moved camera (confidence alone)"].append(_align(aligner, bot, camera, se3.inverse(M)))
+                rows["moved camera (camera check)"].append(_align(aligner, bot, camera, se3.inverse(M), sym))
+            rows["moved camera (confidence alone)"].append(_align(aligner, bot, camera, se3.inverse(M), sym))
         bot.M = se3.identity()
     finally:
         world.close()
-    for other in unseen:
+    for other in others:
         world = world_with(other, reference_grasp(other))
         try:
             robot = SimRobot(world)
@@ -279,7 +303,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
     p.add_argument("--preset", default="default")
     p.add_argument("--n", type=int, default=12, help="alignments per condition (half for unseen / moved camera)")
-    p.add_argument("--unseen", nargs="*", default=["screwdriver", "wrench"])
+    p.add_argument(
+        "--unseen", nargs="*", default=None, help=f"other objects to hold (default: two of {' '.join(DEFAULT_UNSEEN)})"
+    )
     p.add_argument("--occlusion", type=float, default=0.45, help="fraction of the object's box hidden")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT)
@@ -290,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         a.modality,
         a.preset,
         n=a.n,
-        unseen=tuple(a.unseen),
+        unseen=None if a.unseen is None else tuple(a.unseen),
         occlusion=a.occlusion,
         seed=a.seed,
         root=a.artifacts,
