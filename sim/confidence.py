@@ -143,6 +143,27 @@ def _align(
     return r
 
 
+def _displaced(
+    aligner: VisualServoAligner,
+    bot: DisplacedRobot,
+    camera: Any,
+    rng: np.random.Generator,
+    n: int,
+    symmetry: Symmetry | None,
+    *,
+    known: bool = True,
+) -> list[dict[str, Any]]:
+    """``n`` alignments with the EEF displaced by random ``M`` (truth ``M⁻¹``, or none when the
+    held object is not the models' own: ``known=False``); leaves ``bot.M`` at the identity."""
+    out = []
+    for _ in range(n):
+        M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
+        bot.M = M
+        out.append(_align(aligner, bot, camera, se3.inverse(M) if known else None, symmetry))
+    bot.M = se3.identity()
+    return out
+
+
 def run(
     object_name: str = "hammer",
     modality: str = "rgb",
@@ -174,12 +195,7 @@ def run(
         camera = SimCamera(world, modality, seed=seed)
         bot = DisplacedRobot(robot)
         rng = np.random.default_rng(seed)
-        rows["emulated"] = []
-        for _ in range(n):
-            M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
-            bot.M = M
-            rows["emulated"].append(_align(aligner, bot, camera, se3.inverse(M), sym))
-        bot.M = se3.identity()
+        rows["emulated"] = _displaced(aligner, bot, camera, rng, n, sym)
         rows["regrasp"] = []
         for i in range(n):
             world.reset()
@@ -191,12 +207,7 @@ def run(
         world.set_grasp(R_grasp)
         robot.teleport_eef_to(world.T_world_ref)
         occ = OccludedCamera(camera, _occluder_box(world, camera, occlusion))
-        rows["occluded"] = []
-        for _ in range(n):
-            M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
-            bot.M = M
-            rows["occluded"].append(_align(aligner, bot, occ, se3.inverse(M), sym))
-        bot.M = se3.identity()
+        rows["occluded"] = _displaced(aligner, bot, occ, rng, n, sym)
         # moved camera: the reference view is taken before the bump (at collection time)
         robot.teleport_eef_to(world.T_world_ref)
         ref = CameraReference.capture(camera)
@@ -222,11 +233,7 @@ def run(
             robot = SimRobot(world)
             camera = SimCamera(world, modality, seed=seed)
             bot = DisplacedRobot(robot)
-            key = f"unseen:{other}"
-            rows[key] = []
-            for _ in range(max(3, n // 2)):
-                bot.M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
-                rows[key].append(_align(aligner, bot, camera, None))
+            rows[f"unseen:{other}"] = _displaced(aligner, bot, camera, rng, max(3, n // 2), None, known=False)
         finally:
             world.close()
     # wrong modality: another modality's models, if trained, given this camera's frames
