@@ -72,6 +72,8 @@ def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str 
     d = config.to_json() if isinstance(config, pipeline.PipelineConfig) else json.loads(json.dumps(config, default=str))
     if isinstance(d.get("collect"), dict) and modality is not None:
         d["collect"]["modality"] = modality
+    if modality == "rgb":
+        d.pop("depth_window_m", None)  # depth normalisation: nothing an RGB model learns from
     d.pop("servo", None)  # applied when the models are loaded (ensure_models updates the bundle's copy)
     d.get("coarse", {}).pop("budget_s", None)  # a budget only caps time: not what is learned
     d.get("fine", {}).pop("budget_s", None)
@@ -119,6 +121,12 @@ class ModelPaths:
         c = self._cfg()
         h = config_hash({"collect": asdict(c.collect) | {"modality": self.modality}, "seg": asdict(c.segmenter)})
         return self.root / self.object_name / f"segmenters-{self.modality}-{h}"
+
+    @property
+    def eef_segmenter(self) -> Path:
+        """Cache of the EEF segmenter: once per robot, camera and modality, shared by every object."""
+        h = config_hash({"collect": asdict(self._cfg().collect) | {"modality": self.modality}, "seg": asdict(self._cfg().segmenter)})
+        return self.root / "eef" / f"{self.modality}-segmenter-{h}"
 
     @property
     def eef_data(self) -> Path:
@@ -249,18 +257,40 @@ def _ensure(
     cached("collect_eef_s", collect_eef, paths.eef_data)
     cached("collect_object_s", collect_object, paths.data)
 
+    def eef_segmenter() -> None:
+        names = [f"{pipeline.EEF_SEGMENTER}{ext}" for ext in SEG_FILES]
+        cache = paths.eef_segmenter
+        if all((cache / n).exists() for n in names):
+            return
+        old = paths.segmenters  # made before the EEF segmenter had a cache of its own: same training
+        if all((old / n).exists() for n in names):
+            _publish(cache, lambda tmp: [shutil.copy2(old / n, tmp / n) for n in names])
+            return
+        from skilladapt.dataset import Dataset
+        from skilladapt.segment.train import train_eef_segmenter
+
+        def train(tmp: Path) -> None:
+            eef_ds = Dataset.open(paths.eef_data, require_complete=True)
+            train_eef_segmenter(eef_ds, cfg.segmenter, progress).save(tmp / pipeline.EEF_SEGMENTER)
+
+        _publish(cache, train)
+
     def segmenters() -> None:
         names = [f"{n}{ext}" for n in (pipeline.EEF_SEGMENTER, pipeline.OBJECT_SEGMENTER) for ext in SEG_FILES]
         cache = paths.segmenters
         if not all((cache / n).exists() for n in names):
-            tmp = cache.with_name(cache.name + ".tmp")
-            shutil.rmtree(tmp, ignore_errors=True)
-            pipeline.train_segmenters(paths.data, paths.eef_data, tmp, config=cfg, progress=progress)
-            shutil.rmtree(cache, ignore_errors=True)
-            tmp.rename(cache)
+            eef = paths.eef_segmenter / pipeline.EEF_SEGMENTER
+            _publish(
+                cache,
+                lambda tmp: pipeline.train_segmenters(
+                    paths.data, paths.eef_data, tmp, config=cfg, progress=progress, eef_segmenter=eef
+                ),
+            )
         for n in names:
             shutil.copy2(cache / n, paths.models / n)
 
+    # the EEF segmenter is once per robot, like its collection: timed apart from the object's steps
+    cached("eef_segmenter_s", eef_segmenter, paths.eef_segmenter)
     cached("segmenters_s", segmenters, paths.segmenters)
     atomic_write_json(paths.timings, timings)
     stats = _timed(
@@ -277,6 +307,17 @@ def _ensure(
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
     _finish(paths, object_name, modality, scene)
     return paths.models
+
+
+def _publish(cache: Path, make: Callable[[Path], Any]) -> None:
+    """Make a cache folder atomically: ``make`` fills a temporary sibling, renamed when it is done,
+    so an interrupted step never leaves a half-written cache that a later run would trust."""
+    tmp = cache.with_name(cache.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    make(tmp)
+    shutil.rmtree(cache, ignore_errors=True)
+    tmp.rename(cache)
 
 
 def _finish(paths: ModelPaths, object_name: str, modality: str, scene: SceneConfig) -> None:

@@ -81,6 +81,12 @@ class PipelineConfig:
     coarse: AlignTrainConfig = field(default_factory=AlignTrainConfig)
     fine: AlignTrainConfig = field(default_factory=AlignTrainConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
+    # depth channels of the alignment networks are centred on the object's depth in the reference
+    # frame: (d_ref + w - d) / w. Normalised over the whole scene's depth range (the segmenters'
+    # choice: far = the backdrop) the encoder learns nothing of a 1 cm offset along the line of
+    # sight (scripts/depth_offset_check.py: slope 0.00 against 0.93 centred). None keeps the
+    # segmenters' normalisation. No effect on RGB models.
+    depth_window_m: float | None = 0.10
 
     @staticmethod
     def tiny() -> PipelineConfig:
@@ -306,9 +312,11 @@ def train_alignment(
     obj_ref = obj.predict(ref_frame)
     np.save(model_dir / OBJECT_REFERENCE_MASK, np.asarray(obj_ref, bool))
     ref_area = float(obj_ref.sum())
-    base = InputSpec(
-        ds.modality, ds.manifest.resolution, cfg.coarse.size, None, obj.spec.depth_far_m, obj.spec.depth_scale_m
-    )
+    depth_far_m, depth_scale_m = obj.spec.depth_far_m, obj.spec.depth_scale_m
+    depth_ref = reference_depth(ref_frame.depth, obj_ref) if cfg.depth_window_m is not None else None
+    if depth_ref is not None and cfg.depth_window_m is not None:
+        depth_far_m, depth_scale_m = depth_ref + cfg.depth_window_m, cfg.depth_window_m
+    base = InputSpec(ds.modality, ds.manifest.resolution, cfg.coarse.size, None, depth_far_m, depth_scale_m)
     out: dict[str, Any] = {}
     jobs: list[tuple[str, str, Ranges, AlignTrainConfig]] = [(COARSE, "coarse", ds.manifest.ranges, cfg.coarse)]
     if train_fine:
@@ -334,6 +342,7 @@ def train_alignment(
             "modality": ds.modality,
             "R_world_eef": ds.R_world_eef.tolist(),
             "reference_area_px": ref_area,
+            "reference_depth_m": depth_ref,
             "segmenter": OBJECT_SEGMENTER,
             "coarse": COARSE,
             "fine": FINE if train_fine else None,
@@ -342,6 +351,16 @@ def train_alignment(
         },
     )
     return out
+
+
+def reference_depth(depth: NDArray[Any] | None, mask: NDArray[np.bool_]) -> float | None:
+    """Median depth (m) of the valid pixels under ``mask``: what the depth input is centred on.
+    None for an RGB frame, or when the mask covers no valid depth (the fixed normalisation is kept)."""
+    if depth is None:
+        return None
+    d = np.asarray(depth, np.float64)[np.asarray(mask, bool)]
+    d = d[np.isfinite(d) & (d > 0)]
+    return float(np.median(d)) if d.size else None
 
 
 def load_aligner(

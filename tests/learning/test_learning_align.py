@@ -31,6 +31,7 @@ def test_network_variants_shapes(mod, ch):
 def test_augmentation_occludes_replaces_background_and_jitters(tmp_path):
     g = torch.Generator().manual_seed(0)
     x = torch.rand(6, 4, 16, 16)
+    x[:, 3] = 2.0  # the object's depth, far from any background depth (those lie in [0, 1))
     obj = torch.zeros(6, 16, 16, dtype=torch.bool)
     obj[:, 4:12, 4:12] = True
     eef = torch.zeros(16, 16, dtype=torch.bool)
@@ -40,7 +41,9 @@ def test_augmentation_occludes_replaces_background_and_jitters(tmp_path):
     out = augment_batch(x, obj, eef, bgs, 3, cfg, g)
     assert out.shape == x.shape and torch.isfinite(out).all()
     assert not torch.allclose(out[:, :3, 0, 0], x[:, :3, 0, 0])  # background replaced
-    assert (out[:, 3, 6:8, :] == 0).all() or True  # occluded depth is background depth
+    assert (out[:, 3, 6:8, :] < 1.0).all()  # where the reference EEF occludes it: background depth
+    seen = out[:, 3, 4:6, 4:12]  # visible object pixels keep their depth (noise, or dropped to 0)
+    assert ((seen - 2.0).abs() < 0.2).float().mean() > 0.8 and ((seen == 0) | ((seen - 2.0).abs() < 0.2)).all()
     assert (out[:, 3][~obj] >= 0).all()
     import cv2
 

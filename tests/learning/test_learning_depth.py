@@ -1,0 +1,58 @@
+"""Depth input of the alignment networks: centred on the object's depth in the reference frame."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import synthetic_rig as sr
+
+from skilladapt import pipeline
+from skilladapt.align.model import AlignmentModel
+from skilladapt.dataset import Dataset
+from skilladapt.protocols import Frame
+from skilladapt.segment.train import Segmenter
+
+
+def test_reference_depth_is_the_median_of_the_valid_masked_pixels():
+    depth = np.full((4, 4), 2.0, np.float32)
+    depth[:2, :2] = [[0.5, 0.7], [0.0, np.nan]]  # 0 and NaN: no return from the sensor
+    mask = np.zeros((4, 4), bool)
+    mask[:2, :2] = True
+    assert pipeline.reference_depth(depth, mask) == pytest.approx(0.6)
+    assert pipeline.reference_depth(depth, np.zeros((4, 4), bool)) is None  # nothing to centre on
+    assert pipeline.reference_depth(None, mask) is None  # an RGB frame
+
+
+@pytest.mark.parametrize("window", [0.10, None])
+def test_depth_models_are_centred_on_the_reference_depth_and_use_it_at_inference(tmp_path, tiny_config, window):
+    cfg = replace(
+        tiny_config,
+        collect=replace(tiny_config.collect, n_samples=160, n_eef_samples=160, modality="depth"),
+        segmenter=replace(tiny_config.segmenter, steps=30),
+        coarse=replace(tiny_config.coarse, epochs=1),
+        depth_window_m=window,
+    )
+    r, c = sr.make_rig(with_object=False, modality="depth")
+    kw = {"config": cfg.collect, "R_world_eef": sr.DEFAULT_R_WORLD_EEF, "progress": False}
+    eef = pipeline.collect_eef(r, c, tmp_path / "eef", **kw)
+    r, c = sr.make_rig(modality="depth")
+    obj = pipeline.collect_object(r, c, tmp_path / "obj", object_name="hammer", **kw)
+    models = tmp_path / "models"
+    pipeline.train_segmenters(obj.root, eef.root, models, config=cfg, progress=False)
+    pipeline.train_alignment(obj.root, models, config=cfg, progress=False, train_fine=False)
+
+    f = AlignmentModel.load(models / pipeline.COARSE, modality="depth")
+    ref_mask = np.load(models / pipeline.OBJECT_REFERENCE_MASK)
+    d_ref = pipeline.reference_depth(Dataset.open(obj.root).reference_frame().depth, ref_mask)
+    if window is None:  # the segmenters' normalisation, over the whole dataset's depth range
+        seg = Segmenter.load(models / pipeline.OBJECT_SEGMENTER, role="object")
+        assert (f.spec.depth_far_m, f.spec.depth_scale_m) == (seg.spec.depth_far_m, seg.spec.depth_scale_m)
+        assert f.spec.depth_far_m > d_ref + 0.2  # the backdrop's depth, not the object's
+        return
+    assert d_ref is not None and 0.3 < d_ref < 1.2
+    assert f.spec.depth_far_m == pytest.approx(d_ref + window) and f.spec.depth_scale_m == pytest.approx(window)
+    # the saved spec is what inference uses: the object at the reference depth reads 1
+    frame = Frame(rgb=None, depth=np.full(c.resolution, d_ref, np.float32))
+    assert np.allclose(f.spec.channels_of(frame), 1.0, atol=1e-5)
