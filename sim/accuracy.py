@@ -125,7 +125,8 @@ def run(
         raise InvalidInputError(f"protocol must be 'emulated' or 'regrasp'; got {protocol!r}")
     if model_dir is None:
         model_dir = ensure_models(object_name, modality, preset=preset, root=root, progress=progress)
-    full = load_aligner(model_dir)
+    full = load_aligner(model_dir, fine=True)
+    deployed = "f->g servo" if load_aligner(model_dir).fine is not None else "f-only servo"
     if servo_overrides:
         full.config = replace(full.config, **servo_overrides)
     f_only = VisualServoAligner(full.segmenter, full.coarse, None, full.config, full.reference_area_px)
@@ -236,6 +237,7 @@ def run(
         "seed": seed,
         "servo_config": asdict(full.config),
         "model_dir": str(model_dir),
+        "deployed_variant": deployed,  # what load_aligner gives a user (chosen at calibration)
         "learning_timings_s": timings(model_dir),
         "inference": rates,
         "servo_robot_s": {v: {"mean": float(np.mean(t)), "max": float(np.max(t))} for v, t in servo_t.items() if t},
@@ -266,32 +268,47 @@ def errors_from_records(summary: dict[str, Any], variant: str, symmetric: bool =
     return symmetric_pose_errors(C, C_true, np.array([r["D"] for r in recs], float), axis)
 
 
-def table_of(files: list[Path], variant: str = "f->g servo") -> str:
-    """Markdown table of saved accuracy summaries: per-DoF mean ± std, averages, norms, failures."""
+def deployed_variant(summary: dict[str, Any]) -> str:
+    """The variant a user of the models gets: the summary's record of it, else the model bundle's
+    ``use_fine`` (chosen at calibration), else f then g."""
+    if "deployed_variant" in summary:
+        return str(summary["deployed_variant"])
+    try:
+        b = json.loads((Path(summary["model_dir"]) / "bundle.json").read_text())
+    except (OSError, KeyError, json.JSONDecodeError):
+        return "f->g servo"
+    return "f->g servo" if b.get("fine") and b.get("use_fine", True) else "f-only servo"
+
+
+def table_of(files: list[Path], variant: str = "deployed") -> str:
+    """Markdown table of saved accuracy summaries: per-DoF mean ± std, averages, norms, failures.
+    ``variant``: one of :data:`VARIANTS`, or ``deployed`` (each model's own choice, column "models")."""
     from skilladapt.metrics import DOF_NAMES
     from skilladapt.sim.objects import get_object
 
-    head = "| object | modality | protocol | n | " + " | ".join(DOF_NAMES) + " | pos mm | rot deg | norm mm | geo deg |"
+    head = "| object | modality | protocol | models | n | " + " | ".join(DOF_NAMES) + " | pos mm | rot deg | norm mm | geo deg |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     # per (modality, protocol): each object's (pos, rot) means, symmetry-aware where it declares one
     per_group: dict[tuple[str, str], list[tuple[float, float]]] = {}
     for f in sorted(files):
         s = json.loads(Path(f).read_text())
         kinds = [False] + ([True] if get_object(s["object"]).symmetry_axis is not None else [])
+        v = deployed_variant(s) if variant == "deployed" else variant
+        models = "f, g" if v == "f->g servo" else "f" if v == "f-only servo" else v
         for sym in kinds:
-            e = errors_from_records(s, variant, sym)
+            e = errors_from_records(s, v, sym)
             if e is None:
                 continue
             m = e.summary()
             cells = " | ".join(f"{m[f'{n}_mean']:.2f} ± {m[f'{n}_std']:.2f}" for n in DOF_NAMES)
-            fails = s["failures"].get(variant, 0)
+            fails = s["failures"].get(v, 0)
             name = s["object"] + (" (symmetry-aware)" if sym else "")
             if sym == kinds[-1]:
                 per_group.setdefault((s["modality"], s["protocol"]), []).append(
                     (m["position_mm_mean"], m["orientation_deg_mean"])
                 )
             lines.append(
-                f"| {name} | {s['modality']} | {s['protocol']} | {len(e)}{f' ({fails} failed)' if fails else ''} | "
+                f"| {name} | {s['modality']} | {s['protocol']} | {models} | {len(e)}{f' ({fails} failed)' if fails else ''} | "
                 f"{cells} | **{m['position_mm_mean']:.2f}** | **{m['orientation_deg_mean']:.2f}** | "
                 f"{m['translation_norm_mm_mean']:.2f} | {m['geodesic_deg_mean']:.2f} |"
             )
@@ -299,7 +316,7 @@ def table_of(files: list[Path], variant: str = "f->g servo") -> str:
     for (modality, protocol), vals in sorted(per_group.items()):
         pos, rot = np.mean(vals, axis=0)
         name = f"average of {len(vals)} object{'s' if len(vals) != 1 else ''}"
-        lines.append(f"| **{name}** | {modality} | {protocol} | | {blank} | **{pos:.2f}** | **{rot:.2f}** | | |")
+        lines.append(f"| **{name}** | {modality} | {protocol} | | | {blank} | **{pos:.2f}** | **{rot:.2f}** | | |")
     return "\n".join(lines)
 
 
@@ -311,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == "table":
         t = argparse.ArgumentParser(prog="python -m skilladapt.sim.accuracy table")
         t.add_argument("files", nargs="+", type=Path, help="summaries written by the accuracy runs")
-        t.add_argument("--variant", default="f->g servo", choices=VARIANTS)
+        t.add_argument("--variant", default="deployed", choices=("deployed", *VARIANTS))
         ta = t.parse_args(argv[1:])
         print(table_of(ta.files, ta.variant))
         return 0

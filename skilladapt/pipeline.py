@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt import se3
-from skilladapt.align.calibrate import calibrate_confidence as _calibrate
+from skilladapt.align.calibrate import emulated_alignments, fit_confidence, selection_score
 from skilladapt.align.model import AlignmentModel
 from skilladapt.align.servo import ServoConfig, VisualServoAligner
 from skilladapt.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
@@ -364,9 +364,17 @@ def reference_depth(depth: NDArray[Any] | None, mask: NDArray[np.bool_]) -> floa
 
 
 def load_aligner(
-    model_dir: Path, *, object_name: str | None = None, modality: str | None = None, servo: ServoConfig | None = None
+    model_dir: Path,
+    *,
+    object_name: str | None = None,
+    modality: str | None = None,
+    servo: ServoConfig | None = None,
+    fine: bool | None = None,
 ) -> VisualServoAligner:
-    """The :class:`VisualServoAligner` of a trained model directory (verifies every file)."""
+    """The :class:`VisualServoAligner` of a trained model directory (verifies every file).
+
+    ``fine``: end the servo with the fine model g (True) or use f alone (False); None follows the
+    bundle's ``use_fine``, chosen at calibration (:func:`calibrate_confidence`), g when unset."""
     model_dir = Path(model_dir)
     bpath = model_dir / BUNDLE
     if not bpath.exists():
@@ -382,9 +390,10 @@ def load_aligner(
         raise InvalidInputError(f"models in {model_dir} are for modality {mod!r}, not {modality!r}")
     seg = Segmenter.load(model_dir / b["segmenter"], role="object", object_name=name, modality=mod)
     f = AlignmentModel.load(model_dir / b["coarse"], object_name=name, modality=mod, role="coarse")
+    use_fine = bool(b.get("use_fine", True)) if fine is None else fine
     g = (
         AlignmentModel.load(model_dir / b["fine"], object_name=name, modality=mod, role="fine")
-        if b.get("fine")
+        if b.get("fine") and use_fine
         else None
     )
     if not np.allclose(f.R_world_eef, np.array(b["R_world_eef"], float)) or (
@@ -424,22 +433,41 @@ def calibrate_confidence(
     """Calibrate the aligner's confidence thresholds (:mod:`skilladapt.align.calibrate`) with the
     object held at its reference grasp; writes ``confidence.json`` that :func:`load_aligner` uses.
 
+    It also chooses, on the same self-supervised alignments, whether the servo ends with the fine
+    model g or uses f alone: both run on the same ``n`` emulated grasps and the lower
+    :func:`~skilladapt.align.calibrate.selection_score` wins (measured: with depth centred on the
+    object, f alone is the more accurate; with RGB, f then g). The choice is the bundle's
+    ``use_fine``; :func:`load_aligner` follows it.
+
     When too few calibration alignments are right, the models cannot be trusted: the file then
     keeps the uncalibrated defaults, says so in ``source`` (the aligner reports it with every
     alignment) and the warning is logged; the error is re-raised with ``strict``."""
     model_dir = Path(model_dir)
-    aligner = load_aligner(model_dir)
+    bpath = model_dir / BUNDLE
     try:
-        symmetry = Symmetry.from_json(json.loads((model_dir / BUNDLE).read_text()).get("symmetry"))
+        bundle = json.loads(bpath.read_text())
     except (OSError, json.JSONDecodeError) as e:
-        raise CorruptStateError(f"{model_dir / BUNDLE} cannot be read: {e}") from e
+        raise CorruptStateError(f"{bpath} cannot be read: {e}") from e
+    symmetry = Symmetry.from_json(bundle.get("symmetry"))
+    variants = {"f->g": load_aligner(model_dir, fine=True)}
+    if variants["f->g"].fine is not None:
+        variants["f"] = load_aligner(model_dir, fine=False)
+    runs = {k: emulated_alignments(a, robot, camera, n=n, seed=seed, symmetry=symmetry) for k, a in variants.items()}
+    scores = {k: selection_score(r) for k, r in runs.items()}
+    chosen = min(scores, key=lambda k: (scores[k], k != "f->g"))  # a tie keeps g
+    if bundle.get("fine"):
+        bundle["use_fine"] = chosen == "f->g"
+        atomic_write_json(bpath, bundle)
+    records = runs[chosen]
     try:
-        model, records = _calibrate(aligner, robot, camera, n=n, seed=seed, symmetry=symmetry)
+        model = fit_confidence(records)
         model.calibration["records"] = records
     except AlignmentError as e:
         if strict:
             raise
         log.warning("confidence calibration of %s failed: %s", model_dir, e)
         model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
+    model.calibration["servo_models"] = chosen
+    model.calibration["selection_scores"] = scores
     model.save(model_dir / CONFIDENCE)
     return model

@@ -155,3 +155,17 @@ def test_calibration_of_a_symmetric_object_ignores_the_rotation_no_image_can_obs
     assert model.calibration["n_good"] == 8 and model.calibration["err_deg_mean"] < 1e-6
     with pytest.raises(AlignmentError, match="0 of 8"):  # judged without the symmetry, every answer is wrong
         calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8)
+
+
+def test_selection_score_ranks_accurate_aligners_first_and_counts_refusals_as_the_worst():
+    from skilladapt.align.calibrate import selection_score
+
+    good = [{"err_mm": 1.0, "err_deg": 0.3}, {"err_mm": 2.0, "err_deg": 0.6}]
+    worse = [{"err_mm": 4.0, "err_deg": 1.0}, {"err_mm": 2.0, "err_deg": 0.6}]
+    assert selection_score(good) == pytest.approx((0.2 + 0.1 + 0.4 + 0.2) / 2)
+    assert selection_score(good) < selection_score(worse)
+    refused = [{"refused": True, "why": "diverged"}, {"err_mm": 0.0, "err_deg": 0.0}]
+    wild = [{"err_mm": 900.0, "err_deg": 170.0}, {"err_mm": 0.0, "err_deg": 0.0}]
+    assert selection_score(refused) == selection_score(wild) == pytest.approx(2.0)  # capped at 4 each
+    with pytest.raises(InvalidInputError):
+        selection_score([])

@@ -54,3 +54,51 @@ def test_confidence_separates_correct_from_corrupted_alignments(tiny_models):
     good_conf = [model.score(s)[0] for s in good]
     bad_conf = [0.0 if s is None else model.score(s)[0] for s in bad]
     assert max(bad_conf) < min(good_conf), (good_conf, bad_conf)
+
+
+def _calibrated_copy(tiny_models, tmp_path, monkeypatch, fine_bias_m=None):
+    import shutil
+
+    from skilladapt.align.model import AlignmentModel
+
+    src, _ = tiny_models
+    model_dir = tmp_path / "models"
+    shutil.copytree(src, model_dir)
+    if fine_bias_m is not None:  # a g that is wrong by a constant shift along E x
+        plain = AlignmentModel.predict_inputs
+
+        def biased(self, x):
+            out = plain(self, x)
+            if self.role == "fine":
+                out = out.copy()
+                out[:, 0, 3] += fine_bias_m
+            return out
+
+        monkeypatch.setattr(AlignmentModel, "predict_inputs", biased)
+    robot, cam = sr.make_rig()
+    model = pipeline.calibrate_confidence(model_dir, robot, cam, n=6)
+    monkeypatch.undo()
+    return model_dir, model
+
+
+def test_calibration_chooses_f_alone_when_g_is_worse_on_the_emulated_grasps(tiny_models, tmp_path, monkeypatch):
+    import json
+
+    model_dir, model = _calibrated_copy(tiny_models, tmp_path, monkeypatch, fine_bias_m=0.02)
+    scores = model.calibration["selection_scores"]
+    assert set(scores) == {"f", "f->g"} and scores["f"] < scores["f->g"], scores
+    assert model.calibration["servo_models"] == "f"
+    assert json.loads((model_dir / pipeline.BUNDLE).read_text())["use_fine"] is False
+    assert pipeline.load_aligner(model_dir).fine is None  # what a user now gets
+    assert pipeline.load_aligner(model_dir, fine=True).fine is not None  # still there when asked for
+
+
+def test_calibration_records_its_choice_and_the_aligner_follows_it(tiny_models, tmp_path, monkeypatch):
+    import json
+
+    model_dir, model = _calibrated_copy(tiny_models, tmp_path, monkeypatch)
+    chosen = model.calibration["servo_models"]
+    scores = model.calibration["selection_scores"]
+    assert chosen == min(scores, key=lambda k: (scores[k], k != "f->g"))
+    use_fine = json.loads((model_dir / pipeline.BUNDLE).read_text())["use_fine"]
+    assert use_fine == (chosen == "f->g") and (pipeline.load_aligner(model_dir).fine is not None) == use_fine
