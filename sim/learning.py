@@ -333,6 +333,7 @@ def _finish(paths: ModelPaths, object_name: str, modality: str, scene: SceneConf
         np.save(m / pipeline.OBJECT_REFERENCE_MASK, ref)
     if not (m / pipeline.CONFIDENCE).exists():
         t = timings(m)
+        t.pop("calibrate_s", None)  # a recalibration replaces the earlier one's time
         world = _world(scene, object_name)
         try:
             robot, camera = SimRobot(world), SimCamera(world, modality)
