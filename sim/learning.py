@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt import pipeline
-from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
 from skilladapt.io import atomic_write_json
 from skilladapt.protocols import Frame
 from skilladapt.sim.camera import SimCamera
@@ -278,14 +278,21 @@ def _ensure(
     def segmenters() -> None:
         names = [f"{n}{ext}" for n in (pipeline.EEF_SEGMENTER, pipeline.OBJECT_SEGMENTER) for ext in SEG_FILES]
         cache = paths.segmenters
+        refused = cache.with_name(cache.name + ".refused.json")
+        if refused.exists():  # the same data and settings were refused before: say so at once
+            raise SegmentationQualityError(json.loads(refused.read_text())["error"] + f" (recorded in {refused})")
         if not all((cache / n).exists() for n in names):
             eef = paths.eef_segmenter / pipeline.EEF_SEGMENTER
-            _publish(
-                cache,
-                lambda tmp: pipeline.train_segmenters(
-                    paths.data, paths.eef_data, tmp, config=cfg, progress=progress, eef_segmenter=eef
-                ),
-            )
+            try:
+                _publish(
+                    cache,
+                    lambda tmp: pipeline.train_segmenters(
+                        paths.data, paths.eef_data, tmp, config=cfg, progress=progress, eef_segmenter=eef
+                    ),
+                )
+            except SegmentationQualityError as e:
+                atomic_write_json(refused, {"error": str(e)})
+                raise
         for n in names:
             shutil.copy2(cache / n, paths.models / n)
 
@@ -315,7 +322,11 @@ def _publish(cache: Path, make: Callable[[Path], Any]) -> None:
     tmp = cache.with_name(cache.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    make(tmp)
+    try:
+        make(tmp)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)  # nothing in it is resumable: the step starts afresh
+        raise
     shutil.rmtree(cache, ignore_errors=True)
     tmp.rename(cache)
 

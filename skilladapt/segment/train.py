@@ -324,7 +324,9 @@ def check_segmentation(stats: dict[str, Any], config: SegmenterConfig, what: str
         problems.append(
             f"the paired object and EEF-only frames differ on {100 * t['pair_background_change']:.1f} % of the "
             f"frame away from the robot (at most {100 * config.max_pair_background_change:.1f} % expected): the "
-            "light or the background changed between the two collections; collect the EEF-only data again"
+            "light or the background changed between the two collections (collect the EEF-only data again), or, "
+            "with depth, the sensor's depth of this object is unstable (a specular or transparent surface: "
+            "use RGB or RGB-D for it)"
         )
     v = stats.get("val_iou_vs_targets")
     if v is not None and v < config.min_val_iou:

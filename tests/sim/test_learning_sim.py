@@ -93,3 +93,29 @@ def test_demo_runs_on_the_tiny_models_and_reports_what_it_measured(tiny_sim_mode
     assert all(0.0 <= c <= 1.0 for c in s["confidence"].values())
     assert s["learning_times_s"]["total_s"] > 0
     assert (tmp_path / "summary.json").exists() and (tmp_path / "demo.png").exists()
+
+
+def test_eef_segmenter_is_cached_once_per_robot_and_a_refused_segmentation_is_remembered(tiny_sim_models, monkeypatch):
+    from dataclasses import replace
+
+    from skilladapt.errors import SegmentationQualityError
+    from skilladapt.sim import learning
+
+    _, root = tiny_sim_models
+    assert (learning.ModelPaths(root, "hammer", "rgb", "tiny").eef_segmenter / "eef_segmenter.json").exists()
+    cfg = pipeline.preset("tiny")
+    cfg = replace(cfg, segmenter=replace(cfg.segmenter, steps=4))  # new segmenters, the same data
+    calls = []
+
+    def refuse(*args, **kwargs):
+        calls.append(kwargs.get("eef_segmenter"))
+        raise SegmentationQualityError("object segmenter of 'hammer': 90 % of the target masks are empty")
+
+    monkeypatch.setattr(pipeline, "train_segmenters", refuse)
+    for _ in range(2):
+        with pytest.raises(SegmentationQualityError, match="90 % of the target masks are empty"):
+            learning.ensure_models("hammer", "rgb", preset="tiny", root=root, config=cfg, progress=False)
+    assert len(calls) == 1  # the second call read the recorded refusal instead of training again
+    assert calls[0] is not None and calls[0].parent == learning.ModelPaths(root, "hammer", "rgb", "tiny", cfg).eef_segmenter
+    paths = learning.ModelPaths(root, "hammer", "rgb", "tiny", cfg)
+    assert not paths.segmenters.with_name(paths.segmenters.name + ".tmp").exists()  # no half-made cache left
