@@ -74,6 +74,7 @@ def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str 
         d["collect"]["modality"] = modality
     if modality == "rgb":
         d.pop("depth_window_m", None)  # depth normalisation: nothing an RGB model learns from
+    d.pop("calibration_n", None)  # how the confidence is calibrated after training: not what is learned
     d.pop("servo", None)  # applied when the models are loaded (ensure_models updates the bundle's copy)
     d.get("coarse", {}).pop("budget_s", None)  # a budget only caps time: not what is learned
     d.get("fine", {}).pop("budget_s", None)
@@ -197,7 +198,7 @@ def ensure_models(
     scene = scene or SceneConfig()
     if models_ready(paths):
         _update_servo(paths.models / pipeline.BUNDLE, cfg)
-        _finish(paths, object_name, modality, scene)  # models made before these steps existed
+        _finish(paths, object_name, modality, scene, cfg)  # models made before these steps existed
         return paths.models
     import torch
 
@@ -312,7 +313,7 @@ def _ensure(
     timings["torch_threads"] = float(__import__("torch").get_num_threads())
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
-    _finish(paths, object_name, modality, scene)
+    _finish(paths, object_name, modality, scene, cfg)
     return paths.models
 
 
@@ -331,7 +332,9 @@ def _publish(cache: Path, make: Callable[[Path], Any]) -> None:
     tmp.rename(cache)
 
 
-def _finish(paths: ModelPaths, object_name: str, modality: str, scene: SceneConfig) -> None:
+def _finish(
+    paths: ModelPaths, object_name: str, modality: str, scene: SceneConfig, cfg: pipeline.PipelineConfig
+) -> None:
     """The steps after training: the object's reference mask, the self-supervised confidence
     calibration (timed: part of the pipeline) and the segmentation evaluation (not timed: evaluation only)."""
     m = paths.models
@@ -348,7 +351,7 @@ def _finish(paths: ModelPaths, object_name: str, modality: str, scene: SceneConf
         world = _world(scene, object_name)
         try:
             robot, camera = SimRobot(world), SimCamera(world, modality)
-            _timed(t, "calibrate_s", lambda: pipeline.calibrate_confidence(m, robot, camera))
+            _timed(t, "calibrate_s", lambda: pipeline.calibrate_confidence(m, robot, camera, n=cfg.calibration_n))
         finally:
             world.close()
         t["total_s"] = sum(v for k, v in t.items() if k.endswith("_s") and k != "total_s")

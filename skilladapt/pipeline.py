@@ -87,6 +87,9 @@ class PipelineConfig:
     # sight (scripts/depth_offset_check.py: slope 0.00 against 0.93 centred). None keeps the
     # segmenters' normalisation. No effect on RGB models.
     depth_window_m: float | None = 0.10
+    # emulated alignments of the confidence calibration, per variant (f alone, f then g): more make
+    # the choice between them and the thresholds steadier (not part of what is trained)
+    calibration_n: int = 24
 
     @staticmethod
     def tiny() -> PipelineConfig:
@@ -125,6 +128,9 @@ class PipelineConfig:
             servo=ServoConfig(
                 time_budget_s=2.0, gain=0.8, switch_tol_m=0.012, switch_tol_rad=0.1, coarse_fraction=0.35
             ),
+            # measured: with 24 the choice of f or f then g went the wrong way on close calls (the
+            # wrench's depth models: f->g chosen, f alone 0.16 mm / 0.18° better on 20 held-out pairs)
+            calibration_n=48,
         )
 
     def to_json(self) -> dict[str, Any]:
