@@ -474,6 +474,7 @@ def calibrate_confidence(
         log.warning("confidence calibration of %s failed: %s", model_dir, e)
         model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
     model.calibration["servo_models"] = chosen
+    model.calibration["n_per_variant"] = n
     model.calibration["selection_scores"] = scores
     model.save(model_dir / CONFIDENCE)
     return model
