@@ -269,14 +269,13 @@ def errors_from_records(summary: dict[str, Any], variant: str, symmetric: bool =
 
 
 def deployed_variant(summary: dict[str, Any]) -> str:
-    """The variant a user of the models gets: the summary's record of it, else the model bundle's
-    ``use_fine`` (chosen at calibration), else f then g."""
-    if "deployed_variant" in summary:
-        return str(summary["deployed_variant"])
+    """The variant a user of the models gets: the model bundle's ``use_fine`` as it is now (chosen
+    at calibration, which may have run again since; both variants are in the records), else the
+    summary's record of it, else f then g."""
     try:
         b = json.loads((Path(summary["model_dir"]) / "bundle.json").read_text())
     except (OSError, KeyError, json.JSONDecodeError):
-        return "f->g servo"
+        return str(summary.get("deployed_variant", "f->g servo"))
     return "f->g servo" if b.get("fine") and b.get("use_fine", True) else "f-only servo"
 
 
