@@ -285,7 +285,11 @@ def table_of(files: list[Path], variant: str = "deployed") -> str:
     from skilladapt.metrics import DOF_NAMES
     from skilladapt.sim.objects import get_object
 
-    head = "| object | modality | protocol | models | n | " + " | ".join(DOF_NAMES) + " | pos mm | rot deg | norm mm | geo deg |"
+    head = (
+        "| object | modality | protocol | models | n | "
+        + " | ".join(DOF_NAMES)
+        + " | pos mm | rot deg | norm mm | geo deg |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     # per (modality, protocol): each object's (pos, rot) means, symmetry-aware where it declares one
     per_group: dict[tuple[str, str], list[tuple[float, float]]] = {}
@@ -307,7 +311,8 @@ def table_of(files: list[Path], variant: str = "deployed") -> str:
                     (m["position_mm_mean"], m["orientation_deg_mean"])
                 )
             lines.append(
-                f"| {name} | {s['modality']} | {s['protocol']} | {models} | {len(e)}{f' ({fails} failed)' if fails else ''} | "
+                f"| {name} | {s['modality']} | {s['protocol']} | {models} | "
+                f"{len(e)}{f' ({fails} failed)' if fails else ''} | "
                 f"{cells} | **{m['position_mm_mean']:.2f}** | **{m['orientation_deg_mean']:.2f}** | "
                 f"{m['translation_norm_mm_mean']:.2f} | {m['geodesic_deg_mean']:.2f} |"
             )

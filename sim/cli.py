@@ -1,6 +1,9 @@
 """The simulation's ``skilladapt`` sub-commands (plugged in through the ``skilladapt.commands``
 entry point, so the core CLI never imports the simulator).
 
+* ``skilladapt collect``     Algorithm 1's collections (:mod:`skilladapt.sim.commands`)
+* ``skilladapt train``       segmenters, f and g, confidence calibration
+* ``skilladapt align``       one alignment of a grasp, with its error against the truth
 * ``skilladapt demo``        the end-to-end demo (:mod:`skilladapt.sim.demo`)
 * ``skilladapt sim-bench``   render / physics / IK / collection rates (:mod:`skilladapt.sim.bench`)
 * ``skilladapt task-eval``   task success under the skill grasp, a new grasp, the oracle C
@@ -25,8 +28,31 @@ def _passthrough(module: str) -> Any:
 
 
 def register(sub: Any) -> None:
-    from skilladapt.sim import demo
+    from skilladapt.sim import commands, demo
 
+    for name, text, add, func in (
+        (
+            "collect",
+            "collect the self-supervised datasets (Algorithm 1) on the sim rig",
+            commands.add_collect_arguments,
+            commands.collect,
+        ),
+        (
+            "train",
+            "collect what is missing, segment, train f and g, calibrate the confidence",
+            commands.add_train_arguments,
+            commands.train,
+        ),
+        (
+            "align",
+            "align a grasp with the trained models; print X, its confidence and its error",
+            commands.add_align_arguments,
+            commands.align,
+        ),
+    ):
+        p = sub.add_parser(name, help=text)
+        add(p)
+        p.set_defaults(func=func)
     p = sub.add_parser("demo", help="end-to-end demo: learn to align the hammer, adapt the hammering skill")
     demo.add_arguments(p)
     p.set_defaults(func=demo.main)

@@ -126,7 +126,9 @@ class ModelPaths:
     @property
     def eef_segmenter(self) -> Path:
         """Cache of the EEF segmenter: once per robot, camera and modality, shared by every object."""
-        h = config_hash({"collect": asdict(self._cfg().collect) | {"modality": self.modality}, "seg": asdict(self._cfg().segmenter)})
+        h = config_hash(
+            {"collect": asdict(self._cfg().collect) | {"modality": self.modality}, "seg": asdict(self._cfg().segmenter)}
+        )
         return self.root / "eef" / f"{self.modality}-segmenter-{h}"
 
     @property
@@ -210,6 +212,27 @@ def ensure_models(
         torch.set_num_threads(threads)
 
 
+def ensure_datasets(
+    object_name: str,
+    modality: str = "rgb",
+    *,
+    preset: str = "default",
+    root: Path = DEFAULT_ROOT,
+    scene: SceneConfig | None = None,
+    config: pipeline.PipelineConfig | None = None,
+    progress: bool = True,
+) -> tuple[Path, Path]:
+    """Algorithm 1 alone: the empty-gripper and the object collections ``ensure_models`` trains
+    from (cached and resumable the same way); returns ``(eef_dataset_dir, object_dataset_dir)``."""
+    if modality not in MODALITIES:
+        raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
+    cfg = config or pipeline.preset(preset)
+    cfg.collect.modality = modality
+    paths = ModelPaths(Path(root), object_name, modality, preset, cfg)
+    _ensure(paths, object_name, modality, cfg, scene or SceneConfig(), progress, collect_only=True)
+    return paths.eef_data, paths.data
+
+
 def _ensure(
     paths: ModelPaths,
     object_name: str,
@@ -217,6 +240,7 @@ def _ensure(
     cfg: pipeline.PipelineConfig,
     scene: SceneConfig,
     progress: bool,
+    collect_only: bool = False,
 ) -> Path:
     timings: dict[str, float] = json.loads(paths.timings.read_text()) if paths.timings.exists() else {}
 
@@ -257,6 +281,9 @@ def _ensure(
     paths.models.mkdir(parents=True, exist_ok=True)
     cached("collect_eef_s", collect_eef, paths.eef_data)
     cached("collect_object_s", collect_object, paths.data)
+    if collect_only:
+        atomic_write_json(paths.timings, timings)
+        return paths.data
 
     def eef_segmenter() -> None:
         names = [f"{pipeline.EEF_SEGMENTER}{ext}" for ext in SEG_FILES]

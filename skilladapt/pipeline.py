@@ -442,8 +442,8 @@ def calibrate_confidence(
     It also chooses, on the same self-supervised alignments, whether the servo ends with the fine
     model g or uses f alone: both run on the same ``n`` emulated grasps and the lower
     :func:`~skilladapt.align.calibrate.selection_score` wins (measured: with depth centred on the
-    object, f alone is the more accurate; with RGB, f then g). The choice is the bundle's
-    ``use_fine``; :func:`load_aligner` follows it.
+    object, f alone is clearly the more accurate; with RGB the two are close). The choice is the
+    bundle's ``use_fine``; :func:`load_aligner` follows it.
 
     When too few calibration alignments are right, the models cannot be trusted: the file then
     keeps the uncalibrated defaults, says so in ``source`` (the aligner reports it with every
@@ -455,9 +455,8 @@ def calibrate_confidence(
     except (OSError, json.JSONDecodeError) as e:
         raise CorruptStateError(f"{bpath} cannot be read: {e}") from e
     symmetry = Symmetry.from_json(bundle.get("symmetry"))
-    variants = {"f->g": load_aligner(model_dir, fine=True)}
-    if variants["f->g"].fine is not None:
-        variants["f"] = load_aligner(model_dir, fine=False)
+    full = load_aligner(model_dir, fine=True)
+    variants = {"f->g": full, "f": load_aligner(model_dir, fine=False)} if full.fine is not None else {"f": full}
     runs = {k: emulated_alignments(a, robot, camera, n=n, seed=seed, symmetry=symmetry) for k, a in variants.items()}
     scores = {k: selection_score(r) for k, r in runs.items()}
     chosen = min(scores, key=lambda k: (scores[k], k != "f->g"))  # a tie keeps g

@@ -104,8 +104,9 @@ def test_refusal_stops_a_wrapped_skill_before_any_command_is_sent(caplog):
         sent.append(T_world_eef)
         return T_world_eef
 
-    with caplog.at_level(logging.WARNING, logger="skilladapt.adapter"), pytest.raises(
-        LowConfidenceError, match="after 3 attempt"
+    with (
+        caplog.at_level(logging.WARNING, logger="skilladapt.adapter"),
+        pytest.raises(LowConfidenceError, match="after 3 attempt"),
     ):
         adapter.deploy("hammer", robot, BlankCamera())
     assert len(al.starts) == 3 and len(adapter.rejected_alignments) == 3

@@ -116,6 +116,33 @@ def test_eef_segmenter_is_cached_once_per_robot_and_a_refused_segmentation_is_re
         with pytest.raises(SegmentationQualityError, match="90 % of the target masks are empty"):
             learning.ensure_models("hammer", "rgb", preset="tiny", root=root, config=cfg, progress=False)
     assert len(calls) == 1  # the second call read the recorded refusal instead of training again
-    assert calls[0] is not None and calls[0].parent == learning.ModelPaths(root, "hammer", "rgb", "tiny", cfg).eef_segmenter
+    assert (
+        calls[0] is not None
+        and calls[0].parent == learning.ModelPaths(root, "hammer", "rgb", "tiny", cfg).eef_segmenter
+    )
     paths = learning.ModelPaths(root, "hammer", "rgb", "tiny", cfg)
     assert not paths.segmenters.with_name(paths.segmenters.name + ".tmp").exists()  # no half-made cache left
+
+
+def test_collect_train_and_align_commands_on_the_tiny_models(tiny_sim_models, tmp_path, capsys):
+    """``skilladapt collect | train | align`` reuse the cache; align reports X, its confidence and its error."""
+    from skilladapt.cli import main
+
+    model_dir, root = tiny_sim_models
+    common = ["--object", "hammer", "--preset", "tiny", "--artifacts", str(root), "--no-progress"]
+    assert main(["collect", *common]) == 0
+    out = capsys.readouterr().out
+    assert "empty gripper: 400 samples (rgb)" in out and "hammer: 400 samples (rgb)" in out
+    assert main(["train", *common]) == 0
+    out = capsys.readouterr().out
+    assert f"models: {model_dir}" in out and "servo models: f" in out
+    res = tmp_path / "align.json"
+    assert main(["align", *common, "--slide-mm", "10", "--pitch-deg", "8", "--json", str(res)]) == 0
+    r = json.loads(res.read_text())
+    assert r["object"] == "hammer" and 0.0 <= r["confidence"] <= 1.0 and np.isfinite(r["error_mm"])
+    assert r["servo_models"] in ("f", "f->g") and r["robot_seconds"] > 0
+    # the truth the error is measured against: X = R · D⁻¹ for this grasp
+    X = np.array(r["X_eef"])
+    assert np.linalg.norm(X[:3, 3]) > 0.002  # it moved: a 10 mm slide is not the identity
+    assert main(["align", *common, "--modality", "depth"]) == 2  # no depth models here: says how to train them
+    assert "skilladapt train --object hammer --modality depth --preset tiny" in capsys.readouterr().out
