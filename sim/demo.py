@@ -91,7 +91,7 @@ def run_demo(
     *,
     object_name: str = "hammer",
     task_name: str = "hammer",
-    modality: str = "rgb",
+    modality: str = "rgbd",
     preset: str = "default",
     seed: int = 0,
     out_dir: Path = Path("out/demo"),
@@ -286,7 +286,9 @@ def _gif(frames: dict[str, list[NDArray[np.uint8]]], path: Path) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", default="hammer", help="object to learn (default: hammer)")
     p.add_argument("--task", default=None, help="task whose skill is adapted (default: the object's task)")
-    p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
+    p.add_argument(
+        "--modality", default="rgbd", choices=("rgb", "depth", "rgbd"), help="default rgbd: the most accurate (README)"
+    )
     p.add_argument("--preset", default="default", choices=("default", "tiny"), help="tiny: a seconds-long smoke run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("out/demo"))

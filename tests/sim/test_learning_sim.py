@@ -86,7 +86,9 @@ def test_demo_runs_on_the_tiny_models_and_reports_what_it_measured(tiny_sim_mode
     from skilladapt.sim.demo import run_demo
 
     _, root = tiny_sim_models
-    s = run_demo(preset="tiny", artifacts=root, out_dir=tmp_path, video=False, progress=False, servo_budget_s=2.0)
+    s = run_demo(
+        preset="tiny", modality="rgb", artifacts=root, out_dir=tmp_path, video=False, progress=False, servo_budget_s=2.0
+    )
     assert set(s["outcomes"]) == {"without_adaptation", "with_adaptation"}
     assert all(isinstance(v, bool) for v in s["outcomes"].values())
     assert np.isfinite(s["C_error_translation_mm"]) and np.isfinite(s["C_error_angle_deg"])
