@@ -163,7 +163,7 @@ def align(args: argparse.Namespace) -> int:
         f"X: translation {t_mm} mm, rotation {r_deg}° (rotation vector, EEF frame); confidence {a.confidence:.2f}"
         + (f", flags {out['flags']}" if out["flags"] else "")
     )
-    print(f"servo: {out['servo_models']}, {robot_s:.2f} s of robot time")
+    print(f"servo: {out['servo_models']}; {robot_s:.2f} s of robot time, the move to the reference pose included")
     print(f"error against the simulator's truth (evaluation only): {out['error_mm']:.2f} mm / {out['error_deg']:.2f}°")
     if args.json is not None:
         from skilladapt.io import atomic_write_json
