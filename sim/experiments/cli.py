@@ -22,7 +22,7 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from skilladapt.errors import SkillAdaptError
+from skilladapt.errors import SegmentationQualityError, SkillAdaptError
 from skilladapt.io import atomic_write_bytes, atomic_write_json
 from skilladapt.sim.experiments import accuracy as acc
 from skilladapt.sim.experiments import tasks as tk
@@ -202,7 +202,11 @@ def _run(args: argparse.Namespace) -> int:
         )
         for obj, mod in needed:
             print(f"[models] {obj} / {mod} (preset {preset})", file=sys.stderr, flush=True)
-            provider(obj, mod)
+            try:
+                provider(obj, mod)
+            except SegmentationQualityError as exc:  # e.g. depth of a specular spoon or a glass
+                # its trials still run, and fail at once with this message (recorded per trial)
+                print(f"[models] {obj} / {mod} refused: {exc}", file=sys.stderr, flush=True)
     t0 = time.time()
     records = run_trials(specs, fn, store, workers=args.workers, progress=not args.no_progress, desc=exp)
     wall = time.time() - t0
