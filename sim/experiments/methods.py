@@ -2,7 +2,7 @@
 
 ========================  ========================================================================
 ``rgb``, ``depth``,       the learned visual-servoing aligner (paper §IV) of that modality; it comes
-``rgbd``                  from a *model provider* (below), 5 s servo budget (its ServoConfig)
+``rgbd``                  from a *model provider* (below), its preset's servo budget (default: 2 s)
 ``icp``, ``colored_icp``  :class:`skilladapt.baselines.RegistrationAligner` (Open3D), servoed with
                           the same 5 s budget, RGB-D camera, calibration (``K``, ``T_world_cam``)
                           from the oracle as the paper gave its baselines calibration
