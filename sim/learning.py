@@ -181,6 +181,17 @@ def models_ready(paths: ModelPaths) -> bool:
     return (paths.models / pipeline.BUNDLE).exists()
 
 
+def _run_paths(
+    object_name: str, modality: str, preset: str, root: Path, config: pipeline.PipelineConfig | None
+) -> tuple[pipeline.PipelineConfig, ModelPaths]:
+    """The run's config (the preset's unless given, collecting ``modality``) and where its files live."""
+    if modality not in MODALITIES:
+        raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
+    cfg = config or pipeline.preset(preset)
+    cfg.collect.modality = modality
+    return cfg, ModelPaths(Path(root), object_name, modality, preset, cfg)
+
+
 def ensure_models(
     object_name: str,
     modality: str = "rgb",
@@ -192,11 +203,7 @@ def ensure_models(
     progress: bool = True,
 ) -> Path:
     """Collect, segment and train what ``object_name`` needs (skipping what is done); returns the model dir."""
-    if modality not in MODALITIES:
-        raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
-    cfg = config or pipeline.preset(preset)
-    cfg.collect.modality = modality
-    paths = ModelPaths(Path(root), object_name, modality, preset, cfg)
+    cfg, paths = _run_paths(object_name, modality, preset, root, config)
     scene = scene or SceneConfig()
     if models_ready(paths):
         _update_servo(paths.models / pipeline.BUNDLE, cfg)
@@ -224,11 +231,7 @@ def ensure_datasets(
 ) -> tuple[Path, Path]:
     """Algorithm 1 alone: the empty-gripper and the object collections ``ensure_models`` trains
     from (cached and resumable the same way); returns ``(eef_dataset_dir, object_dataset_dir)``."""
-    if modality not in MODALITIES:
-        raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
-    cfg = config or pipeline.preset(preset)
-    cfg.collect.modality = modality
-    paths = ModelPaths(Path(root), object_name, modality, preset, cfg)
+    cfg, paths = _run_paths(object_name, modality, preset, root, config)
     _ensure(paths, object_name, modality, cfg, scene or SceneConfig(), progress, collect_only=True)
     return paths.eef_data, paths.data
 
