@@ -13,8 +13,12 @@ records each one's error against the truth and its confidence signals:
   also aligned without that check;
 * ``wrong modality``: the models of another modality given this camera's frames (refused).
 
-An alignment is bad beyond 5 mm (translation norm) or 3° (geodesic); one that raised instead of
-answering is bad and flagged. Printed: per condition, the number of alignments, bad ones, the
+An alignment is judged as the adapter uses it, in a corrective transform: one alignment of the
+reference grasp itself (``M = I``) plays the skill grasp ``X_ref``, and an alignment ``X`` of the
+object's own grasps is judged by ``C = X_ref⁻¹ · X`` against its truth (a bias shared by nearby
+grasps cancels, as in deployment); each record also keeps ``X``'s own error (``abs_err_*``). It is
+bad beyond 5 mm (translation norm) or 3° (geodesic); one that raised instead of answering is bad
+and flagged. Printed: per condition, the number of alignments, bad ones, the
 fraction of bad ones flagged (target >= 90 %) and of good ones flagged (target <= 10 %), for the
 calibrated model (``confidence.json``) and for each signal alone. JSON in ``out/confidence/``.
 """
@@ -104,27 +108,37 @@ def _bump(world: SimWorld, translation_m: tuple[float, float, float], yaw_rad: f
     world.forward()
 
 
+def _error(a_X: F64, X_true: F64, symmetry: Symmetry | None) -> tuple[float, float]:
+    E = se3.inverse(X_true) @ a_X if symmetry is None else symmetry.canonical(a_X @ se3.inverse(X_true))
+    return float(np.linalg.norm(E[:3, 3]) * 1000), float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
+
+
 def _row(
     a_X: F64 | None,
     X_true: F64 | None,
     info: dict[str, Any] | None,
     why: str | None = None,
     symmetry: Symmetry | None = None,
+    X_ref: F64 | None = None,
 ) -> dict[str, Any]:
     """One alignment's record; with a ``symmetry``, its error is the part the images can observe
-    (answers equivalent to ``X_true`` are ``Sym(φ) · X_true``)."""
+    (answers equivalent to ``X_true`` are ``Sym(φ) · X_true``). With ``X_ref`` (the reference
+    grasp's alignment), ``err_*`` is the error of ``C = X_ref⁻¹ · X`` (whose truth is ``X_true``
+    too, the reference grasp playing the skill grasp) and ``abs_err_*`` that of ``X`` alone."""
     if a_X is None:
         return {"refused": True, "why": (why or "")[:200], "err_mm": float("inf"), "err_deg": float("inf")}
+    inf = float("inf")
     if X_true is None:  # no right answer exists (another object)
-        err_mm = err_deg = float("inf")
+        (err_mm, err_deg), (abs_mm, abs_deg) = (inf, inf), (inf, inf)
     else:
-        E = se3.inverse(X_true) @ a_X if symmetry is None else symmetry.canonical(a_X @ se3.inverse(X_true))
-        err_mm = float(np.linalg.norm(E[:3, 3]) * 1000)
-        err_deg = float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
+        abs_mm, abs_deg = _error(a_X, X_true, symmetry)
+        err_mm, err_deg = (abs_mm, abs_deg) if X_ref is None else _error(se3.inverse(X_ref) @ a_X, X_true, symmetry)
     info = info or {}
     return {
         "err_mm": err_mm,
         "err_deg": err_deg,
+        "abs_err_mm": abs_mm,
+        "abs_err_deg": abs_deg,
         "signals": dict(info.get("signals", {})),
         "converged": bool(info.get("converged", False)),
         "confidence": info.get("confidence"),
@@ -132,13 +146,19 @@ def _row(
 
 
 def _align(
-    aligner: VisualServoAligner, robot: Any, camera: Any, X_true: F64 | None, symmetry: Symmetry | None = None
+    aligner: VisualServoAligner,
+    robot: Any,
+    camera: Any,
+    X_true: F64 | None,
+    symmetry: Symmetry | None = None,
+    X_ref: F64 | None = None,
 ) -> dict[str, Any]:
     try:
         a = aligner.align(robot, camera)
     except SkillAdaptError as e:
         return _row(None, None, None, f"{type(e).__name__}: {e}")
-    r = _row(a.X_eef, X_true, dict(a.info), symmetry=symmetry)
+    r = _row(a.X_eef, X_true, dict(a.info), symmetry=symmetry, X_ref=X_ref)
+    r["X"] = a.X_eef.tolist()
     r["confidence"] = a.confidence
     return r
 
@@ -152,6 +172,7 @@ def _displaced(
     symmetry: Symmetry | None,
     *,
     known: bool = True,
+    X_ref: F64 | None = None,
 ) -> list[dict[str, Any]]:
     """``n`` alignments with the EEF displaced by random ``M`` (truth ``M⁻¹``, or none when the
     held object is not the models' own: ``known=False``); leaves ``bot.M`` at the identity."""
@@ -159,7 +180,7 @@ def _displaced(
     for _ in range(n):
         M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
         bot.M = M
-        out.append(_align(aligner, bot, camera, se3.inverse(M) if known else None, symmetry))
+        out.append(_align(aligner, bot, camera, se3.inverse(M) if known else None, symmetry, X_ref))
     bot.M = se3.identity()
     return out
 
@@ -195,19 +216,22 @@ def run(
         camera = SimCamera(world, modality, seed=seed)
         bot = DisplacedRobot(robot)
         rng = np.random.default_rng(seed)
-        rows["emulated"] = _displaced(aligner, bot, camera, rng, n, sym)
+        # the reference grasp's own alignment plays the skill grasp (X_ref; truth I)
+        reference = _align(aligner, bot, camera, np.eye(4), sym)
+        X_ref = np.array(reference["X"]) if "X" in reference else None
+        rows["emulated"] = _displaced(aligner, bot, camera, rng, n, sym, X_ref=X_ref)
         rows["regrasp"] = []
         for i in range(n):
             world.reset()
             D = _sample_grasp(world, R_grasp, 31337 + seed * 101 + i)
             world.set_grasp(D)
             robot.teleport_eef_to(world.T_world_ref)
-            rows["regrasp"].append(_align(aligner, robot, camera, R_grasp @ se3.inverse(D), sym))
+            rows["regrasp"].append(_align(aligner, robot, camera, R_grasp @ se3.inverse(D), sym, X_ref))
         world.reset()
         world.set_grasp(R_grasp)
         robot.teleport_eef_to(world.T_world_ref)
         occ = OccludedCamera(camera, _occluder_box(world, camera, occlusion))
-        rows["occluded"] = _displaced(aligner, bot, occ, rng, n, sym)
+        rows["occluded"] = _displaced(aligner, bot, occ, rng, n, sym, X_ref=X_ref)
         # moved camera: the reference view is taken before the bump (at collection time)
         robot.teleport_eef_to(world.T_world_ref)
         ref = CameraReference.capture(camera)
@@ -222,8 +246,8 @@ def run(
             if res.moved:
                 rows["moved camera (camera check)"].append(_row(None, None, None, res.describe()))
             else:
-                rows["moved camera (camera check)"].append(_align(aligner, bot, camera, se3.inverse(M), sym))
-            rows["moved camera (confidence alone)"].append(_align(aligner, bot, camera, se3.inverse(M), sym))
+                rows["moved camera (camera check)"].append(_align(aligner, bot, camera, se3.inverse(M), sym, X_ref))
+            rows["moved camera (confidence alone)"].append(_align(aligner, bot, camera, se3.inverse(M), sym, X_ref))
         bot.M = se3.identity()
     finally:
         world.close()
@@ -256,6 +280,7 @@ def run(
         "preset": preset,
         "model_dir": str(model_dir),
         "confidence_model": model.to_json(),
+        "reference_alignment": reference,
         "rows": rows,
         "rates": _rates(rows, model),
         "wall_s": time.perf_counter() - t0,

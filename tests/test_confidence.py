@@ -158,6 +158,41 @@ def test_calibration_of_a_symmetric_object_ignores_the_rotation_no_image_can_obs
         calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8)
 
 
+class _BiasedAligner:
+    """Answers ``B · M⁻¹``: the truth behind a bias ``B`` that every alignment shares (it cancels in
+    ``C = S_X⁻¹ · D_X``); refuses the reference grasp itself with ``refuse_reference``."""
+
+    R_world_eef = np.eye(4)
+
+    def __init__(self, B, refuse_reference=False):
+        self.B, self.refuse_reference = B, refuse_reference
+
+    def align(self, robot, camera):
+        from skilladapt.errors import AlignmentError
+
+        if self.refuse_reference and np.allclose(robot.M, np.eye(4)):
+            raise AlignmentError("diverged")
+        return Alignment(X_eef=self.B @ se3.inverse(robot.M), confidence=1.0, info={"signals": dict(GOOD)})
+
+
+def test_calibration_judges_the_corrective_transform_so_a_shared_bias_cancels():
+    from skilladapt.align.calibrate import calibrate_confidence, emulated_alignments, selection_score
+    from skilladapt.errors import AlignmentError
+
+    B = se3.make(se3.so3_exp(np.deg2rad([0.0, 4.0, 0.0])), [0.0, 0.006, 0.0])  # 6 mm / 4 deg
+    model, records = calibrate_confidence(_BiasedAligner(B), KinematicRobot(), BlankCamera(), n=8)
+    assert records[0]["reference"] and records[0]["abs_err_mm"] == pytest.approx(6.0)
+    assert len(records) == 9 and model.calibration["n"] == 8 and model.calibration["n_good"] == 8
+    assert model.calibration["judged"] == "corrective" and model.calibration["err_mm_mean"] < 1e-6
+    assert all(r["abs_err_deg"] == pytest.approx(4.0) for r in records[1:])  # each X alone is wrong
+    # without a reference alignment, each X is judged alone: all wrong
+    refused_ref = emulated_alignments(_BiasedAligner(B, refuse_reference=True), KinematicRobot(), BlankCamera(), n=8)
+    assert refused_ref[0]["refused"] and all(r["judged"] == "absolute" for r in refused_ref[1:])
+    assert selection_score(refused_ref) > selection_score(records) + 2.0
+    with pytest.raises(AlignmentError, match="0 of 8"):
+        calibrate_confidence(_BiasedAligner(B, refuse_reference=True), KinematicRobot(), BlankCamera(), n=8)
+
+
 def test_selection_score_ranks_accurate_aligners_first_and_counts_refusals_as_the_worst():
     from skilladapt.align.calibrate import selection_score
 

@@ -2,8 +2,18 @@
 
 With the object held at its reference grasp (as during collection), the EEF is displaced by
 known random ``M`` that the aligner is not told about (:class:`skilladapt.emulate.DisplacedRobot`),
-so it sees the emulated grasp ``M · R_eef_obj`` and the right answer is ``X = M⁻¹``. The signals of
-the alignments that came out right (within :data:`skilladapt.confidence.BAD_MM` /
+so it sees the emulated grasp ``M · R_eef_obj`` and the right answer is ``X = M⁻¹``.
+
+Each alignment is judged the way the adapter uses it: in a corrective transform. One alignment at
+the reference grasp itself (``M = I``) plays the skill grasp, ``X_ref``; an emulated grasp's
+alignment ``X`` then gives ``C = X_ref⁻¹ · X``, whose truth is ``M⁻¹``, and its error is
+``M · C`` (``C · M`` up to a declared symmetry). A bias that the models share between nearby grasps
+cancels in ``C`` as it does in deployment (``C = S_X⁻¹ · D_X``): judged on its own ``X``, the
+wrench's RGB-D models looked wrong on every grasp (0 of 48 within 3 mm / 3.2° of ``M⁻¹``) while
+their corrective transforms were within 1.3 mm / 1.1°. When the reference alignment itself is
+refused, each ``X`` is judged against ``M⁻¹`` alone (the record says ``"judged": "absolute"``).
+
+The signals of the alignments that came out right (within :data:`skilladapt.confidence.BAD_MM` /
 :data:`~skilladapt.confidence.BAD_DEG`, up to the object's declared symmetry, which no alignment
 can observe) set the thresholds of a
 :class:`~skilladapt.confidence.ConfidenceModel`; the calibration also reports how accurate those
@@ -46,8 +56,12 @@ def emulated_alignments(
     symmetry: Symmetry | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``n`` alignments of emulated grasps (the same ``n`` for the same ``seed``, so two
-    aligners are compared on the same grasps); one record each: ``err_mm``, ``err_deg`` and
-    ``signals``, or ``refused`` with ``why`` for an alignment that raised.
+    aligners are compared on the same grasps), after one at the reference grasp (``M = I``);
+    one record each: ``err_mm``, ``err_deg`` (of the corrective transform ``X_ref⁻¹ · X``, see the
+    module's docstring), ``abs_err_mm`` / ``abs_err_deg`` (of ``X`` alone against ``M⁻¹``),
+    ``signals``, or ``refused`` with ``why`` for an alignment that raised. The reference
+    alignment's record comes first and has ``"reference": True``; :func:`selection_score` and
+    :func:`fit_confidence` leave it out (its corrective error is zero by construction).
 
     The object must be held at the reference grasp the models were trained with. ``symmetry``: the
     object's declared symmetry (as trained with): an answer that differs from the truth only by a
@@ -57,7 +71,39 @@ def emulated_alignments(
     rng = np.random.default_rng(seed)
     records: list[dict[str, Any]] = []
     shifted = DisplacedRobot(robot)
+
+    def error(E: F64) -> tuple[float, float]:
+        if symmetry is not None:
+            E = symmetry.canonical(E)
+        return float(np.linalg.norm(E[:3, 3]) * 1000), float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
+
+    def judged(X: F64, M: F64, X_ref: F64 | None) -> tuple[tuple[float, float], tuple[float, float]]:
+        # against the truth M⁻¹: E = M · X; with a symmetry the answers equivalent to M⁻¹ are
+        # Sym(φ) · M⁻¹, so X · M is a pure Sym(φ) when X is right (likewise C · M)
+        absolute = error(M @ X if symmetry is None else X @ M)
+        if X_ref is None:
+            return absolute, absolute
+        C = se3.inverse(X_ref) @ X
+        return error(M @ C if symmetry is None else C @ M), absolute
+
     try:
+        X_ref: F64 | None = None
+        try:
+            a = aligner.align(shifted, camera)
+            X_ref = a.X_eef
+            e_abs = error(X_ref)
+            records.append(
+                {
+                    "reference": True,
+                    "err_mm": 0.0,
+                    "err_deg": 0.0,
+                    "abs_err_mm": e_abs[0],
+                    "abs_err_deg": e_abs[1],
+                    "signals": dict(a.info.get("signals", {})),  # type: ignore[call-overload]
+                }
+            )
+        except AlignmentError as e:
+            records.append({"reference": True, "refused": True, "why": str(e)})
         for _ in range(n):
             M = se3.random_uniform_box(rng, translation_m, rotation_rad)
             shifted.M = M
@@ -66,26 +112,33 @@ def emulated_alignments(
             except AlignmentError as e:
                 records.append({"refused": True, "why": str(e)})
                 continue
-            # the error of X against the truth M⁻¹; with a symmetry, the answers equivalent to M⁻¹
-            # are Sym(φ) · M⁻¹, so X · M is a pure Sym(φ) when X is right
-            E = M @ a.X_eef if symmetry is None else symmetry.canonical(a.X_eef @ M)
-            records.append(
-                {
-                    "err_mm": float(np.linalg.norm(E[:3, 3]) * 1000),
-                    "err_deg": float(np.rad2deg(se3.geodesic_angle(E[:3, :3]))),
-                    "signals": dict(a.info.get("signals", {})),  # type: ignore[call-overload]
-                }
-            )
+            (err_mm, err_deg), (abs_mm, abs_deg) = judged(a.X_eef, M, X_ref)
+            rec: dict[str, Any] = {
+                "err_mm": err_mm,
+                "err_deg": err_deg,
+                "abs_err_mm": abs_mm,
+                "abs_err_deg": abs_deg,
+                "signals": dict(a.info.get("signals", {})),  # type: ignore[call-overload]
+            }
+            if X_ref is None:
+                rec["judged"] = "absolute"
+            records.append(rec)
     finally:
         shifted.M = se3.identity()
         robot.move_eef_to(aligner.R_world_eef)
     return records
 
 
+def _judged(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records of emulated grasps (the reference alignment left out)."""
+    return [r for r in records if not r.get("reference")]
+
+
 def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> float:
     """Mean error of emulated alignments in units of the "bad" limits, ``err_mm / 5 + err_deg / 3``
     per alignment, capped at ``cap`` (a refused alignment counts ``cap``): lower is better. What
     :func:`skilladapt.pipeline.calibrate_confidence` uses to choose between f alone and f then g."""
+    records = _judged(records)
     if not records:
         raise InvalidInputError("no calibration records to score")
     v = [
@@ -97,7 +150,10 @@ def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> floa
 
 def fit_confidence(records: Sequence[dict[str, Any]], *, min_good: int = 6) -> ConfidenceModel:
     """Thresholds from the signals of the records that came out right. Raises
-    :class:`AlignmentError` when fewer than ``min_good`` did: the models cannot be trusted."""
+    :class:`AlignmentError` when fewer than ``min_good`` did: the models cannot be trusted.
+    The reference alignment's record, if any, is left out."""
+    reference = [r for r in records if r.get("reference")]
+    records = _judged(records)
     n = len(records)
     if not 1 <= min_good <= max(n, 1):
         raise InvalidInputError(f"1 <= min_good <= n needed; got min_good={min_good}, n={n}")
@@ -115,6 +171,7 @@ def fit_confidence(records: Sequence[dict[str, Any]], *, min_good: int = 6) -> C
         n_refused=sum(1 for r in records if r.get("refused")),
         err_mm_mean=float(np.mean([r["err_mm"] for r in good])),
         err_deg_mean=float(np.mean([r["err_deg"] for r in good])),
+        judged="corrective" if reference and not reference[0].get("refused") else "absolute",
     )
     return model
 

@@ -10,6 +10,7 @@ also need the extrinsics — the calibration the paper gave its baselines and ou
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,11 +112,32 @@ def icp(
     iterations: int = 60,
     point_to_plane: bool = True,
 ) -> tuple[F64, float]:
-    """Open3D ICP; returns ``(T_cam, fitness)`` with ``target ≈ T_cam · source``."""
+    """Open3D ICP; returns ``(T_cam, fitness)`` with ``target ≈ T_cam · source``.
+
+    With ``point_to_plane``, point-to-plane ICP refines a point-to-point ICP, and the fitter of the
+    two is returned: started from the centroid shift alone, point-to-plane ICP slid off the peg's
+    cylinder to a fitness of 0 on 1 of 5 grasps, where point-to-point held on (fitness 0.90)."""
     _need_points(source, 10, "source cloud")
     _need_points(target, 10, "target cloud")
-    res = _icp_o3d(_to_o3d(source, voxel_m), _to_o3d(target, voxel_m), init, max_corr_m, iterations, point_to_plane)
-    return np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
+    return _robust_icp(_to_o3d(source, voxel_m), _to_o3d(target, voxel_m), init, max_corr_m, iterations, point_to_plane)
+
+
+def _robust_icp(
+    src: Any, tgt: Any, init: F64 | None, max_corr_m: float, iterations: int, point_to_plane: bool
+) -> tuple[F64, float]:
+    res = _icp_o3d(src, tgt, init, max_corr_m, iterations, False)
+    T, fitness = np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
+    if point_to_plane:
+        fine = _icp_o3d(src, tgt, T, max_corr_m, iterations, True)
+        if float(fine.fitness) >= fitness:
+            T, fitness = np.asarray(fine.transformation, dtype=np.float64), float(fine.fitness)
+    return T, fitness
+
+
+def _open3d_message(exc: BaseException) -> str:
+    """The text of an Open3D error without its ANSI colour codes and source location."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip()
+    return text.rsplit(": ", 1)[-1][:200] if text else type(exc).__name__
 
 
 def colored_icp(
@@ -127,14 +149,15 @@ def colored_icp(
     max_corr_m: float = 0.02,
     iterations: int = 60,
 ) -> tuple[F64, float]:
-    """Open3D coloured ICP (Park et al. 2017), started from a point-to-plane ICP (as Open3D's own
-    pipeline does: coloured ICP's basin is narrow); returns ``(T_cam, fitness)``."""
+    """Open3D coloured ICP (Park et al. 2017), started from :func:`icp`'s answer (as Open3D's own
+    pipeline starts it from a geometric registration: coloured ICP's basin is narrow); returns
+    ``(T_cam, fitness)``."""
     import open3d as o3d
 
     _need_points(source, 10, "source cloud")
     _need_points(target, 10, "target cloud")
     src, tgt = _to_o3d(source, voxel_m), _to_o3d(target, voxel_m)  # downsampled and normals estimated once
-    T0 = np.asarray(_icp_o3d(src, tgt, init, max_corr_m, iterations, True).transformation, dtype=np.float64)
+    T0, _ = _robust_icp(src, tgt, init, max_corr_m, iterations, True)
     reg = o3d.pipelines.registration
     try:
         res = reg.registration_colored_icp(
@@ -146,7 +169,7 @@ def colored_icp(
             reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=iterations),
         )
     except RuntimeError as exc:  # Open3D raises when no correspondences are left
-        raise AlignmentError(f"coloured ICP failed: {str(exc).splitlines()[-1][:200]}") from exc
+        raise AlignmentError(f"coloured ICP failed: {_open3d_message(exc)}") from exc
     return np.asarray(res.transformation, dtype=np.float64), float(res.fitness)
 
 

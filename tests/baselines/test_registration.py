@@ -85,3 +85,26 @@ def test_depth_to_cloud_and_lift_agree_and_skip_missing_depth():
     np.testing.assert_allclose(P, cloud.points, atol=1e-12)
     with pytest.raises(AlignmentError, match="specular or transparent"):
         icp(depth_to_cloud(np.zeros((8, 8), np.float32), K), cloud)
+
+
+def test_point_to_plane_icp_is_never_less_fit_than_its_point_to_point_start():
+    rng = np.random.default_rng(3)
+    n = 3000
+    th, z = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 0.1, n)
+    P = np.stack([0.02 * np.cos(th), 0.02 * np.sin(th) + 0.3, z + 0.8], axis=1)  # a cylinder: slides easily
+    C = np.full((n, 3), 0.5)
+    for k in range(4):
+        T = se3.make(se3.so3_exp(rng.normal(0, 0.3, 3)), rng.normal(0, 0.02, 3))
+        uv = np.zeros((n, 2), np.int64)
+        src, tgt = Cloud(P, C, uv), Cloud(se3.transform_points(T, P), C, uv)
+        _, fit_point = icp(src, tgt, point_to_plane=False)
+        _, fit_plane = icp(src, tgt, point_to_plane=True)
+        assert fit_plane >= fit_point - 1e-12, k
+
+
+def test_open3d_errors_are_reported_without_colour_codes():
+    from skilladapt.baselines.registration import _open3d_message
+
+    raw = "\x1b[1;31m[Open3D Error] (f) ColoredICP.cpp:102: No correspondences found.\n\x1b[0;m"
+    assert _open3d_message(RuntimeError(raw)) == "No correspondences found."
+    assert _open3d_message(RuntimeError("")) == "RuntimeError"
