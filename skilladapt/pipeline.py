@@ -58,6 +58,10 @@ CONFIDENCE = "confidence.json"  # the calibrated confidence model (calibrate_con
 
 #: narrower ranges for the tiny preset (a tiny model cannot cover the full range in seconds)
 TINY_RANGES = Ranges((0.03, 0.01, 0.02), (float(np.deg2rad(20.0)), float(np.deg2rad(20.0)), float(np.deg2rad(5.0))))
+#: the wide preset's ranges: the whole range the benchmarks draw deployment grasps from when the
+#: reference grasp is the skill grasp (±10 cm along the handle, ±90° about the closing axis E y,
+#: ±8 mm deeper, plus a margin), not ±5 cm / ±45° on each side of a reference between two grasps
+WIDE_RANGES = Ranges((0.11, 0.015, 0.04), (float(np.deg2rad(45.0)), float(np.deg2rad(90.0)), float(np.deg2rad(10.0))))
 
 
 @dataclass
@@ -133,11 +137,20 @@ class PipelineConfig:
             calibration_n=48,
         )
 
+    @staticmethod
+    def wide() -> PipelineConfig:
+        """The default models over :data:`WIDE_RANGES`, with a third more samples (4000) for the
+        wider box: for skills whose grasps may differ from the reference grasp by up to 90°."""
+        cfg = PipelineConfig.default()
+        cfg.collect.ranges = WIDE_RANGES
+        cfg.collect.n_samples = cfg.collect.n_eef_samples = 4000
+        return cfg
+
     def to_json(self) -> dict[str, Any]:
         return json.loads(json.dumps(asdict(self), default=str))
 
 
-PRESETS = {"tiny": PipelineConfig.tiny, "default": PipelineConfig.default}
+PRESETS = {"tiny": PipelineConfig.tiny, "default": PipelineConfig.default, "wide": PipelineConfig.wide}
 
 
 def preset(name: str) -> PipelineConfig:
