@@ -14,7 +14,11 @@ when its answer is wrong (:data:`SIGNALS`, all "larger = worse"):
     frame: once aligned the object sits where it sat in the reference view, whatever the grasp,
     so a wrong answer, another object or an occluder shows here without any model;
 ``area_dev``
-    ``|ln(area / reference area)|`` of the segmented object (occlusion, a different object).
+    ``|ln(area / reference area)|`` of the segmented object (occlusion, a different object);
+``depth_dev_mm``
+    (depth and RGB-D models) ``|median depth of the segmented object − its median depth in the
+    reference frame|``: once aligned the object is as far from the camera as it was there, so an
+    error along the line of sight, which barely changes the image, shows here.
 
 A :class:`ConfidenceModel` holds one threshold per signal, calibrated on alignments known to be
 good (:func:`calibrate`): the self-supervised calibration of :mod:`skilladapt.align.calibrate`
@@ -37,7 +41,7 @@ import numpy as np
 from skilladapt.errors import CorruptStateError, InvalidInputError
 from skilladapt.io import atomic_write_json
 
-SIGNALS = ("spread_mm", "spread_deg", "fg_mm", "fg_deg", "ref_mask_miss", "area_dev")
+SIGNALS = ("spread_mm", "spread_deg", "fg_mm", "fg_deg", "ref_mask_miss", "area_dev", "depth_dev_mm")
 
 #: smallest thresholds (a calibration on a few perfect alignments must not make them zero)
 FLOORS = {
@@ -47,6 +51,7 @@ FLOORS = {
     "fg_deg": 1.0,
     "ref_mask_miss": 0.08,
     "area_dev": 0.08,
+    "depth_dev_mm": 1.0,
 }
 
 #: thresholds of an aligner that was never calibrated: the hammer's calibrated values (RGB,
@@ -58,6 +63,7 @@ DEFAULT_THRESHOLDS = {
     "fg_deg": 4.0,
     "ref_mask_miss": 0.3,
     "area_dev": 0.3,
+    "depth_dev_mm": 4.0,  # not the hammer's: the RGB models have no depth (a guess, rounded up)
 }
 
 #: an alignment is "bad" beyond these errors (translation mm, rotation deg), as the issue defines

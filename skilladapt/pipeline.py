@@ -434,6 +434,7 @@ def load_aligner(
         eef_reference_mask=eef_ref,
         object_reference_mask=obj_ref,
         confidence_model=conf,
+        reference_depth_m=b.get("reference_depth_m"),
     )
 
 

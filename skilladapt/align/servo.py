@@ -118,8 +118,10 @@ class VisualServoAligner:
         eef_reference_mask: NDArray[np.bool_] | None = None,
         object_reference_mask: NDArray[np.bool_] | None = None,
         confidence_model: ConfidenceModel | None = None,
+        reference_depth_m: float | None = None,
     ) -> None:
         self.segmenter = segmenter
+        self.reference_depth_m = None if reference_depth_m is None else float(reference_depth_m)
         self.object_reference_mask = None if object_reference_mask is None else np.asarray(object_reference_mask, bool)
         self.confidence_model = confidence_model or ConfidenceModel()
         self.eef_reference_mask = None if eef_reference_mask is None else np.asarray(eef_reference_mask, bool)
@@ -177,6 +179,13 @@ class VisualServoAligner:
             a, b = ref & keep, mask & keep
             union = int((a | b).sum())
             out["ref_mask_miss"] = 1.0 - (float((a & b).sum()) / union if union else 1.0)
+        if frame.depth is not None and self.reference_depth_m is not None:
+            # once aligned the object is as far from the camera as in the reference view: an error
+            # along the line of sight, which barely changes the image, shows here (the median depth
+            # of the segmented object, as pipeline.reference_depth measured the reference)
+            d = np.asarray(frame.depth, np.float64)[mask]
+            d = d[np.isfinite(d) & (d > 0)]
+            out["depth_dev_mm"] = float(abs(np.median(d) - self.reference_depth_m) * 1000) if d.size else float("inf")
         return out
 
     def _near_eef(self, shape: tuple[int, ...]) -> NDArray[np.bool_]:

@@ -43,7 +43,7 @@ def test_confidence_separates_correct_from_corrupted_alignments(tiny_models):
     rng = np.random.default_rng(11)
     grasps = [se3.random_uniform_box(rng, [0.01, 0.003, 0.006], np.deg2rad([6, 6, 2])) for _ in range(6)]
     good = [_signals(aligner, g) for g in grasps]
-    assert all(s is not None and set(s) == set(SIGNALS) for s in good), good
+    assert all(s is not None and set(s) == set(SIGNALS) - {"depth_dev_mm"} for s in good), good  # RGB: no depth
     model = calibrate(good[:4])  # thresholds from alignments known to be right
     kept = [model.score(s)[0] >= 0.5 for s in good[4:]]
     bad = [_signals(aligner, g, occluded=True) for g in grasps[:4]]

@@ -56,3 +56,44 @@ def test_depth_models_are_centred_on_the_reference_depth_and_use_it_at_inference
     # the saved spec is what inference uses: the object at the reference depth reads 1
     frame = Frame(rgb=None, depth=np.full(c.resolution, d_ref, np.float32))
     assert np.allclose(f.spec.channels_of(frame), 1.0, atol=1e-5)
+
+
+class _Stub:
+    """Segmenter, model, robot and camera stand-ins for VisualServoAligner.signals."""
+
+    R_world_eef = np.eye(4)
+
+    def __init__(self, depth_m=None):
+        from skilladapt.dataset import Ranges
+
+        self.ranges = Ranges((0.05, 0.05, 0.05), (0.5, 0.5, 0.5))
+        self.depth_m = depth_m
+        self.mask = np.zeros((8, 8), bool)
+        self.mask[2:6, 2:6] = True
+
+    def predict(self, frame, mask=None):  # the segmenter's and the model's
+        return self.mask.copy() if mask is None else np.eye(4)
+
+    def eef_pose(self):
+        return np.eye(4)
+
+    def capture(self):
+        d = None if self.depth_m is None else np.full((8, 8), 2.0, np.float32)
+        if d is not None:
+            d[self.mask] = self.depth_m
+            d[2, 2] = 0.0  # a missing return is left out
+        return Frame(rgb=np.zeros((8, 8, 3), np.uint8), depth=d)
+
+
+def test_depth_signal_measures_how_far_the_object_is_from_its_reference_depth():
+    from skilladapt.align.servo import VisualServoAligner
+
+    stub = _Stub()
+    aligner = VisualServoAligner(stub, stub, reference_depth_m=0.800)  # type: ignore[arg-type]
+    for depth_m, dev_mm in [(0.800, 0.0), (0.807, 7.0), (0.795, 5.0)]:
+        cam = _Stub(depth_m)
+        s = aligner.signals(cam, cam, np.eye(4), None)  # type: ignore[arg-type]
+        assert s["depth_dev_mm"] == pytest.approx(dev_mm, abs=1e-3)
+    rgb = _Stub(None)  # an RGB frame, or models without a reference depth: no such signal
+    assert "depth_dev_mm" not in aligner.signals(rgb, rgb, np.eye(4), None)  # type: ignore[arg-type]
+    assert "depth_dev_mm" not in VisualServoAligner(stub, stub).signals(cam, cam, np.eye(4), None)  # type: ignore[arg-type]
