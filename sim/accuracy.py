@@ -298,6 +298,8 @@ def table_of(files: list[Path], variant: str = "deployed") -> str:
         kinds = [False] + ([True] if get_object(s["object"]).symmetry_axis is not None else [])
         v = deployed_variant(s) if variant == "deployed" else variant
         models = "f, g" if v == "f->g servo" else "f" if v == "f-only servo" else v
+        # a preset other than the default is part of the modality's name (its average is its own)
+        modality = s["modality"] if s.get("preset", "default") == "default" else f"{s['modality']} ({s['preset']})"
         for sym in kinds:
             e = errors_from_records(s, v, sym)
             if e is None:
@@ -307,11 +309,11 @@ def table_of(files: list[Path], variant: str = "deployed") -> str:
             fails = s["failures"].get(v, 0)
             name = s["object"] + (" (symmetry-aware)" if sym else "")
             if sym == kinds[-1]:
-                per_group.setdefault((s["modality"], s["protocol"]), []).append(
+                per_group.setdefault((modality, s["protocol"]), []).append(
                     (m["position_mm_mean"], m["orientation_deg_mean"])
                 )
             lines.append(
-                f"| {name} | {s['modality']} | {s['protocol']} | {models} | "
+                f"| {name} | {modality} | {s['protocol']} | {models} | "
                 f"{len(e)}{f' ({fails} failed)' if fails else ''} | "
                 f"{cells} | **{m['position_mm_mean']:.2f}** | **{m['orientation_deg_mean']:.2f}** | "
                 f"{m['translation_norm_mm_mean']:.2f} | {m['geodesic_deg_mean']:.2f} |"
