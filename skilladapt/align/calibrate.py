@@ -9,8 +9,8 @@ the reference grasp itself (``M = I``) plays the skill grasp, ``X_ref``; an emul
 alignment ``X`` then gives ``C = X_ref⁻¹ · X``, whose truth is ``M⁻¹``, and its error is
 ``M · C`` (``C · M`` up to a declared symmetry). A bias that the models share between nearby grasps
 cancels in ``C`` as it does in deployment (``C = S_X⁻¹ · D_X``): judged on its own ``X``, the
-wrench's RGB-D models looked wrong on every grasp (0 of 48 within 3 mm / 3.2° of ``M⁻¹``) while
-their corrective transforms were within 1.3 mm / 1.1°. When the reference alignment itself is
+wrench's RGB-D models looked wrong on every grasp (0 of 48 within 5 mm / 3° of ``M⁻¹``); judged on
+``C``, 37 of 48 are right. When the reference alignment itself is
 refused, each ``X`` is judged against ``M⁻¹`` alone (the record says ``"judged": "absolute"``).
 
 The signals of the alignments that came out right (within :data:`skilladapt.confidence.BAD_MM` /

@@ -115,8 +115,8 @@ def icp(
     """Open3D ICP; returns ``(T_cam, fitness)`` with ``target ≈ T_cam · source``.
 
     With ``point_to_plane``, point-to-plane ICP refines a point-to-point ICP, and the fitter of the
-    two is returned: started from the centroid shift alone, point-to-plane ICP slid off the peg's
-    cylinder to a fitness of 0 on 1 of 5 grasps, where point-to-point held on (fitness 0.90)."""
+    two is returned: started from the centroid shift alone, point-to-plane ICP slid off the (square)
+    peg to a fitness of 0 on 1 of 5 grasps, where point-to-point held on (fitness 0.90)."""
     _need_points(source, 10, "source cloud")
     _need_points(target, 10, "target cloud")
     return _robust_icp(_to_o3d(source, voxel_m), _to_o3d(target, voxel_m), init, max_corr_m, iterations, point_to_plane)
