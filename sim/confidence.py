@@ -60,6 +60,12 @@ from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
 from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
+#: the moved-camera alignments behind the camera check (refused when it sees the camera moved)
+CAMERA_CHECK = "moved camera (camera check)"
+#: the moved-camera alignments scored without the camera check (a diagnosis of the confidence alone)
+CONFIDENCE_ALONE = "moved camera (confidence alone)"
+#: every condition once, the moved camera behind the camera check: what a deployed adapter does
+AS_DEPLOYED = "all, as deployed (camera check on)"
 #: objects held for the "unseen object" condition: the first two that are not the object itself
 DEFAULT_UNSEEN = ("screwdriver", "wrench", "hammer")
 _ = GRASP_RANGE  # the regrasp condition samples grasps like the accuracy benchmark
@@ -236,18 +242,18 @@ def run(
         robot.teleport_eef_to(world.T_world_ref)
         ref = CameraReference.capture(camera)
         _bump(world, (0.015, -0.01, 0.005), float(np.deg2rad(2.0)))
-        rows["moved camera (camera check)"] = []
-        rows["moved camera (confidence alone)"] = []
+        rows[CAMERA_CHECK] = []
+        rows[CONFIDENCE_ALONE] = []
         for _ in range(max(3, n // 2)):
             M = se3.random_uniform_box(rng, M_TRANSLATION_M, M_ROTATION_RAD)
             robot.teleport_eef_to(world.T_world_ref)  # as GraspAdapter does before its camera check
             res = ref.measure(camera.capture())
             bot.M = M
             if res.moved:
-                rows["moved camera (camera check)"].append(_row(None, None, None, res.describe()))
+                rows[CAMERA_CHECK].append(_row(None, None, None, res.describe()))
             else:
-                rows["moved camera (camera check)"].append(_align(aligner, bot, camera, se3.inverse(M), sym, X_ref))
-            rows["moved camera (confidence alone)"].append(_align(aligner, bot, camera, se3.inverse(M), sym, X_ref))
+                rows[CAMERA_CHECK].append(_align(aligner, bot, camera, se3.inverse(M), sym, X_ref))
+            rows[CONFIDENCE_ALONE].append(_align(aligner, bot, camera, se3.inverse(M), sym, X_ref))
         bot.M = se3.identity()
     finally:
         world.close()
@@ -291,6 +297,8 @@ def _rates(rows: dict[str, list[dict[str, Any]]], model: ConfidenceModel) -> dic
     every = [r for v in rows.values() for r in v]
     out: dict[str, Any] = {k: flag_rates(v, model) for k, v in rows.items()}
     out["all"] = flag_rates(every, model)
+    # as a GraspAdapter with a camera reference runs: the moved camera meets the camera check
+    out[AS_DEPLOYED] = flag_rates([r for k, v in rows.items() if k != CONFIDENCE_ALONE for r in v], model)
     single = {}
     for s in SIGNALS:
         if s in model.thresholds:
@@ -329,8 +337,44 @@ def format_rates(rates: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def table(files: list[str]) -> str:
+    """Markdown: per saved run, the calibration and the flag rates, re-scored from its rows with
+    the confidence model it ran with."""
+    lines = [
+        "| object | modality | calibration | bad flagged, as deployed | good flagged "
+        "| bad flagged without the camera check |",
+        "|---|---|---|---|---|---|",
+    ]
+    for f in files:
+        s = json.loads(Path(f).read_text())
+        model = ConfidenceModel.from_json(s["confidence_model"], f)
+        rates = _rates(s["rows"], model)
+        c = model.calibration
+        cal = "UNCALIBRATED" if c.get("failed") or "n_good" not in c else f"{c['n_good']} of {c.get('n')} right"
+        dep = rates[AS_DEPLOYED]
+        alone = flag_rates([r for k, v in s["rows"].items() if k != CAMERA_CHECK for r in v], model)
+
+        def pct(r: dict[str, Any], k: str, n: str) -> str:
+            return "—" if r[k] is None else f"{100 * r[k]:.0f} % (of {r[n]})"
+
+        lines.append(
+            f"| {s['object']} | {s['modality']} | {cal} | {pct(dep, 'bad_flagged', 'n_bad')} | "
+            f"{pct(dep, 'good_flagged', 'n_good')} | {pct(alone, 'bad_flagged', 'n_bad')} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m skilladapt.sim.confidence", description=__doc__.split("\n")[0])
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["table"]:
+        print(table(argv[1:]))
+        return 0
+    p = argparse.ArgumentParser(
+        prog="python -m skilladapt.sim.confidence",
+        description=__doc__.split("\n")[0] + " ('table FILES...' prints the Markdown table of saved runs)",
+    )
     p.add_argument("--object", default="hammer")
     p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
     p.add_argument("--preset", default="default")
