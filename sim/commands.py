@@ -25,6 +25,7 @@ import numpy as np
 
 from skilladapt import se3
 from skilladapt.errors import SkillAdaptError
+from skilladapt.metrics import transform_error
 from skilladapt.sim.learning import DEFAULT_ROOT, MODALITIES, reference_grasp
 
 
@@ -143,7 +144,7 @@ def align(args: argparse.Namespace) -> int:
     finally:
         world.close()
     X_true = R_grasp @ se3.inverse(D)  # X aligns the grasp held now to the reference grasp
-    E = se3.inverse(X_true) @ a.X_eef
+    error_mm, error_deg = transform_error(a.X_eef, X_true)
     xyz_rot = se3.to_xyz_rotvec(a.X_eef)
     out = {
         "object": args.object,
@@ -155,8 +156,8 @@ def align(args: argparse.Namespace) -> int:
         "flags": list(a.info.get("flags", [])),  # type: ignore[call-overload]
         "servo_models": "f->g" if aligner.fine is not None else "f",
         "robot_seconds": robot_s,
-        "error_mm": float(np.linalg.norm(E[:3, 3]) * 1000),
-        "error_deg": float(np.degrees(se3.geodesic_angle(E[:3, :3]))),
+        "error_mm": error_mm,
+        "error_deg": error_deg,
     }
     t_mm, r_deg = np.round(out["X_xyz_mm"], 2).tolist(), np.round(out["X_rotvec_deg"], 2).tolist()
     print(

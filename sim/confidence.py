@@ -41,6 +41,7 @@ from skilladapt.confidence import SIGNALS, ConfidenceModel, flag_rates, is_bad
 from skilladapt.emulate import DisplacedRobot
 from skilladapt.errors import SkillAdaptError
 from skilladapt.io import atomic_write_json
+from skilladapt.metrics import transform_error
 from skilladapt.pipeline import load_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
@@ -114,11 +115,6 @@ def _bump(world: SimWorld, translation_m: tuple[float, float, float], yaw_rad: f
     world.forward()
 
 
-def _error(a_X: F64, X_true: F64, symmetry: Symmetry | None) -> tuple[float, float]:
-    E = se3.inverse(X_true) @ a_X if symmetry is None else symmetry.canonical(a_X @ se3.inverse(X_true))
-    return float(np.linalg.norm(E[:3, 3]) * 1000), float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
-
-
 def _row(
     a_X: F64 | None,
     X_true: F64 | None,
@@ -137,8 +133,9 @@ def _row(
     if X_true is None:  # no right answer exists (another object)
         (err_mm, err_deg), (abs_mm, abs_deg) = (inf, inf), (inf, inf)
     else:
-        abs_mm, abs_deg = _error(a_X, X_true, symmetry)
-        err_mm, err_deg = (abs_mm, abs_deg) if X_ref is None else _error(se3.inverse(X_ref) @ a_X, X_true, symmetry)
+        abs_mm, abs_deg = transform_error(a_X, X_true, symmetry)
+        C = a_X if X_ref is None else se3.inverse(X_ref) @ a_X
+        err_mm, err_deg = transform_error(C, X_true, symmetry)
     info = info or {}
     return {
         "err_mm": err_mm,

@@ -14,11 +14,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skilladapt import se3
+
+if TYPE_CHECKING:
+    from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 
@@ -74,6 +78,16 @@ def pose_errors(T_est: ArrayLike, T_true: ArrayLike) -> PoseErrors:
         translation_mm=np.linalg.norm(dt_mm, axis=1),
         angle_deg=np.linalg.norm(rv_deg, axis=1),
     )
+
+
+def transform_error(T_est: ArrayLike, T_true: ArrayLike, symmetry: Symmetry | None = None) -> tuple[float, float]:
+    """One estimate's error against the truth: translation norm (mm) and geodesic angle (deg) of
+    ``E = T_true⁻¹ · T_est``. With a ``symmetry`` (declared in the frame the transforms act in), the
+    answers equivalent to ``T_true`` are ``Sym(φ) · T_true``, so the error is that of
+    ``canonical(T_est · T_true⁻¹)``: the unobservable rotation factored out."""
+    est, true = np.asarray(T_est, dtype=np.float64), np.asarray(T_true, dtype=np.float64)
+    E = se3.inverse(true) @ est if symmetry is None else symmetry.canonical(est @ se3.inverse(true))
+    return float(np.linalg.norm(E[:3, 3]) * 1000), float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
 
 
 def _axis_rotation(axis: F64, point: F64, phi: float) -> F64:

@@ -34,6 +34,7 @@ from skilladapt.align.servo import VisualServoAligner
 from skilladapt.confidence import BAD_DEG, BAD_MM, ConfidenceModel, calibrate, is_bad
 from skilladapt.emulate import DisplacedRobot
 from skilladapt.errors import AlignmentError, InvalidInputError
+from skilladapt.metrics import transform_error
 from skilladapt.protocols import Camera, Robot
 from skilladapt.symmetry import Symmetry
 
@@ -72,26 +73,19 @@ def emulated_alignments(
     records: list[dict[str, Any]] = []
     shifted = DisplacedRobot(robot)
 
-    def error(E: F64) -> tuple[float, float]:
-        if symmetry is not None:
-            E = symmetry.canonical(E)
-        return float(np.linalg.norm(E[:3, 3]) * 1000), float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
-
     def judged(X: F64, M: F64, X_ref: F64 | None) -> tuple[tuple[float, float], tuple[float, float]]:
-        # against the truth M⁻¹: E = M · X; with a symmetry the answers equivalent to M⁻¹ are
-        # Sym(φ) · M⁻¹, so X · M is a pure Sym(φ) when X is right (likewise C · M)
-        absolute = error(M @ X if symmetry is None else X @ M)
+        # X alone and C = X_ref⁻¹ · X, each against the truth M⁻¹ (up to the symmetry)
+        absolute = transform_error(X, se3.inverse(M), symmetry)
         if X_ref is None:
             return absolute, absolute
-        C = se3.inverse(X_ref) @ X
-        return error(M @ C if symmetry is None else C @ M), absolute
+        return transform_error(se3.inverse(X_ref) @ X, se3.inverse(M), symmetry), absolute
 
     try:
         X_ref: F64 | None = None
         try:
             a = aligner.align(shifted, camera)
             X_ref = a.X_eef
-            e_abs = error(X_ref)
+            e_abs = transform_error(X_ref, se3.identity(), symmetry)
             records.append(
                 {
                     "reference": True,
