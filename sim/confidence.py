@@ -67,6 +67,8 @@ CAMERA_CHECK = "moved camera (camera check)"
 CONFIDENCE_ALONE = "moved camera (confidence alone)"
 #: every condition once, the moved camera behind the camera check: what a deployed adapter does
 AS_DEPLOYED = "all, as deployed (camera check on)"
+#: every condition once, the moved camera left to the confidence alone
+WITHOUT_CHECK = "all, without the camera check"
 #: objects held for the "unseen object" condition: the first two that are not the object itself
 DEFAULT_UNSEEN = ("screwdriver", "wrench", "hammer")
 _ = GRASP_RANGE  # the regrasp condition samples grasps like the accuracy benchmark
@@ -296,6 +298,8 @@ def _rates(rows: dict[str, list[dict[str, Any]]], model: ConfidenceModel) -> dic
     out["all"] = flag_rates(every, model)
     # as a GraspAdapter with a camera reference runs: the moved camera meets the camera check
     out[AS_DEPLOYED] = flag_rates([r for k, v in rows.items() if k != CONFIDENCE_ALONE for r in v], model)
+    # and with the moved camera left to the confidence alone
+    out[WITHOUT_CHECK] = flag_rates([r for k, v in rows.items() if k != CAMERA_CHECK for r in v], model)
     single = {}
     for s in SIGNALS:
         if s in model.thresholds:
@@ -348,8 +352,7 @@ def table(files: list[str]) -> str:
         rates = _rates(s["rows"], model)
         c = model.calibration
         cal = "UNCALIBRATED" if c.get("failed") or "n_good" not in c else f"{c['n_good']} of {c.get('n')} right"
-        dep = rates[AS_DEPLOYED]
-        alone = flag_rates([r for k, v in s["rows"].items() if k != CAMERA_CHECK for r in v], model)
+        dep, alone = rates[AS_DEPLOYED], rates[WITHOUT_CHECK]
 
         def pct(r: dict[str, Any], k: str, n: str) -> str:
             return "—" if r[k] is None else f"{100 * r[k]:.0f} % (of {r[n]})"
