@@ -26,13 +26,19 @@ import numpy as np
 from skilladapt import se3
 from skilladapt.errors import SkillAdaptError
 from skilladapt.metrics import transform_error
+from skilladapt.pipeline import PRESETS
 from skilladapt.sim.learning import DEFAULT_ROOT, MODALITIES, reference_grasp
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", default="hammer", help="the object held (default: hammer)")
     p.add_argument("--modality", default="rgb", choices=MODALITIES)
-    p.add_argument("--preset", default="default", choices=("default", "tiny"), help="tiny: a seconds-long smoke run")
+    p.add_argument(
+        "--preset",
+        default="default",
+        choices=sorted(PRESETS),
+        help="tiny: a seconds-long smoke run; wide: grasps up to 90° from the reference (4000 samples)",
+    )
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT, help="cache of datasets and models")
     p.add_argument("--no-progress", action="store_true")
 

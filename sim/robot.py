@@ -253,6 +253,7 @@ class MoveResult:
     rot_err_rad: float
     duration_s: float
     cartesian: bool  # False when it fell back to joint-space interpolation
+    reconfigured: bool = False  # True when that change of IK branch took longer than max_duration_s
 
 
 class SimRobot:
@@ -325,47 +326,83 @@ class SimRobot:
 
     def move_eef_to(self, T_world_eef: NDArray[np.float64], *, max_duration_s: float | None = None) -> None:
         T_goal = se3.check_rigid(T_world_eef, "T_world_eef")
-        q_cmd = self.commanded_q
-        q_goal = self.ik.solve_or_raise(T_goal, q_cmd)
-        T_start = self.eef_pose()
-        dist = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
-        ang = float(se3.geodesic_angle(se3.inverse(T_start) @ T_goal))
-        dur = max(dist / self.max_linear_speed, ang / self.max_angular_speed, 2 * self._dt)
-        t0 = self.now()
         budget = np.inf if max_duration_s is None else float(max_duration_s)
         if budget <= 0:
             raise InvalidInputError(f"max_duration_s must be positive; got {max_duration_s}")
-        dur = min(dur, budget)
+        q_cmd = self.commanded_q
+        q_goal = self.goal_joints(T_goal, q_cmd)
+        T_start = self.eef_pose()
+        dist = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
+        ang = float(se3.geodesic_angle(se3.inverse(T_start) @ T_goal))
+        dur = min(max(dist / self.max_linear_speed, ang / self.max_angular_speed, 2 * self._dt), budget)
+        t0 = self.now()
         n = max(1, int(np.ceil(dur / self._dt)))
-        cartesian = True
         q = q_cmd
-        q_from, i_from = q_cmd, 0
+        cartesian = True
         for i in range(1, n + 1):
-            s = i / n
-            if cartesian:
-                Ti = se3.interpolate(T_start, T_goal, s)
-                r = self.ik.solve(Ti, q, max_iters=30, restarts=0)
-                if not r.success or np.abs(r.q - q).max() > 4 * self.max_joint_speed * self._dt + 0.05:
-                    cartesian = False  # singular or a branch flip on the way: finish in joint space
-                    q_from, i_from = q.copy(), i - 1
-                else:
-                    q = r.q
-            if not cartesian:
-                q = q_from + (q_goal - q_from) * (i - i_from) / (n - i_from)
+            r = self.ik.solve(se3.interpolate(T_start, T_goal, i / n), q, max_iters=30, restarts=0)
+            if not r.success or np.abs(r.q - q).max() > 4 * self.max_joint_speed * self._dt + 0.05:
+                cartesian = False  # singular, a joint limit, or a branch flip on the way
+                break
+            q = r.q
             self._command(q)
+        reconfigured = False
+        if cartesian:
+            q_goal = q  # the Cartesian path's own solution at the goal: no jump at the end
+        else:
+            # finish in joint space at the joint speed limit. When the goal lies on another IK branch this
+            # takes longer than the budget: a real controller completes a reconfiguration rather than
+            # stop the arm between two branches (which leaves the EEF anywhere; measured: 0.3 m / 139°
+            # off when a servo step turned the peg past +48° about E y within 0.25 s)
+            jump = float(np.abs(q_goal - q).max())
+            m = max(1, int(np.ceil(jump / (self.max_joint_speed * self._dt))))
+            reconfigured = self.now() - t0 + m * self._dt > budget
+            for k in range(1, m + 1):
+                self._command(q + (q_goal - q) * (k / m))
         self._command(q_goal)
         # settle on the goal
+        deadline = min(budget, dur + self.settle_time_s)
+        if reconfigured:
+            deadline = self.now() - t0 + min(self.settle_time_s, 0.3)
         reached = False
         while True:
             pe, re = self._pose_error(T_goal)
             if pe < self.settle_pos_m and re < self.settle_rot_rad:
                 reached = True
                 break
-            if self.now() - t0 >= min(budget, dur + self.settle_time_s):
+            if self.now() - t0 >= deadline:
                 break
             self._step()
         pe, re = self._pose_error(T_goal)
-        self.last_move = MoveResult(reached, pe, re, self.now() - t0, cartesian)
+        self.last_move = MoveResult(reached, pe, re, self.now() - t0, cartesian, reconfigured)
+
+    def goal_joints(self, T_world_eef: NDArray[np.float64], q_from: NDArray[np.float64]) -> F64:
+        """Joint positions for ``T_world_eef`` nearest ``q_from``: the local IK solution when it
+        converges, otherwise the nearest (largest joint change) of solutions seeded from the wrist
+        flips of ``q_from``, the rest posture and random postures. Raises :class:`UnreachablePoseError`."""
+        q_from = np.asarray(q_from, float)
+        r = self.ik.solve(T_world_eef, q_from, restarts=0)
+        if r.success:
+            return r.q
+        lo, hi = self.ik.lo, self.ik.hi
+        seeds = []
+        for d4, d6 in ((np.pi, np.pi), (np.pi, -np.pi), (-np.pi, np.pi), (-np.pi, -np.pi)):
+            s = q_from.copy()
+            s[4] += d4
+            s[5] = -s[5]
+            s[6] += d6
+            seeds.append(s)
+        seeds.append(np.asarray(self.ik.q_rest, float))
+        seeds += [self.ik._rng.uniform(lo, hi) for _ in range(max(0, self.ik.restarts - 1))]
+        best, best_jump = None, np.inf
+        for s in seeds:
+            r = self.ik.solve(T_world_eef, np.clip(s, lo, hi), restarts=0)
+            jump = float(np.abs(r.q - q_from).max())
+            if r.success and jump < best_jump:
+                best, best_jump = r.q, jump
+        if best is None:
+            return self.ik.solve_or_raise(T_world_eef, q_from)  # raises unless its own restarts converge
+        return best
 
     def servo_eef(self, T_world_eef_target: NDArray[np.float64]) -> None:
         T = se3.check_rigid(T_world_eef_target, "T_world_eef_target")

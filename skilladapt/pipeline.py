@@ -144,6 +144,9 @@ class PipelineConfig:
         cfg = PipelineConfig.default()
         cfg.collect.ranges = WIDE_RANGES
         cfg.collect.n_samples = cfg.collect.n_eef_samples = 4000
+        # up to 90° to turn: the baselines' 5 s of robot time (the default's 2 s is 8 steps of 8°), more
+        # of it for f, and 12° steps (0.17 s each at the arm's 1.2 rad/s)
+        cfg.servo = replace(cfg.servo, time_budget_s=5.0, coarse_fraction=0.6, max_step_rad=float(np.deg2rad(12.0)))
         return cfg
 
     def to_json(self) -> dict[str, Any]:

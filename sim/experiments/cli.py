@@ -102,6 +102,12 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         help="a model provider FUNC(object_name, modality) -> (aligner, segment_fn) to use instead of "
         "skilladapt.sim.learning (importable by the worker processes)",
     )
+    p.add_argument(
+        "--rerun-stale",
+        action="store_true",
+        help="rerun the cached trials that ran with other code (another fingerprint of the simulator, "
+        "method and experiment sources); without it they are reused and the table says the cache mixes versions",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=run_command, experiment=experiment)
@@ -208,7 +214,9 @@ def _run(args: argparse.Namespace) -> int:
                 # its trials still run, and fail at once with this message (recorded per trial)
                 print(f"[models] {obj} / {mod} refused: {exc}", file=sys.stderr, flush=True)
     t0 = time.time()
-    records = run_trials(specs, fn, store, workers=args.workers, progress=not args.no_progress, desc=exp)
+    records = run_trials(
+        specs, fn, store, workers=args.workers, progress=not args.no_progress, desc=exp, rerun_stale=args.rerun_stale
+    )
     wall = time.time() - t0
     label_order = [labels[m] for m in methods]
     md_cmd = "python -m skilladapt.sim.experiments " + " ".join(shlex.quote(a) for a in _argv_of(args))
@@ -227,7 +235,7 @@ def _run(args: argparse.Namespace) -> int:
     if len(codes) > 1:
         notes.append(
             f"the cached trials come from {len(codes)} versions of the code ({', '.join(codes)}); "
-            f"delete {out_dir / 'trials.jsonl'} to rerun them all on the current one"
+            "rerun with --rerun-stale to bring them all to the current one"
         )
     if args.oracle_masks and any(m in BASELINES for m in methods):
         notes.append("baselines ran on the simulator's perfect (oracle) masks, not the learned segmenter")

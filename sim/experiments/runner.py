@@ -118,6 +118,10 @@ class ResultStore:
     def __len__(self) -> int:
         return len(self.records)
 
+    def is_stale(self, key: str) -> bool:
+        """Whether the record of ``key`` was made by code other than the current :func:`code_fingerprint`."""
+        return self.records[key].get("code") != code_fingerprint()
+
     def append(self, rec: dict[str, Any]) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         line = json.dumps(_jsonable(rec), sort_keys=True)
@@ -225,10 +229,12 @@ def run_trials(
     workers: int = 2,
     progress: bool = True,
     desc: str = "trials",
+    rerun_stale: bool = False,
 ) -> list[dict[str, Any]]:
     """Run the specs not yet in ``store`` (``fn`` must be a module-level function), append each result
-    as it finishes, and return the records of all ``specs`` in order."""
-    todo = [s for s in dict.fromkeys(specs) if s.key not in store]
+    as it finishes, and return the records of all ``specs`` in order. ``rerun_stale``: also rerun the
+    cached trials whose record was made by other code (its ``code`` is not :func:`code_fingerprint`)."""
+    todo = [s for s in dict.fromkeys(specs) if s.key not in store or (rerun_stale and store.is_stale(s.key))]
     from tqdm.auto import tqdm
 
     bar = tqdm(

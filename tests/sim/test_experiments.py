@@ -128,6 +128,24 @@ def test_result_store_resumes_past_a_torn_line(tmp_path):
     assert set(ResultStore(p).records) == {"a", "b", "c"}
 
 
+def _count_trial(spec):
+    return {"ran": True}
+
+
+def test_rerun_stale_reruns_only_records_of_other_code(tmp_path):
+    from skilladapt.sim.experiments.runner import code_fingerprint, run_trials
+
+    specs = [TrialSpec("peg", "replay", "peg_2mm", "none", "none", 0, (i,)) for i in range(3)]
+    store = ResultStore(tmp_path / "trials.jsonl")
+    store.append({"key": specs[0].key, "code": code_fingerprint(), "ran": False})
+    store.append({"key": specs[1].key, "code": "an-old-version", "ran": False})
+    recs = run_trials(specs, _count_trial, store, workers=1, progress=False)
+    assert [r["ran"] for r in recs] == [False, False, True]  # cached records are reused as they are
+    recs = run_trials(specs, _count_trial, store, workers=1, progress=False, rerun_stale=True)
+    assert [r["ran"] for r in recs] == [False, True, True]  # only the other code's record reran
+    assert all(r["code"] == code_fingerprint() for r in ResultStore(tmp_path / "trials.jsonl").records.values())
+
+
 def test_trial_seeds_are_stable_and_method_independent():
     a = TrialSpec("accuracy", "emulated", "hammer", "icp", "icp", 0, (1, 2))
     b = TrialSpec("accuracy", "regrasp", "hammer", "oracle", "oracle", 0, (1, 2))

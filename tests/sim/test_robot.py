@@ -84,6 +84,30 @@ def test_move_eef_to_reaches_and_time_advances(fresh_box_world):
     assert robot.now() > t0 + 0.1
 
 
+def test_short_moves_past_the_ik_branch_end_still_arrive(fresh_box_world):
+    """Servo-like 8° steps (0.25 s each) turning about +E y: the local IK branch ends near +48°
+    (joint 4 at its limit). The move that needs another branch takes the time the joint speed needs
+    and arrives; before, it stopped between the branches, 0.3 m / 139° from its goal."""
+    world = fresh_box_world
+    robot = SimRobot(world)
+    robot.teleport_eef_to(world.T_world_ref)
+    robot.hold(0.3)
+    reconfigured = []
+    for deg in range(8, 89, 8):
+        T = world.T_world_ref @ se3.make(se3.so3_exp(np.deg2rad([0.0, deg, 0.0])), np.zeros(3))
+        robot.move_eef_to(T, max_duration_s=0.25)
+        m = robot.last_move
+        assert m is not None
+        reconfigured.append(m.reconfigured)
+        assert m.pos_err_m < 6e-3 and np.degrees(m.rot_err_rad) < 1.0, (deg, m)
+        assert m.reconfigured or m.duration_s <= 0.25 + 2 * robot.control_dt
+    assert sum(reconfigured) == 1  # one change of branch on the way, and the steps after it stay on it
+    robot.hold(0.5)
+    T_got = robot.eef_pose()
+    assert np.linalg.norm(T_got[:3, 3] - T[:3, 3]) < 1e-3
+    assert np.degrees(se3.geodesic_angle(se3.inverse(T_got) @ T)) < 0.2
+
+
 def test_servo_eef_is_one_control_cycle_towards_the_target(fresh_box_world):
     world = fresh_box_world
     robot = SimRobot(world)
