@@ -35,6 +35,11 @@ _FINGERPRINTED = (
     "skilladapt/baselines/*.py",
     "skilladapt/segment/*.py",
 )
+#: command-line front ends: they parse arguments, prepare models and render tables, and a trial's
+#: outcome is fixed by its spec (its key) and the trial functions, so editing them leaves the cache valid
+_NOT_FINGERPRINTED = frozenset(
+    {"sim/cli.py", "sim/commands.py", "sim/experiments/cli.py", "sim/experiments/__main__.py", "skilladapt/cli.py"}
+)
 _CODE: str | None = None
 
 
@@ -49,6 +54,8 @@ def code_fingerprint() -> str:
         h = hashlib.sha256()
         for pattern in _FINGERPRINTED:
             for f in sorted(root.glob(pattern)):
+                if f.relative_to(root).as_posix() in _NOT_FINGERPRINTED:
+                    continue
                 h.update(f.relative_to(root).as_posix().encode())
                 h.update(f.read_bytes())
         _CODE = h.hexdigest()[:12]
