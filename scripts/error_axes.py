@@ -41,7 +41,8 @@ def main(path: str, label: str, subjects: list[str] | None = None) -> None:
     if not any(rows.values()):
         raise SystemExit(f"no aligned trials labelled {label!r} in {path}")
     print(f"{label}: error of C = C_true⁻¹ · C_est in the EEF frame, mean ± std per grasp change")
-    print("| grasp change | n | about E x (°) | about E y (°) | about E z (°) | along E x (mm) | along E y (mm) | along E z (mm) |")
+    axes = [f"about E {a} (°)" for a in "xyz"] + [f"along E {a} (mm)" for a in "xyz"]
+    print("| grasp change | n | " + " | ".join(axes) + " |")
     print("|---|---|---|---|---|---|---|---|")
     for i, (lo, hi) in enumerate(BINS):
         if not rows[i]:
