@@ -211,6 +211,34 @@ class IKSolver:
             )
         return r.q
 
+    def solve_nearest(self, T_world_eef: NDArray[np.float64], q_from: NDArray[np.float64]) -> F64:
+        """Joint positions for ``T_world_eef`` nearest ``q_from``: the local solution when it converges,
+        otherwise the nearest (by the largest joint change) of the solutions seeded from the wrist flips
+        of ``q_from``, the rest posture and random postures, i.e. the change of IK branch a move
+        to it would make. Raises :class:`UnreachablePoseError` when none converges."""
+        q_from = np.asarray(q_from, float)
+        r = self.solve(T_world_eef, q_from, restarts=0)
+        if r.success:
+            return r.q
+        seeds = []
+        for d4, d6 in ((np.pi, np.pi), (np.pi, -np.pi), (-np.pi, np.pi), (-np.pi, -np.pi)):
+            s = q_from.copy()
+            s[4] += d4
+            s[5] = -s[5]
+            s[6] += d6
+            seeds.append(s)
+        seeds.append(np.asarray(self.q_rest, float))
+        seeds += [self._rng.uniform(self.lo, self.hi) for _ in range(max(0, self.restarts - 1))]
+        best, best_jump = None, np.inf
+        for s in seeds:
+            r = self.solve(T_world_eef, np.clip(s, self.lo, self.hi), restarts=0)
+            jump = float(np.abs(r.q - q_from).max())
+            if r.success and jump < best_jump:
+                best, best_jump = r.q, jump
+        if best is None:
+            return self.solve_or_raise(T_world_eef, q_from)  # raises unless its own restarts converge
+        return best
+
 
 def reference_posture(world: SimWorld, ik: IKSolver | None = None) -> F64:
     """Arm joints at the reference EEF pose, choosing among the wrist branches (j6 and j6 ∓ 2π) the
@@ -330,7 +358,7 @@ class SimRobot:
         if budget <= 0:
             raise InvalidInputError(f"max_duration_s must be positive; got {max_duration_s}")
         q_cmd = self.commanded_q
-        q_goal = self.goal_joints(T_goal, q_cmd)
+        q_goal = self.ik.solve_nearest(T_goal, q_cmd)
         T_start = self.eef_pose()
         dist = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
         ang = float(se3.geodesic_angle(se3.inverse(T_start) @ T_goal))
@@ -375,34 +403,6 @@ class SimRobot:
             self._step()
         pe, re = self._pose_error(T_goal)
         self.last_move = MoveResult(reached, pe, re, self.now() - t0, cartesian, reconfigured)
-
-    def goal_joints(self, T_world_eef: NDArray[np.float64], q_from: NDArray[np.float64]) -> F64:
-        """Joint positions for ``T_world_eef`` nearest ``q_from``: the local IK solution when it
-        converges, otherwise the nearest (largest joint change) of solutions seeded from the wrist
-        flips of ``q_from``, the rest posture and random postures. Raises :class:`UnreachablePoseError`."""
-        q_from = np.asarray(q_from, float)
-        r = self.ik.solve(T_world_eef, q_from, restarts=0)
-        if r.success:
-            return r.q
-        lo, hi = self.ik.lo, self.ik.hi
-        seeds = []
-        for d4, d6 in ((np.pi, np.pi), (np.pi, -np.pi), (-np.pi, np.pi), (-np.pi, -np.pi)):
-            s = q_from.copy()
-            s[4] += d4
-            s[5] = -s[5]
-            s[6] += d6
-            seeds.append(s)
-        seeds.append(np.asarray(self.ik.q_rest, float))
-        seeds += [self.ik._rng.uniform(lo, hi) for _ in range(max(0, self.ik.restarts - 1))]
-        best, best_jump = None, np.inf
-        for s in seeds:
-            r = self.ik.solve(T_world_eef, np.clip(s, lo, hi), restarts=0)
-            jump = float(np.abs(r.q - q_from).max())
-            if r.success and jump < best_jump:
-                best, best_jump = r.q, jump
-        if best is None:
-            return self.ik.solve_or_raise(T_world_eef, q_from)  # raises unless its own restarts converge
-        return best
 
     def servo_eef(self, T_world_eef_target: NDArray[np.float64]) -> None:
         T = se3.check_rigid(T_world_eef_target, "T_world_eef_target")

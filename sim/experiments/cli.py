@@ -196,7 +196,7 @@ def _run(args: argparse.Namespace) -> int:
         fn = tk.run_trial
     out_dir = Path(args.out) / exp
     store = ResultStore(out_dir / "trials.jsonl")
-    todo = [s for s in specs if s.key not in store or (args.rerun_stale and store.is_stale(s.key))]
+    todo = store.pending(specs, rerun_stale=args.rerun_stale)
     if provider is not None and todo:
         # train / load every model the trials need here, once, before the workers load them
         needed = sorted(

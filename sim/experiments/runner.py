@@ -129,6 +129,11 @@ class ResultStore:
         """Whether the record of ``key`` was made by code other than the current :func:`code_fingerprint`."""
         return self.records[key].get("code") != code_fingerprint()
 
+    def pending(self, specs: Sequence[TrialSpec], *, rerun_stale: bool = False) -> list[TrialSpec]:
+        """The distinct ``specs`` to run: those without a record, and with ``rerun_stale`` those whose
+        record another version of the code made."""
+        return [s for s in dict.fromkeys(specs) if s.key not in self or (rerun_stale and self.is_stale(s.key))]
+
     def append(self, rec: dict[str, Any]) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         line = json.dumps(_jsonable(rec), sort_keys=True)
@@ -241,7 +246,7 @@ def run_trials(
     """Run the specs not yet in ``store`` (``fn`` must be a module-level function), append each result
     as it finishes, and return the records of all ``specs`` in order. ``rerun_stale``: also rerun the
     cached trials whose record was made by other code (its ``code`` is not :func:`code_fingerprint`)."""
-    todo = [s for s in dict.fromkeys(specs) if s.key not in store or (rerun_stale and store.is_stale(s.key))]
+    todo = store.pending(specs, rerun_stale=rerun_stale)
     from tqdm.auto import tqdm
 
     bar = tqdm(
