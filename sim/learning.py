@@ -8,9 +8,11 @@ produces, one folder per object, modality and preset::
     <root>/<object>/data-<modality>-<c>/               the object's dataset (reference grasp held)
     <root>/<object>/<modality>-<preset>-<h>/models/    segmenters, f, g, bundle.json, timings.json
 
-``<c>`` hashes the collection config, ``<h>`` the whole pipeline config (wall-clock budgets
-excluded), so a changed preset retrains and a changed collection recollects, never reusing stale
-files; datasets are shared by the presets that collect alike.
+``<c>`` hashes the collection config and the rig that collected (the scene: camera, lighting,
+robot, backdrop; for the object's dataset also the object's description), ``<h>`` the whole
+pipeline config (wall-clock budgets excluded) on top of that, so a changed preset retrains, and a
+changed collection, camera or object recollects, never reusing stale files; datasets are shared
+by the presets that collect alike.
 
 Every step is resumable: a finished step is skipped, an interrupted collection or training
 continues where it stopped. Collection moves the arm kinematically (``teleport_eef_to``: IK and
@@ -24,7 +26,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -67,6 +69,36 @@ def object_symmetry(object_name: str) -> Symmetry | None:
     return None if axis is None else Symmetry.from_object(axis, reference_grasp(object_name))
 
 
+def _fingerprint(value: Any) -> str:
+    """Short hash of a dataclass (nested dataclasses, tuples, arrays) by its field values."""
+    import dataclasses
+
+    def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, Mapping):
+            return {str(k): plain(x) for k, x in sorted(v.items(), key=lambda kv: str(kv[0]))}
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        if isinstance(v, np.ndarray):
+            return np.round(v.astype(float), 12).tolist()
+        if isinstance(v, (float, np.floating)):
+            return round(float(v), 12)
+        return v if isinstance(v, (str, int, bool, type(None))) else repr(v)
+
+    return hashlib.sha256(json.dumps(plain(value), sort_keys=True, default=str).encode()).hexdigest()[:8]
+
+
+def scene_fingerprint(scene: SceneConfig) -> str:
+    """Short hash of everything a scene sets (camera, lighting, robot, backdrop, ...): the rig."""
+    return _fingerprint(scene)
+
+
+def object_fingerprint(object_name: str) -> str:
+    """Short hash of an object's description (parts, colours, surface, grasp width, symmetry)."""
+    return _fingerprint(get_object(object_name))
+
+
 def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str | None = None) -> str:
     """Short hash of a pipeline config (or any part of it, as a JSON-able dict) and the modality."""
     d = config.to_json() if isinstance(config, pipeline.PipelineConfig) else json.loads(json.dumps(config, default=str))
@@ -85,24 +117,30 @@ def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str 
 @dataclass(frozen=True)
 class ModelPaths:
     """Where a run's data and models live. The folder names carry a short hash of what produced
-    them (the collection config for the datasets, the whole pipeline config for the models), so a
-    changed preset never reuses stale models; ``config`` defaults to the named preset's."""
+    them (the collection config and the rig - ``scene`` - for the datasets, and the object's
+    description for its own; the whole pipeline config on top for the models), so a changed
+    preset, camera, lighting or object never reuses stale files; ``config`` defaults to the named
+    preset's, ``scene`` to :class:`SceneConfig` ()."""
 
     root: Path
     object_name: str
     modality: str
     preset: str
     config: pipeline.PipelineConfig | None = None
+    scene: SceneConfig | None = None
 
     def _cfg(self) -> pipeline.PipelineConfig:
         return self.config if self.config is not None else pipeline.preset(self.preset)
 
-    def _collect_hash(self) -> str:
-        return config_hash(asdict(self._cfg().collect) | {"modality": self.modality}, self.modality)
+    def _collect_hash(self, *, with_object: bool = True) -> str:
+        rig = {"scene": scene_fingerprint(self.scene or SceneConfig())}
+        if with_object:
+            rig["object"] = object_fingerprint(self.object_name)
+        return config_hash(asdict(self._cfg().collect) | {"modality": self.modality, "rig": rig}, self.modality)
 
     @property
     def run(self) -> Path:
-        h = config_hash(self._cfg(), self.modality)
+        h = config_hash({"config": config_hash(self._cfg(), self.modality), "data": self._collect_hash()})
         sym = object_symmetry(self.object_name)
         if sym is not None:  # trained with canonical labels: not the same models
             h = config_hash({"config": h, "symmetry": sym.to_json()})
@@ -120,20 +158,18 @@ class ModelPaths:
     def segmenters(self) -> Path:
         """Cache of the segmenters, shared by the runs that collect and segment alike."""
         c = self._cfg()
-        h = config_hash({"collect": asdict(c.collect) | {"modality": self.modality}, "seg": asdict(c.segmenter)})
+        h = config_hash({"data": self._collect_hash(), "seg": asdict(c.segmenter)})
         return self.root / self.object_name / f"segmenters-{self.modality}-{h}"
 
     @property
     def eef_segmenter(self) -> Path:
         """Cache of the EEF segmenter: once per robot, camera and modality, shared by every object."""
-        h = config_hash(
-            {"collect": asdict(self._cfg().collect) | {"modality": self.modality}, "seg": asdict(self._cfg().segmenter)}
-        )
+        h = config_hash({"data": self._collect_hash(with_object=False), "seg": asdict(self._cfg().segmenter)})
         return self.root / "eef" / f"{self.modality}-segmenter-{h}"
 
     @property
     def eef_data(self) -> Path:
-        return self.root / "eef" / f"{self.modality}-{self._collect_hash()}"
+        return self.root / "eef" / f"{self.modality}-{self._collect_hash(with_object=False)}"
 
     @property
     def timings(self) -> Path:
@@ -182,14 +218,19 @@ def models_ready(paths: ModelPaths) -> bool:
 
 
 def _run_paths(
-    object_name: str, modality: str, preset: str, root: Path, config: pipeline.PipelineConfig | None
+    object_name: str,
+    modality: str,
+    preset: str,
+    root: Path,
+    config: pipeline.PipelineConfig | None,
+    scene: SceneConfig | None = None,
 ) -> tuple[pipeline.PipelineConfig, ModelPaths]:
     """The run's config (the preset's unless given, collecting ``modality``) and where its files live."""
     if modality not in MODALITIES:
         raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
     cfg = config or pipeline.preset(preset)
     cfg.collect.modality = modality
-    return cfg, ModelPaths(Path(root), object_name, modality, preset, cfg)
+    return cfg, ModelPaths(Path(root), object_name, modality, preset, cfg, scene)
 
 
 def ensure_models(
@@ -203,8 +244,8 @@ def ensure_models(
     progress: bool = True,
 ) -> Path:
     """Collect, segment and train what ``object_name`` needs (skipping what is done); returns the model dir."""
-    cfg, paths = _run_paths(object_name, modality, preset, root, config)
     scene = scene or SceneConfig()
+    cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     if models_ready(paths):
         _update_servo(paths.models / pipeline.BUNDLE, cfg)
         _finish(paths, object_name, modality, scene, cfg)  # models made before these steps existed
@@ -231,8 +272,9 @@ def ensure_datasets(
 ) -> tuple[Path, Path]:
     """Algorithm 1 alone: the empty-gripper and the object collections ``ensure_models`` trains
     from (cached and resumable the same way); returns ``(eef_dataset_dir, object_dataset_dir)``."""
-    cfg, paths = _run_paths(object_name, modality, preset, root, config)
-    _ensure(paths, object_name, modality, cfg, scene or SceneConfig(), progress, collect_only=True)
+    scene = scene or SceneConfig()
+    cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
+    _ensure(paths, object_name, modality, cfg, scene, progress, collect_only=True)
     return paths.eef_data, paths.data
 
 

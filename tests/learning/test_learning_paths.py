@@ -29,3 +29,22 @@ def test_cache_paths_change_with_the_config_and_share_unchanged_steps() -> None:
     assert r.data != base.data and r.run != base.run and r.segmenters != base.segmenters
     assert learning.ModelPaths(root, "hammer", "depth", "default").run != base.run
     assert learning.ModelPaths(root, "hammer", "rgb", "tiny").run != base.run
+
+
+def test_cache_paths_change_with_the_rig_and_the_object() -> None:
+    """A moved camera or another scene is a new folder for every step; the default scene is the default."""
+    from skilladapt.sim.scene import CameraConfig, SceneConfig
+
+    root = Path("/tmp/x")
+    base = learning.ModelPaths(root, "hammer", "rgb", "default")
+    assert learning.ModelPaths(root, "hammer", "rgb", "default", scene=SceneConfig()).run == base.run
+    moved = learning.ModelPaths(
+        root, "hammer", "rgb", "default", scene=SceneConfig(camera=CameraConfig(pos=(0.467, 0.530, 0.955)))
+    )
+    for attr in ("data", "eef_data", "run", "segmenters", "eef_segmenter"):
+        assert getattr(moved, attr) != getattr(base, attr), attr
+    # the EEF-only steps are once per robot and camera: shared by every object of one rig
+    wrench = learning.ModelPaths(root, "wrench", "rgb", "default")
+    assert wrench.eef_data == base.eef_data and wrench.eef_segmenter == base.eef_segmenter
+    assert learning.object_fingerprint("hammer") != learning.object_fingerprint("wrench")
+    assert learning.scene_fingerprint(SceneConfig()) == learning.scene_fingerprint(SceneConfig())
