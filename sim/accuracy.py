@@ -43,6 +43,7 @@ from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.io import atomic_write_json
 from skilladapt.metrics import PoseErrors, format_summary_table, pose_errors
 from skilladapt.pipeline import load_aligner
+from skilladapt.sim import splits
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.learning import DEFAULT_ROOT, ensure_models, reference_grasp, timings
 
@@ -348,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pairs", type=int, default=20)
     p.add_argument("--skill-grasps", type=int, default=4)
     p.add_argument("--protocol", default="emulated", choices=("emulated", "regrasp"))
-    p.add_argument("--seed", type=int, default=0)
+    splits.add_split_arguments(p, default_seed=0)
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT)
     p.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated subset of " + ", ".join(VARIANTS))
     p.add_argument(
@@ -388,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
         pairs=a.pairs,
         skill_grasps=a.skill_grasps,
         protocol=a.protocol,
-        seed=a.seed,
+        seed=splits.run_seed_of(a),
         root=a.artifacts,
         variants=variants,
         servo_overrides=overrides,
@@ -397,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     out = a.out or Path("out/accuracy") / f"{a.object}-{a.modality}-{a.preset}-{a.protocol}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
+    s |= {"split": a.split, "seed_index": a.seed, "run_seed": splits.run_seed_of(a)}
     atomic_write_json(out, json.loads(json.dumps(s, default=str)))
     print(f"\n{a.object} ({a.modality}, preset {a.preset}, {a.protocol}, n={s['pairs']}): C error, per-DoF mean ± std")
     print(s["table"])

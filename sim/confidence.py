@@ -44,6 +44,7 @@ from skilladapt.io import atomic_write_json
 from skilladapt.metrics import transform_error
 from skilladapt.pipeline import load_aligner
 from skilladapt.protocols import Frame
+from skilladapt.sim import splits
 from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.learning import (
@@ -383,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
         "--unseen", nargs="*", default=None, help=f"other objects to hold (default: two of {' '.join(DEFAULT_UNSEEN)})"
     )
     p.add_argument("--occlusion", type=float, default=0.45, help="fraction of the object's box hidden")
-    p.add_argument("--seed", type=int, default=1)
+    splits.add_split_arguments(p, default_seed=1)
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT)
     p.add_argument("--out", type=Path, default=None)
     a = p.parse_args(argv)
@@ -394,11 +395,12 @@ def main(argv: list[str] | None = None) -> int:
         n=a.n,
         unseen=None if a.unseen is None else tuple(a.unseen),
         occlusion=a.occlusion,
-        seed=a.seed,
+        seed=splits.run_seed_of(a),
         root=a.artifacts,
     )
     out = a.out or Path("out/confidence") / f"{a.object}-{a.modality}-{a.preset}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
+    s |= {"split": a.split, "seed_index": a.seed, "run_seed": splits.run_seed_of(a)}
     atomic_write_json(out, json.loads(json.dumps(s, default=str)))
     print(f"\n{a.object} ({a.modality}, preset {a.preset}); confidence model: {s['confidence_model']['source']}")
     print(format_rates(s["rates"]))

@@ -24,6 +24,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from skilladapt.errors import SegmentationQualityError, SkillAdaptError
 from skilladapt.io import atomic_write_bytes, atomic_write_json
+from skilladapt.sim import splits
 from skilladapt.sim.experiments import accuracy as acc
 from skilladapt.sim.experiments import tasks as tk
 from skilladapt.sim.experiments.methods import BASELINES, LEARNED, METHODS, check_methods, make_provider, method_label
@@ -76,7 +77,7 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         help=f"trials per {'object and protocol' if experiment == 'accuracy' else 'task'} and method "
         f"(default {DEFAULT_TRIALS[experiment]}; --quick {QUICK_TRIALS[experiment]})",
     )
-    p.add_argument("--seed", type=int, default=0, help="run seed (grasps, fixture poses, sensor noise)")
+    splits.add_split_arguments(p)  # --split tune|test, --seed: grasps, fixture poses, sensor noise, lighting
     p.add_argument(
         "--quick",
         action="store_true",
@@ -110,6 +111,13 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG plots")
+    p.add_argument(
+        "--publish",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also write the machine-readable table to DIR/<experiment>.json (the project's: docs/results)",
+    )
     p.set_defaults(func=run_command, experiment=experiment)
 
 
@@ -164,6 +172,7 @@ def _run(args: argparse.Namespace) -> int:
     n = args.trials if args.trials is not None else (QUICK_TRIALS if args.quick else DEFAULT_TRIALS)[exp]
     preset = args.preset or ("tiny" if args.quick else "default")
     labels = _labels(methods, preset, args.oracle_masks)
+    run_seed = splits.run_seed_of(args)
     needs_models = any(m in LEARNED for m in methods) or (
         any(m in BASELINES for m in methods) and not args.oracle_masks
     )
@@ -181,7 +190,7 @@ def _run(args: argparse.Namespace) -> int:
             labels,
             n=n,
             skill_grasps=args.skill_grasps,
-            seed=args.seed,
+            seed=run_seed,
             protocols=list(args.protocols),
             options=options,
         )
@@ -192,7 +201,7 @@ def _run(args: argparse.Namespace) -> int:
 
         subjects = list(args.tasks)
         objects = sorted({get_task(t).object_name for t in subjects})
-        specs = tk.make_specs(exp, subjects, methods, labels, n=n, seed=args.seed, options=options)
+        specs = tk.make_specs(exp, subjects, methods, labels, n=n, seed=run_seed, options=options)
         fn = tk.run_trial
     out_dir = Path(args.out) / exp
     store = ResultStore(out_dir / "trials.jsonl")
@@ -253,6 +262,8 @@ def _run(args: argparse.Namespace) -> int:
             "command": md_cmd,
             "trials_per_subject": n,
             "seed": args.seed,
+            "split": args.split,
+            "run_seed": run_seed,
             "methods": label_order,
             "subjects": subjects,
             "objects": objects,
@@ -265,8 +276,28 @@ def _run(args: argparse.Namespace) -> int:
         },
     )
     _write_csv(out_dir / "summary.csv", rows)
+    results = {
+        "experiment": exp,
+        "split": args.split,
+        "seed": args.seed,
+        "run_seed": run_seed,
+        "command": md_cmd,
+        "preset": preset,
+        "code": codes,
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "n_records": len(records),
+        "rows": rows,
+    }
+    atomic_write_json(out_dir / "results.json", results)
+    if args.publish is not None:
+        args.publish.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(args.publish / f"{exp}.json", results)
     print(text)
-    print(f"wrote {out_dir}/table.md, summary.json, summary.csv" + "".join(f", {Path(p).name}" for p in plots))
+    print(
+        f"wrote {out_dir}/table.md, summary.json, summary.csv, results.json"
+        + "".join(f", {Path(p).name}" for p in plots)
+        + (f"; {args.publish / (exp + '.json')}" if args.publish is not None else "")
+    )
     return 0
 
 
@@ -299,7 +330,7 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         a += ["--tasks", *args.tasks]
     if args.trials is not None:
         a += ["--trials", str(args.trials)]
-    a += ["--seed", str(args.seed)]
+    a += ["--split", args.split, "--seed", str(args.seed)]
     if args.quick:
         a.append("--quick")
     if args.oracle_masks:

@@ -281,3 +281,24 @@ def test_learned_rows_come_from_the_provider(tmp_path, capsys):
     assert set(row) == {"rgb", "none", "icp"} and summ["mask_source"] == "learned"
     assert row["rgb"]["translation_norm_mm_mean"] == pytest.approx(row["none"]["translation_norm_mm_mean"])
     assert "oracle masks" not in capsys.readouterr().out
+
+
+def test_split_selects_disjoint_trials_and_is_recorded(tmp_path, capsys):
+    """--split tune and --split test draw other grasps; the machine-readable table says which split it is."""
+    from skilladapt.sim import splits
+    from skilladapt.sim.experiments.cli import main
+
+    base = ["accuracy", "--methods", "none", "--objects", "hammer", "--protocols", "emulated", "--trials", "1",
+            "--no-progress", "--no-plot", "--workers", "1"]
+    runs = {}
+    for split in ("tune", "test"):
+        out = tmp_path / split
+        assert main([*base, "--split", split, "--out", str(out), "--publish", str(out / "pub")]) == 0
+        res = json.loads((out / "accuracy" / "results.json").read_text())
+        assert res == json.loads((out / "pub" / "accuracy.json").read_text())
+        assert res["split"] == split and res["run_seed"] == splits.split_seed(split, 0)
+        assert res["rows"] and res["code"] and res["date"]
+        runs[split] = _read(out / "accuracy" / "trials.jsonl")
+    assert runs["tune"][0]["key"] != runs["test"][0]["key"]
+    assert not np.allclose(runs["tune"][0]["C_true"], runs["test"][0]["C_true"])
+    capsys.readouterr()
