@@ -541,12 +541,40 @@ OBJECTS: MappingProxyType[str, ObjectModel] = MappingProxyType(
 )
 
 
+#: objects registered at run time (a user's tools: :func:`register_object`, tool files)
+_REGISTERED: dict[str, ObjectModel] = {}
+
+
+def register_object(obj: ObjectModel, *, replace: bool = False) -> None:
+    """Make ``obj`` known to :func:`get_object` (and so to every command that takes an object name).
+
+    The built-in objects cannot be shadowed; registering another object under a registered name
+    needs ``replace=True``."""
+    if not isinstance(obj, ObjectModel):
+        raise InvalidInputError(f"register_object takes a skilladapt.sim.objects.ObjectModel; got {type(obj).__name__}")
+    if obj.name in OBJECTS:
+        raise InvalidInputError(f"{obj.name!r} is a built-in object; give your tool another name")
+    if obj.name in _REGISTERED and _REGISTERED[obj.name] is not obj and not replace:
+        raise InvalidInputError(f"an object called {obj.name!r} is registered already (pass replace=True)")
+    _REGISTERED[obj.name] = obj
+
+
 def get_object(name: str) -> ObjectModel:
-    """The object called ``name``; raises :class:`UnknownObjectError` listing the known names."""
+    """The object called ``name`` (built in or registered); :class:`UnknownObjectError` lists the known names."""
     try:
-        return OBJECTS[name]
+        return OBJECTS[name] if name in OBJECTS else _REGISTERED[name]
     except (KeyError, TypeError):
-        raise UnknownObjectError(f"unknown object {name!r}; known objects: {', '.join(sorted(OBJECTS))}") from None
+        known = ", ".join(sorted([*OBJECTS, *_REGISTERED]))
+        raise UnknownObjectError(f"unknown object {name!r}; known objects: {known}") from None
 
 
-__all__ = ["CONTACT_SOLIMP", "CONTACT_SOLREF", "OBJECTS", "ObjectModel", "Part", "add_standard_materials", "get_object"]
+__all__ = [
+    "CONTACT_SOLIMP",
+    "CONTACT_SOLREF",
+    "OBJECTS",
+    "ObjectModel",
+    "Part",
+    "add_standard_materials",
+    "get_object",
+    "register_object",
+]
