@@ -44,6 +44,7 @@ from skilladapt.io import atomic_write_json
 from skilladapt.metrics import PoseErrors, format_summary_table, pose_errors
 from skilladapt.pipeline import load_aligner
 from skilladapt.sim import splits
+from skilladapt.sim.descriptions import load_scene, resolve_object
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.learning import DEFAULT_ROOT, ensure_models, reference_grasp, timings
 
@@ -116,16 +117,21 @@ def run(
     servo_overrides: dict[str, Any] | None = None,
     model_dir: Path | None = None,
     progress: bool = True,
+    scene: Any = None,
 ) -> dict[str, Any]:
+    """``scene`` (a :class:`~skilladapt.sim.scene.SceneConfig`, default the default rig) is the rig the
+    models are trained and scored on."""
     from skilladapt.sim.camera import SimCamera
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot
     from skilladapt.sim.scene import SceneConfig, build_world
 
+    scene = scene or SceneConfig()
+
     if protocol not in ("emulated", "regrasp"):
         raise InvalidInputError(f"protocol must be 'emulated' or 'regrasp'; got {protocol!r}")
     if model_dir is None:
-        model_dir = ensure_models(object_name, modality, preset=preset, root=root, progress=progress)
+        model_dir = ensure_models(object_name, modality, preset=preset, root=root, scene=scene, progress=progress)
     full = load_aligner(model_dir, fine=True)
     deployed = "f->g servo" if load_aligner(model_dir).fine is not None else "f-only servo"
     if servo_overrides:
@@ -134,7 +140,7 @@ def run(
     servo_f_only = replace(full.config)
     f_only.config = servo_f_only
     R_grasp = reference_grasp(object_name)
-    world = build_world(SceneConfig(), obj=get_object(object_name), T_eef_obj=R_grasp)
+    world = build_world(scene, obj=get_object(object_name), T_eef_obj=R_grasp)
     K = max(1, min(skill_grasps, pairs))
     per_skill = int(np.ceil(pairs / K))
     est: dict[str, list[F64]] = {v: [] for v in variants}
@@ -343,7 +349,8 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m skilladapt.sim.accuracy",
         description=__doc__.split("\n")[0] + " ('table FILES...' prints the Markdown table of saved runs)",
     )
-    p.add_argument("--object", default="hammer")
+    p.add_argument("--object", default="hammer", help="a built-in object's name or a tool file (.toml / .json)")
+    p.add_argument("--scene", type=Path, default=None, help="a scene file (.toml / .json); default: the default rig")
     p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
     p.add_argument("--preset", default="default")
     p.add_argument("--pairs", type=int, default=20)
@@ -368,6 +375,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model-dir", type=Path, default=None, help="evaluate these trained models (skips ensure_models)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    try:
+        a.object = resolve_object(a.object)
+        scene = load_scene(a.scene)
+    except SkillAdaptError as exc:
+        p.error(str(exc))
     overrides: dict[str, Any] = {}
     for kv in a.servo:
         key, _, val = kv.partition("=")
@@ -395,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
         servo_overrides=overrides,
         model_dir=a.model_dir,
         progress=not a.no_progress,
+        scene=scene,
     )
     out = a.out or Path("out/accuracy") / f"{a.object}-{a.modality}-{a.preset}-{a.protocol}.json"
     out.parent.mkdir(parents=True, exist_ok=True)

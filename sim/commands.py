@@ -31,7 +31,18 @@ from skilladapt.sim.learning import DEFAULT_ROOT, MODALITIES, reference_grasp
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--object", default="hammer", help="the object held (default: hammer)")
+    p.add_argument(
+        "--object",
+        default="hammer",
+        help="the object held: a built-in name (default: hammer) or a tool file (.toml / .json; "
+        "format: skilladapt.sim.descriptions)",
+    )
+    p.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="a scene file (.toml / .json: camera pose and intrinsics, lighting, backdrop); default: the default rig",
+    )
     p.add_argument("--modality", default="rgb", choices=MODALITIES)
     p.add_argument(
         "--preset",
@@ -60,12 +71,21 @@ def add_align_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, default=None, help="also write the result here")
 
 
+def _rig(args: argparse.Namespace) -> Any:
+    """The object (registered when it is a tool file; ``args.object`` becomes its name) and the scene."""
+    from skilladapt.sim.descriptions import load_scene, resolve_object
+
+    args.object = resolve_object(args.object)
+    return load_scene(args.scene)
+
+
 def collect(args: argparse.Namespace) -> int:
     from skilladapt.dataset import Dataset
     from skilladapt.sim.learning import ensure_datasets
 
+    scene = _rig(args)
     eef_dir, obj_dir = ensure_datasets(
-        args.object, args.modality, preset=args.preset, root=args.artifacts, progress=not args.no_progress
+        args.object, args.modality, preset=args.preset, root=args.artifacts, scene=scene, progress=not args.no_progress
     )
     for what, d in (("empty gripper", eef_dir), (args.object, obj_dir)):
         ds = Dataset.open(d, require_complete=True)
@@ -76,8 +96,9 @@ def collect(args: argparse.Namespace) -> int:
 def train(args: argparse.Namespace) -> int:
     from skilladapt.sim.learning import ensure_models, segmentation_eval, timings
 
+    scene = _rig(args)
     model_dir = ensure_models(
-        args.object, args.modality, preset=args.preset, root=args.artifacts, progress=not args.no_progress
+        args.object, args.modality, preset=args.preset, root=args.artifacts, scene=scene, progress=not args.no_progress
     )
     t = timings(model_dir)
     steps = ("collect_eef_s", "collect_object_s", "eef_segmenter_s", "segmenters_s", "alignment_s", "calibrate_s")
@@ -122,20 +143,22 @@ def align(args: argparse.Namespace) -> int:
     from skilladapt.sim.learning import ModelPaths, models_ready
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot
-    from skilladapt.sim.scene import SceneConfig, build_world
+    from skilladapt.sim.scene import build_world
 
-    paths = ModelPaths(args.artifacts, args.object, args.modality, args.preset)
+    scene = _rig(args)
+    paths = ModelPaths(args.artifacts, args.object, args.modality, args.preset, scene=scene)
     if not models_ready(paths):
         print(
             f"no trained {args.modality} models of the {args.object} (preset {args.preset}) under {args.artifacts}; "
             f"run: skilladapt train --object {args.object} --modality {args.modality} --preset {args.preset}"
+            + (f" --scene {args.scene}" if args.scene else "")
         )
         return 2
     aligner = load_aligner(paths.models)
     if args.servo_budget is not None:
         aligner.config = replace(aligner.config, time_budget_s=float(args.servo_budget))
     R_grasp = reference_grasp(args.object)
-    world = build_world(SceneConfig(), obj=get_object(args.object), T_eef_obj=R_grasp)
+    world = build_world(scene, obj=get_object(args.object), T_eef_obj=R_grasp)
     try:
         D = _grasp(world, args, R_grasp)
         world.set_grasp(D)
