@@ -121,7 +121,7 @@ def run(
 ) -> dict[str, Any]:
     """``scene`` (a :class:`~skilladapt.sim.scene.SceneConfig`, default the default rig) is the rig the
     models are trained and scored on."""
-    from skilladapt.sim.camera import SimCamera
+    from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot
     from skilladapt.sim.scene import SceneConfig, build_world
@@ -152,7 +152,7 @@ def run(
     try:
         robot = SimRobot(world)
         bot = DisplacedRobot(robot)
-        camera = SimCamera(world, modality, seed=seed)
+        camera = SimCamera(world, modality, seed=stream_seed("accuracy", object_name, modality, seed))
         rates = inference_rate(full, camera)
         methods = {"single-shot f": (single_shot, full), "f-only servo": (servo, f_only), "f->g servo": (servo, full)}
         k = 0

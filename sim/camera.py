@@ -1,11 +1,17 @@
 """The fixed external camera as a :class:`skilladapt.protocols.Camera` (RGB, depth or RGB-D).
 
-Rendering is MuJoCo's offscreen OpenGL (EGL; software Mesa on our CPU machines). Shadows are off
-by default (``SceneConfig.shadows``): measured on this 2-core machine at 256² (decimated robot
-meshes, see :mod:`skilladapt.sim.assets`), an RGB frame takes ~16 ms without and ~165 ms with
-shadows, and the static, evenly lit background the method assumes does not need them. Depth
-goes through the time-of-flight model (:mod:`skilladapt.sim.depth_sensor`) unless
-``depth_model=None`` (ideal depth).
+Rendering is MuJoCo's offscreen OpenGL (EGL; software Mesa on our CPU machines). Shadows are on
+by default (``SceneConfig.shadows``; the key light casts them into a 1024² shadow map,
+:class:`skilladapt.sim.scene.LightingConfig`); their render cost is measured by
+``python -m skilladapt.sim.bench``.
+
+What :meth:`SimCamera.capture` returns is what a sensor reports, never the ideal render: RGB goes
+through the colour-stream model (:mod:`skilladapt.sim.rgb_sensor`: shot and read noise,
+auto-exposure and white-balance drift; off with ``SceneConfig(rgb_noise=None)`` or
+``rgb_model=None``), depth through the time-of-flight model (:mod:`skilladapt.sim.depth_sensor`)
+unless ``depth_model=None`` (ideal depth). Each camera draws its noise from its own seeded streams
+(one for RGB, one for depth); :func:`stream_seed` derives a camera's seed from what it is for, so
+that two collections, two trials, or a collection and a deployment never share noise.
 
 :func:`randomize_appearance` varies lights and the colours of the table, floor and backdrop
 (seeded) between episodes; the robot and the grasped object keep their looks.
@@ -13,6 +19,8 @@ goes through the time-of-flight model (:mod:`skilladapt.sim.depth_sensor`) unles
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Sequence
 from typing import Literal
 
 import mujoco
@@ -22,17 +30,35 @@ from numpy.typing import NDArray
 from skilladapt.errors import InvalidInputError
 from skilladapt.protocols import Frame
 from skilladapt.sim.depth_sensor import ToFDepthModel
-from skilladapt.sim.scene import SURFACE_CODE, SimWorld
+from skilladapt.sim.rgb_sensor import RGBSensorModel
+from skilladapt.sim.scene import SURFACE_CODE, SimWorld, apply_lighting
 
 Modality = Literal["rgb", "depth", "rgbd"]
 _DEFAULT_TOF = ToFDepthModel()
+#: the spawn keys of a camera's two noise streams under its seed
+_DEPTH_STREAM, _RGB_STREAM = 0, 1
+
+
+def stream_seed(*purpose: object) -> int:
+    """A 64-bit seed for one camera's noise, derived from what the camera is for.
+
+    ``purpose`` names it, e.g. ``stream_seed("collect", "eef", scene.seed, collect.seed)``: equal
+    purposes give equal seeds (reproducible runs), different purposes independent ones (a stable
+    hash, the same in every process, unlike Python's ``hash``)."""
+    if not purpose:
+        raise InvalidInputError("stream_seed needs at least one part naming what the stream is for")
+    text = "\x1f".join(p if isinstance(p, str) else repr(p) for p in purpose)
+    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "little")
 
 
 class SimCamera:
     """The scene's external camera. ``modality`` fixes what :meth:`capture` returns.
 
     ``resolution`` (H, W) defaults to ``world.config.camera.resolution``. ``depth_model`` is the
-    sensor model for the depth stream (``None`` = ideal depth); ``seed`` seeds its noise.
+    sensor model for the depth stream (``None`` = ideal depth), ``rgb_model`` the colour stream's
+    (default ``world.config.rgb_noise``; ``None``: the ideal render). ``seed`` (an int or a
+    sequence of ints; :func:`stream_seed` makes one from a purpose) seeds both streams, independently
+    of each other: ``rng`` draws the depth noise, ``rgb_rng`` the colour noise.
     """
 
     def __init__(
@@ -42,7 +68,8 @@ class SimCamera:
         *,
         resolution: tuple[int, int] | None = None,
         depth_model: ToFDepthModel | None = _DEFAULT_TOF,
-        seed: int = 0,
+        rgb_model: RGBSensorModel | Literal["scene"] | None = "scene",
+        seed: int | Sequence[int] = 0,
     ) -> None:
         if modality not in ("rgb", "depth", "rgbd"):
             raise InvalidInputError(f"modality must be 'rgb', 'depth' or 'rgbd'; got {modality!r}")
@@ -59,7 +86,10 @@ class SimCamera:
         self.modality: Modality = modality
         self._res = (int(H), int(W))
         self.depth_model = depth_model
-        self.rng = np.random.default_rng(seed)
+        self.rgb_model: RGBSensorModel | None = world.config.rgb_noise if isinstance(rgb_model, str) else rgb_model
+        entropy = int(seed) if isinstance(seed, (int, np.integer)) else [int(x) for x in seed]
+        self.rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_DEPTH_STREAM,)))
+        self.rgb_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_RGB_STREAM,)))
         self.camera_id = world.camera_id
 
     @property
@@ -75,10 +105,16 @@ class SimCamera:
         return r
 
     def render_rgb(self) -> NDArray[np.uint8]:
+        """The ideal (noiseless) colour render (videos, evaluation); :meth:`capture` adds the sensor."""
         r = self._renderer()
         r.disable_depth_rendering()
         r.disable_segmentation_rendering()
         return r.render()
+
+    def render_rgb_sensor(self) -> NDArray[np.uint8]:
+        """Colour as the sensor reports it: :attr:`rgb_model` applied to the render (a fresh draw per call)."""
+        rgb = self.render_rgb()
+        return rgb if self.rgb_model is None else self.rgb_model.apply(rgb, self.rgb_rng)
 
     def render_depth_true(self, *, see_through: bool = False) -> NDArray[np.float32]:
         """Ideal metric depth along the optical axis (``see_through`` hides transparent geoms)."""
@@ -131,7 +167,7 @@ class SimCamera:
     # ---- Camera protocol ------------------------------------------------------------------------
 
     def capture(self) -> Frame:
-        rgb = self.render_rgb() if self.modality in ("rgb", "rgbd") else None
+        rgb = self.render_rgb_sensor() if self.modality in ("rgb", "rgbd") else None
         depth = self.render_depth() if self.modality in ("depth", "rgbd") else None
         return Frame(
             rgb=rgb,
@@ -142,15 +178,18 @@ class SimCamera:
 
 
 def randomize_appearance(world: SimWorld, rng: np.random.Generator, strength: float = 1.0) -> None:
-    """Vary the lights and the table/floor/backdrop colours (seeded); :meth:`SimWorld.reset_appearance` undoes it.
+    """A random lighting and table/floor/backdrop colours (seeded); :meth:`SimWorld.reset_appearance`
+    returns to the scene's own lighting and colours.
 
-    ``strength`` 1.0: light intensity ×[0.7, 1.3], light positions ±0.3 m, colours ±0.08 per channel."""
+    The lighting goes through the mechanism a scene's lighting draw uses
+    (:func:`skilladapt.sim.scene.apply_lighting`): a draw from the scene's
+    :class:`~skilladapt.sim.scene.LightingConfig` ranges scaled by ``strength`` (in [0, 2]) about the
+    nominal lighting. ``strength`` 1.0: the declared ranges (by default key intensity ×[0.75, 1.25],
+    key direction up to 15°, 4000-6500 K, ambient ×[0.8, 1.2]), colours ±0.08 per channel."""
     world.reset_appearance()
-    m = world.model
     s = float(strength)
-    m.light_diffuse[:] = np.clip(m.light_diffuse * rng.uniform(1 - 0.3 * s, 1 + 0.3 * s, (m.nlight, 1)), 0, 1)
-    m.light_pos[:] = m.light_pos + rng.uniform(-0.3 * s, 0.3 * s, m.light_pos.shape)
-    m.vis.headlight.ambient[:] = np.clip(m.vis.headlight.ambient * rng.uniform(1 - 0.3 * s, 1 + 0.3 * s), 0, 1)
+    apply_lighting(world, world.config.lighting.scaled(s).sample(rng))
+    m = world.model
     for name in ("table", "floor", "backdrop"):
         g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
         if g >= 0:

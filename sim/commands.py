@@ -139,7 +139,7 @@ def align(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from skilladapt.pipeline import load_aligner
-    from skilladapt.sim.camera import SimCamera
+    from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.learning import ModelPaths, models_ready
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot
@@ -162,7 +162,8 @@ def align(args: argparse.Namespace) -> int:
     try:
         D = _grasp(world, args, R_grasp)
         world.set_grasp(D)
-        robot, camera = SimRobot(world), SimCamera(world, args.modality, seed=args.seed)
+        seed = stream_seed("align", args.object, args.modality, args.seed)
+        robot, camera = SimRobot(world), SimCamera(world, args.modality, seed=seed)
         t0 = robot.now()
         try:
             a = aligner.align(robot, camera)

@@ -46,7 +46,7 @@ from skilladapt.pipeline import load_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim import splits
 from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
-from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.learning import (
     DEFAULT_ROOT,
     ModelPaths,
@@ -219,7 +219,7 @@ def run(
     world = world_with(object_name, R_grasp)
     try:
         robot = SimRobot(world)
-        camera = SimCamera(world, modality, seed=seed)
+        camera = SimCamera(world, modality, seed=stream_seed("confidence", object_name, modality, seed))
         bot = DisplacedRobot(robot)
         rng = np.random.default_rng(seed)
         # the reference grasp's own alignment plays the skill grasp (X_ref; truth I)
@@ -261,7 +261,7 @@ def run(
         world = world_with(other, reference_grasp(other))
         try:
             robot = SimRobot(world)
-            camera = SimCamera(world, modality, seed=seed)
+            camera = SimCamera(world, modality, seed=stream_seed("confidence unseen", other, modality, seed))
             bot = DisplacedRobot(robot)
             rows[f"unseen:{other}"] = _displaced(aligner, bot, camera, rng, max(3, n // 2), None, known=False)
         finally:
@@ -274,7 +274,7 @@ def run(
         world = world_with(object_name, R_grasp)
         try:
             robot = SimRobot(world)
-            camera = SimCamera(world, modality, seed=seed)
+            camera = SimCamera(world, modality, seed=stream_seed("confidence wrong", other_mod, modality, seed))
             rows[f"wrong modality ({other_mod} models)"] = [_align(wrong, robot, camera, np.eye(4)) for _ in range(2)]
         finally:
             world.close()

@@ -36,7 +36,7 @@ from skilladapt.correction import corrective_from_grasps
 from skilladapt.io import atomic_write_json
 from skilladapt.metrics import pose_errors
 from skilladapt.pipeline import load_aligner
-from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.grasp import GraspSampler
 from skilladapt.sim.learning import (
     DEFAULT_ROOT,
@@ -134,7 +134,7 @@ def run_demo(
     world = build_world(SceneConfig(control_dt=task.dt), task.obj, task, task_layout=T_fix, T_eef_obj=R_grasp)
     try:
         robot = SimRobot(world)
-        camera = SimCamera(world, modality, seed=seed)
+        camera = SimCamera(world, modality, seed=stream_seed("demo", object_name, modality, seed))
         # the skill grasp near the reference grasp; the deployment grasp anywhere within 80 % of the
         # range the coarse model was trained on (along the handle, E x; about the closing axis, E y),
         # so up to twice that from the skill grasp

@@ -38,7 +38,7 @@ from skilladapt import pipeline
 from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
 from skilladapt.io import atomic_write_json
 from skilladapt.protocols import Frame
-from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
@@ -294,7 +294,8 @@ def _ensure(
         world = _world(scene, held)
         try:
             robot = SimRobot(world)
-            camera = SimCamera(world, modality)
+            seed = stream_seed("collect", held or "eef", modality, scene.seed, cfg.collect.seed)  # its own noise
+            camera = SimCamera(world, modality, seed=seed)
             common = {"config": cfg.collect, "R_world_eef": world.T_world_ref, "move": robot.teleport_eef_to}
             if held is None:
                 pipeline.collect_eef(robot, camera, paths.eef_data, progress=progress, **common)
@@ -422,7 +423,8 @@ def _finish(
         t.pop("calibrate_s", None)  # a recalibration replaces the earlier one's time
         world = _world(scene, object_name)
         try:
-            robot, camera = SimRobot(world), SimCamera(world, modality)
+            seed = stream_seed("calibrate", object_name, modality, scene.seed)
+            robot, camera = SimRobot(world), SimCamera(world, modality, seed=seed)
             _timed(t, "calibrate_s", lambda: pipeline.calibrate_confidence(m, robot, camera, n=cfg.calibration_n))
         finally:
             world.close()

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
 from skilladapt.sim import assets
+from skilladapt.sim.rgb_sensor import RGBSensorModel
 
 F64 = NDArray[np.float64]
 Surface = Literal["matte", "specular", "transparent"]
@@ -184,6 +185,9 @@ class SceneConfig:
     arm_torque_limit: tuple[float, ...] = (80.0, 80.0, 40.0, 40.0, 9.0, 9.0, 9.0)
     home_qpos: tuple[float, ...] = SAWYER_HOME_QPOS
     shadows: bool = False
+    #: the camera's colour stream: sensor noise and exposure / white-balance drift per capture
+    #: (:mod:`skilladapt.sim.rgb_sensor`; its ``noise`` / ``drift`` switch each off); None: the ideal render
+    rgb_noise: RGBSensorModel | None = field(default_factory=RGBSensorModel)
     #: vertex-clustering cell for the robot's visual meshes (0 = the original 250k-triangle meshes)
     mesh_cell_m: float = assets.DEFAULT_MESH_CELL_M
     backdrop_rgba: tuple[float, float, float, float] = (0.55, 0.6, 0.65, 1.0)

@@ -31,7 +31,7 @@ from skilladapt.errors import UnreachablePoseError
 from skilladapt.io import atomic_write_json
 from skilladapt.segment.flow import iou
 from skilladapt.segment.train import Segmenter, object_masks
-from skilladapt.sim.camera import SimCamera
+from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.oracle import Oracle
 from skilladapt.sim.robot import SimRobot
@@ -78,7 +78,7 @@ def evaluate(
     world = build_world(scene or SceneConfig(), obj=get_object(object_name), T_eef_obj=T_eef_obj)
     try:
         robot = SimRobot(world)
-        camera = SimCamera(world, mod)
+        camera = SimCamera(world, mod, seed=stream_seed("segmentation eval", object_name, mod, seed))
         oracle = Oracle(world, camera)
         # 1. the training targets on the first n dataset samples, at the poses they were taken
         sub = _subset(ds.load(), n)

@@ -44,9 +44,8 @@ def method_context(spec: TrialSpec) -> MethodContext:
 def camera_for(world: Any, method: str, seed: list[int]) -> Any:
     from skilladapt.sim.camera import SimCamera
 
-    cam = SimCamera(world, CAMERA_MODALITY[method])  # type: ignore[arg-type]
-    cam.rng = np.random.default_rng(seed)  # the sensor noise of this trial, independent of the worker
-    return cam
+    # the sensor noise (depth and colour) of this trial, independent of the worker
+    return SimCamera(world, CAMERA_MODALITY[method], seed=seed)  # type: ignore[arg-type]
 
 
 def sample_grasp(world: Any, around: F64, seed: list[int], attempts: int = 20, **limits: float) -> F64:

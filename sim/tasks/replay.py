@@ -314,7 +314,7 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
     from skilladapt import se3
     from skilladapt.adapter import GraspAdapter
     from skilladapt.correction import corrective_from_grasps
-    from skilladapt.sim.camera import SimCamera
+    from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.grasp import GraspSampler
     from skilladapt.sim.oracle import OracleAligner
     from skilladapt.sim.robot import SimRobot
@@ -333,7 +333,7 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
         SceneConfig(camera=cam, control_dt=task.dt), task.obj, task, task_layout=T_fix, T_eef_obj=task.skill_grasp
     )
     robot = SimRobot(world)
-    camera = SimCamera(world, "rgb")
+    camera = SimCamera(world, "rgb", seed=stream_seed("replay", task_name, seed))
     S = task.skill_grasp
     demo = record_demo(task, T_fix, S)
     sampler = GraspSampler(world, S, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)

@@ -104,13 +104,13 @@ def test_ideal_depth_camera(box_world):
 
 
 def test_appearance_variation_is_seeded_and_reversible(fresh_box_world):
-    world = fresh_box_world
+    world = fresh_box_world  # the ideal render: the sensor's own noise is tests/sim/test_sensor_noise.py's
     cam = SimCamera(world, "rgb", resolution=(48, 48))
-    base = cam.capture().rgb
+    base = cam.render_rgb()
     randomize_appearance(world, np.random.default_rng(0))
-    a = cam.capture().rgb
+    a = cam.render_rgb()
     randomize_appearance(world, np.random.default_rng(0))
-    np.testing.assert_array_equal(cam.capture().rgb, a)
+    np.testing.assert_array_equal(cam.render_rgb(), a)
     assert np.abs(a.astype(int) - base).mean() > 1
     world.reset_appearance()
-    np.testing.assert_array_equal(cam.capture().rgb, base)
+    np.testing.assert_array_equal(cam.render_rgb(), base)
