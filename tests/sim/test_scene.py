@@ -125,6 +125,9 @@ def test_camera_config_changes_the_camera():
         assert cam.capture().rgb.shape == (48, 80, 3)
 
 
-def test_shadows_off_by_default():
+def test_shadows_on_by_default_and_switchable():
+    """On by default (the key light casts them; tests/sim/test_lighting.py checks they show)."""
     with build_world() as world:
+        assert world.model.light_castshadow.sum() == 1
+    with build_world(SceneConfig(shadows=False)) as world:
         assert not world.model.light_castshadow.any()
