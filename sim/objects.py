@@ -15,10 +15,18 @@ stripe on one face, a differently coloured end, a bright hammer face, ...).
 
 ``surface`` tells the depth-sensor model how the object looks to a time-of-flight camera:
 ``"matte"``, ``"specular"`` (metal spoon: missing/wrong depth) or ``"transparent"`` (wine glass).
+
+Appearance. Parts carry a :class:`~skilladapt.sim.textures.Finish` (wood grain and a printed brand on
+the hammer's handle, scuffs and scratches on metal, crumb on the bread, a faint print on the glass,
+...): :meth:`ObjectModel.add_assets` puts one material per part into the spec, textured (the
+default) or plain (``textured=False``, the flat colours, for ablations; the scene's switch is
+``SceneConfig.object_textures``). A textured part's mean colour is its plain colour (the texture is
+generated around it), so colour cues stay those of the plain object.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
@@ -28,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError, UnknownObjectError
+from skilladapt.sim.textures import Finish, add_rgb_texture, part_texture
 
 F64 = NDArray[np.float64]
 Surface = Literal["matte", "specular", "transparent"]
@@ -68,6 +77,16 @@ def add_standard_materials(spec: mujoco.MjSpec) -> None:
             )
 
 
+@functools.lru_cache(maxsize=128)
+def _part_texture(object_name: str, part: Part) -> NDArray[np.uint8]:
+    """The generated texture of ``part`` (cached: the same part always gets the same image)."""
+    if part.finish is None:
+        raise InvalidInputError(f"{object_name}_{part.name} has no finish to texture")
+    img = part_texture(part.finish, part.type, part.size, part.rgba[:3], key=f"{object_name}_{part.name}")
+    img.setflags(write=False)
+    return img
+
+
 # quaternions (w, x, y, z) turning a primitive's local z axis onto O's x / y axis
 Z_TO_X = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)
 Z_TO_Y = (np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0)
@@ -87,6 +106,8 @@ class Part:
     density: float = 1000.0  # kg/m^3 (ignored for decorative parts)
     collide: bool = True
     friction: float = 0.6
+    #: the surface texture (None: plain colour even when textures are on)
+    finish: Finish | None = None
 
     def __post_init__(self) -> None:
         if self.type not in _GEOM_TYPES:
@@ -163,15 +184,43 @@ class ObjectModel:
                 f"object {self.name!r} has no point {name!r}; known points: {sorted(self.points)}"
             ) from None
 
-    def add_to_body(self, body: mujoco.MjsBody, spec: mujoco.MjSpec | None = None) -> None:
+    def part_material_name(self, part: Part) -> str:
+        """Name of the material :meth:`add_assets` makes for ``part``: ``<object>_<part>_mat``."""
+        return f"{self.name}_{part.name}_mat"
+
+    def add_assets(self, spec: mujoco.MjSpec, *, textured: bool = True) -> None:
+        """Add the object's materials (one per part) and textures to ``spec``; call before :meth:`add_to_body`.
+
+        Each part's material has the optical properties of the object's surface material (specular,
+        shininess, reflectance of ``sa_matte`` / ``sa_metal`` / ``sa_glass``). With ``textured`` a part
+        with a ``finish`` gets its generated texture (a white material, the colour in the texture; its
+        mean colour is the part's ``rgba``); otherwise the material's colour is the part's ``rgba``.
+        Materials already in ``spec`` are left alone (so a second call is harmless)."""
+        add_standard_materials(spec)
+        _, specular, shininess, reflectance = _MATERIAL_LOOK[self.material_name]
+        for p in self.parts:
+            mat_name = self.part_material_name(p)
+            if spec.material(mat_name) is not None:
+                continue
+            kw: dict[str, object] = {}
+            rgba = list(p.rgba)
+            if textured and p.finish is not None:
+                tex = add_rgb_texture(spec, f"{self.name}_{p.name}_tex", _part_texture(self.name, p))
+                kw = {"textures": ["", tex], "texuniform": False, "texrepeat": [1.0, 1.0]}
+                rgba = [1.0, 1.0, 1.0, p.rgba[3]]
+            spec.add_material(
+                name=mat_name, rgba=rgba, specular=specular, shininess=shininess, reflectance=reflectance, **kw
+            )
+
+    def add_to_body(self, body: mujoco.MjsBody, spec: mujoco.MjSpec | None = None, *, textured: bool = True) -> None:
         """Add the object's geoms to ``body``, whose frame is O.
 
-        The geoms use the scene's standard material for the object's surface (``sa_matte``,
-        ``sa_metal`` or ``sa_glass``), which :func:`skilladapt.sim.scene.build_world` puts in every
-        spec; pass ``spec`` to have them added when building a spec of your own.
+        Each geom uses its part's material (:meth:`part_material_name`), which carries its colour
+        (and texture): :func:`skilladapt.sim.scene.build_world` calls :meth:`add_assets` first; pass
+        ``spec`` (and ``textured``) to have them added when building a spec of your own.
         """
         if spec is not None:
-            add_standard_materials(spec)
+            self.add_assets(spec, textured=textured)
         for p in self.parts:
             g = body.add_geom()
             g.name = f"{self.name}_{p.name}"
@@ -180,9 +229,9 @@ class ObjectModel:
             g.size = size
             g.pos = list(p.pos)
             g.quat = list(p.quat)
-            g.rgba = list(p.rgba)
+            # geom rgba stays MuJoCo's default, so the material's colour (and texture) shows
             g.group = VISUAL_GROUP
-            g.material = self.material_name
+            g.material = self.part_material_name(p)
             if p.collide:
                 g.contype = 1
                 g.conaffinity = 1
@@ -228,7 +277,15 @@ def _peg() -> ObjectModel:
     return ObjectModel(
         name="peg",
         parts=(
-            Part("body", "box", (0.06, h, h), pos=(0.03, 0.0, 0.0), rgba=orange, density=900.0),
+            Part(
+                "body",
+                "box",
+                (0.06, h, h),
+                pos=(0.03, 0.0, 0.0),
+                rgba=orange,
+                density=900.0,
+                finish=Finish("plastic", label="PEG 30"),
+            ),
             # black stripe on the +z face, red tip band, white top cap: orientation from RGB
             Part(
                 "stripe", "box", (0.055, 0.004, 0.0006), pos=(0.03, 0.0, h), rgba=(0.05, 0.05, 0.05, 1.0), collide=False
@@ -240,6 +297,7 @@ def _peg() -> ObjectModel:
                 pos=(0.082, 0.0, 0.0),
                 rgba=(0.8, 0.1, 0.1, 1.0),
                 collide=False,
+                finish=Finish("plastic"),
             ),
             Part(
                 "top_cap",
@@ -270,7 +328,13 @@ def _hammer() -> ObjectModel:
         name="hammer",
         parts=(
             Part(
-                "handle", "box", (0.14, 0.014, 0.011), pos=(0.01, 0.0, 0.0), rgba=(0.72, 0.52, 0.3, 1.0), density=WOOD
+                "handle",
+                "box",
+                (0.14, 0.014, 0.011),
+                pos=(0.01, 0.0, 0.0),
+                rgba=(0.72, 0.52, 0.3, 1.0),
+                density=WOOD,
+                finish=Finish("wood", label="FORGE 16oz"),
             ),
             Part(
                 "grip",
@@ -279,9 +343,16 @@ def _hammer() -> ObjectModel:
                 pos=(-0.09, 0.0, 0.0),
                 rgba=(0.55, 0.08, 0.08, 1.0),
                 collide=False,
+                finish=Finish("rubber", label="GRIP"),
             ),
             Part(
-                "head", "cylinder", (0.016, 0.042), pos=(head_x, 0.0, 0.0), rgba=(0.25, 0.25, 0.28, 1.0), density=3000.0
+                "head",
+                "cylinder",
+                (0.016, 0.042),
+                pos=(head_x, 0.0, 0.0),
+                rgba=(0.25, 0.25, 0.28, 1.0),
+                density=3000.0,
+                finish=Finish("metal", label="DROP FORGED"),
             ),
             Part(
                 "face",
@@ -290,6 +361,7 @@ def _hammer() -> ObjectModel:
                 pos=(head_x, 0.0, 0.042),
                 rgba=(0.95, 0.8, 0.15, 1.0),
                 density=3000.0,
+                finish=Finish("metal"),
             ),
             Part(
                 "peen",
@@ -298,6 +370,7 @@ def _hammer() -> ObjectModel:
                 pos=(head_x, 0.0, -0.052),
                 rgba=(0.25, 0.25, 0.28, 1.0),
                 density=3000.0,
+                finish=Finish("metal"),
             ),
         ),
         surface="matte",
@@ -323,6 +396,7 @@ def _screwdriver() -> ObjectModel:
                 quat=Z_TO_X,
                 rgba=(0.85, 0.12, 0.1, 1.0),
                 density=PLASTIC,
+                finish=Finish("plastic", label="SL 6x150"),
             ),
             Part(
                 "stripe",
@@ -349,6 +423,7 @@ def _screwdriver() -> ObjectModel:
                 quat=Z_TO_X,
                 rgba=(0.78, 0.78, 0.8, 1.0),
                 density=STEEL,
+                finish=Finish("metal"),
             ),
             Part(
                 "blade", "box", (0.004, 0.0004, 0.003), pos=(0.174, 0.0, 0.0), rgba=(0.7, 0.7, 0.72, 1.0), density=STEEL
@@ -376,7 +451,13 @@ def _bread() -> ObjectModel:
         name="bread",
         parts=(
             Part(
-                "slice", "box", (0.055, 0.008, 0.05), pos=(0.03, 0.0, zc), rgba=(0.96, 0.87, 0.66, 1.0), density=250.0
+                "slice",
+                "box",
+                (0.055, 0.008, 0.05),
+                pos=(0.03, 0.0, zc),
+                rgba=(0.96, 0.87, 0.66, 1.0),
+                density=250.0,
+                finish=Finish("bread"),
             ),
             Part(
                 "top_crust",
@@ -385,10 +466,25 @@ def _bread() -> ObjectModel:
                 pos=(-0.019, 0.0, zc),
                 rgba=(0.4, 0.22, 0.08, 1.0),
                 collide=False,
+                finish=Finish("crust"),
             ),
-            Part("bottom_crust", "box", (0.003, 0.0085, 0.0505), pos=(0.082, 0.0, zc), rgba=crust, collide=False),
             Part(
-                "side_crust_pos", "box", (0.055, 0.0085, 0.003), pos=(0.03, 0.0, zc + 0.047), rgba=crust, collide=False
+                "bottom_crust",
+                "box",
+                (0.003, 0.0085, 0.0505),
+                pos=(0.082, 0.0, zc),
+                rgba=crust,
+                collide=False,
+                finish=Finish("crust", seed=1),
+            ),
+            Part(
+                "side_crust_pos",
+                "box",
+                (0.055, 0.0085, 0.003),
+                pos=(0.03, 0.0, zc + 0.047),
+                rgba=crust,
+                collide=False,
+                finish=Finish("crust", seed=2),
             ),
             Part(
                 "side_crust_neg",
@@ -397,6 +493,7 @@ def _bread() -> ObjectModel:
                 pos=(0.03, 0.0, zc - 0.047),
                 rgba=(0.7, 0.45, 0.2, 1.0),
                 collide=False,
+                finish=Finish("crust", seed=3),
             ),
         ),
         surface="matte",
@@ -419,9 +516,25 @@ def _spoon() -> ObjectModel:
     return ObjectModel(
         name="spoon",
         parts=(
-            Part("handle", "box", (0.065, 0.008, 0.002), pos=(-0.005, 0.0, 0.0), rgba=steel, density=STEEL),
+            Part(
+                "handle",
+                "box",
+                (0.065, 0.008, 0.002),
+                pos=(-0.005, 0.0, 0.0),
+                rgba=steel,
+                density=STEEL,
+                finish=Finish("metal", label="18/10 INOX"),
+            ),
             Part("neck", "box", (0.009, 0.004, 0.002), pos=(0.068, 0.0, -0.001), rgba=steel, density=STEEL),
-            Part("bowl", "ellipsoid", (0.028, 0.019, 0.007), pos=(0.1, 0.0, -0.004), rgba=steel, density=2500.0),
+            Part(
+                "bowl",
+                "ellipsoid",
+                (0.028, 0.019, 0.007),
+                pos=(0.1, 0.0, -0.004),
+                rgba=steel,
+                density=2500.0,
+                finish=Finish("metal", seed=1),
+            ),
             Part(
                 "mark",
                 "box",
@@ -460,6 +573,7 @@ def _wrench() -> ObjectModel:
                 pos=(-0.0025, 0.0, 0.0),
                 rgba=(0.12, 0.3, 0.75, 1.0),
                 density=PLASTIC,
+                finish=Finish("plastic", label="CR-V  24"),
             ),
             Part(
                 "label",
@@ -468,6 +582,7 @@ def _wrench() -> ObjectModel:
                 pos=(-0.05, 0.0, 0.003),
                 rgba=(0.95, 0.95, 0.95, 1.0),
                 collide=False,
+                finish=Finish("plastic", label="24 mm"),
             ),
             Part(
                 "head",
@@ -476,6 +591,7 @@ def _wrench() -> ObjectModel:
                 pos=(root_x - 0.009, 0.0, 0.0),
                 rgba=(0.5, 0.52, 0.55, 1.0),
                 density=PLASTIC,
+                finish=Finish("metal", label="24"),
             ),
             Part(
                 "jaw_pos",
@@ -484,6 +600,7 @@ def _wrench() -> ObjectModel:
                 pos=(root_x + 0.017, gap / 2 + jaw_w / 2, 0.0),
                 rgba=(0.5, 0.52, 0.55, 1.0),
                 density=PLASTIC,
+                finish=Finish("metal", seed=1),
             ),
             Part(
                 "jaw_neg",
@@ -492,6 +609,7 @@ def _wrench() -> ObjectModel:
                 pos=(root_x + 0.017, -gap / 2 - jaw_w / 2, 0.0),
                 rgba=(0.35, 0.37, 0.4, 1.0),
                 density=PLASTIC,
+                finish=Finish("metal", seed=2),
             ),
         ),
         surface="matte",
@@ -513,8 +631,25 @@ def _glass() -> ObjectModel:
         name="glass",
         parts=(
             Part("stem", "cylinder", (0.008, 0.045), quat=Z_TO_X, rgba=clear, density=2500.0),
-            Part("foot", "cylinder", (0.036, 0.0025), pos=(-0.0475, 0.0, 0.0), quat=Z_TO_X, rgba=clear, density=2500.0),
-            Part("bowl", "ellipsoid", (0.055, 0.04, 0.04), pos=(0.095, 0.0, 0.0), rgba=clear, density=250.0),
+            Part(
+                "foot",
+                "cylinder",
+                (0.036, 0.0025),
+                pos=(-0.0475, 0.0, 0.0),
+                quat=Z_TO_X,
+                rgba=clear,
+                density=2500.0,
+                finish=Finish("glass"),
+            ),
+            Part(
+                "bowl",
+                "ellipsoid",
+                (0.055, 0.04, 0.04),
+                pos=(0.095, 0.0, 0.0),
+                rgba=clear,
+                density=250.0,
+                finish=Finish("glass", label="CRISTAL", label_mm=7.0),
+            ),
             Part(
                 "rim",
                 "cylinder",

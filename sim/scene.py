@@ -64,6 +64,8 @@ COLLISION_GROUP = 3
 #: "see-through" depth pass of the time-of-flight model)
 TRANSPARENT_GROUP = 4
 VISIBLE_GROUPS = (0, 1, 2, TRANSPARENT_GROUP)
+#: the values of ``SceneConfig.backdrop``
+BACKDROPS: tuple[str, ...] = ("plain", "textured", "cluttered")
 
 
 # --------------------------------------------------------------------------------------------
@@ -94,6 +96,9 @@ class ObjectModel(Protocol):
 
     def add_to_body(self, body: mujoco.MjsBody) -> None:
         """Add the object's geoms (positions in O) to ``body``, the object body under the grip site.
+
+        An optional method ``add_assets(spec, *, textured: bool)`` is called first: it adds the
+        object's own materials and textures to the spec (``textured`` is ``SceneConfig.object_textures``).
 
         Geom names must be unique in the scene (prefix them with the object name). Geoms in
         groups 0-2 are drawn; put collision-only proxies in group 3. Geoms may use the materials
@@ -292,6 +297,51 @@ class CameraConfig:
         return se3.make(np.stack([x, y, z], axis=1), pos)
 
 
+#: Sawyer joint speed / acceleration limits (rad/s, rad/s²) a planned collection move is timed at:
+#: Rethink's own ``sawyer_moveit_config/config/joint_limits.yaml`` (the hardware allows more,
+#: 1.74-4.55 rad/s, but a planned move uses these)
+SAWYER_PLANNED_JOINT_SPEED = (0.75, 0.75, 0.75, 0.75, 1.0, 1.0, 1.0)
+SAWYER_PLANNED_JOINT_ACCEL = (2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0)
+
+
+@dataclass(frozen=True)
+class RobotRealism:
+    """How the simulated Sawyer departs from a perfect arm (:class:`skilladapt.sim.robot.SimRobot`;
+    levels justified there). On by default; :meth:`off` for a perfect arm (ablations, exact tests).
+
+    ``calibration``: a fixed joint zero offset per joint (std ``joint_offset_std_deg``), drawn once
+    from ``calibration_seed`` (the arm's identity: the same in every world built from this config), in
+    the kinematics the controller believes. ``encoder_noise``: per-reading joint noise (std
+    ``encoder_noise_std_deg``). ``repeatability``: every arrival (teleport or move) lands off its
+    command by a random joint error (std ``repeatability_std_deg``). ``slip``: the grasped object
+    shifts in the fingers when its contact force exceeds ``slip_force_n`` (see
+    :mod:`skilladapt.sim.grasp`). ``robot_time``: a teleport advances the robot's clock by the time
+    the move would take at ``joint_speed_rad_s`` / ``joint_accel_rad_s2`` plus ``settle_s``.
+    """
+
+    calibration: bool = True
+    joint_offset_std_deg: float = 0.06
+    calibration_seed: int = 0
+    encoder_noise: bool = True
+    encoder_noise_std_deg: float = 0.002
+    repeatability: bool = True
+    repeatability_std_deg: float = 0.0022
+    slip: bool = True
+    slip_force_n: float = 15.0
+    slip_along_handle_std_m: float = 3e-4
+    slip_across_std_m: float = 5e-5
+    slip_rotation_std_deg: float = 0.15
+    robot_time: bool = True
+    settle_s: float = 0.3
+    joint_speed_rad_s: tuple[float, ...] = SAWYER_PLANNED_JOINT_SPEED
+    joint_accel_rad_s2: tuple[float, ...] = SAWYER_PLANNED_JOINT_ACCEL
+
+    @classmethod
+    def off(cls) -> RobotRealism:
+        """A perfect arm: exact kinematics and encoders, exact arrivals, a weld grasp, no robot time for teleports."""
+        return cls(calibration=False, encoder_noise=False, repeatability=False, slip=False, robot_time=False)
+
+
 @dataclass(frozen=True)
 class SceneConfig:
     """Everything about the scene that is not the object or the task. Lengths in metres."""
@@ -322,12 +372,18 @@ class SceneConfig:
     #: vertex-clustering cell for the robot's visual meshes (0 = the original 250k-triangle meshes)
     mesh_cell_m: float = assets.DEFAULT_MESH_CELL_M
     backdrop_rgba: tuple[float, float, float, float] = (0.55, 0.6, 0.65, 1.0)
-    #: "plain" (uniform colour) or "textured" (a random-speckled checker, like a cluttered lab
-    #: wall: gives a camera-moved check static features to register)
+    #: "plain" (uniform colour), "textured" (a random-speckled checker: gives a camera-moved check
+    #: static features to register) or "cluttered" (a generated wall of shelves, boxes and cables,
+    #: :func:`skilladapt.sim.textures.cluttered_backdrop`, drawn from ``seed``)
     backdrop: str = "plain"
+    #: the objects' generated textures (wood grain, print, scuffs: :mod:`skilladapt.sim.textures`);
+    #: False: the flat colours (ablations)
+    object_textures: bool = True
     table_rgba: tuple[float, float, float, float] = (0.45, 0.36, 0.28, 1.0)
     floor_rgba: tuple[float, float, float, float] = (0.3, 0.3, 0.32, 1.0)
     seed: int = 0
+    #: the arm's departures from a perfect one (calibration, encoders, repeatability, slip, robot time)
+    robot: RobotRealism = field(default_factory=RobotRealism)
 
     @property
     def T_world_ref(self) -> F64:
@@ -772,9 +828,15 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     view = -T_cam[:3, 2]
     centre = np.asarray(cam.lookat) + 1.1 * view / np.linalg.norm(view)
     R = T_cam[:3, :3]
-    if config.backdrop not in ("plain", "textured"):
-        raise InvalidInputError(f"SceneConfig.backdrop must be 'plain' or 'textured'; got {config.backdrop!r}")
+    if config.backdrop not in BACKDROPS:
+        raise InvalidInputError(f"SceneConfig.backdrop must be one of {BACKDROPS}; got {config.backdrop!r}")
     material = ""
+    if config.backdrop == "cluttered":
+        from skilladapt.sim.textures import add_rgb_texture, cluttered_backdrop
+
+        add_rgb_texture(spec, "backdrop_tex", cluttered_backdrop(config.seed, config.backdrop_rgba))
+        spec.add_material(name="backdrop_mat", textures=["", "backdrop_tex"], texrepeat=[1, 1])
+        material = "backdrop_mat"
     if config.backdrop == "textured":
         rgb = np.asarray(config.backdrop_rgba[:3])
         spec.add_texture(
@@ -881,6 +943,9 @@ def build_world(
     grip.add_site(name="eef", size=[0.005, 0.005, 0.005], group=5)
     objb = grip.add_body(name="object", gravcomp=1.0)
     if obj is not None:
+        add_assets = getattr(obj, "add_assets", None)
+        if callable(add_assets):  # optional hook: the object's materials / textures
+            add_assets(spec, textured=config.object_textures)
         obj.add_to_body(objb)
         for g in objb.find_all(mujoco.mjtObj.mjOBJ_GEOM):
             surf = (getattr(obj, "geom_surfaces", None) or {}).get(g.name, obj.surface)

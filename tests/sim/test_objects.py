@@ -103,7 +103,29 @@ def test_grasp_width_matches_the_geometry():
 def test_add_to_body_into_a_scene_spec_uses_scene_materials():
     spec = mujoco.MjSpec()
     body = spec.worldbody.add_body(name="object")
-    get_object("spoon").add_to_body(body, spec)
+    spoon = get_object("spoon")
+    spoon.add_to_body(body, spec)
     model = spec.compile()
-    mat = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, "sa_metal")
-    assert mat >= 0 and all(model.geom_matid[g] == mat for g in range(model.ngeom))
+    metal = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, "sa_metal")
+    assert metal >= 0
+    for g in range(model.ngeom):  # each part's own material, with the metal's optics
+        mat = model.geom_matid[g]
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_MATERIAL, int(mat))
+        assert name == f"{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)}_mat"
+        for field in ("mat_specular", "mat_shininess", "mat_reflectance"):
+            assert getattr(model, field)[mat] == pytest.approx(getattr(model, field)[metal])
+
+
+def test_add_assets_twice_is_harmless_and_build_world_honours_the_switch():
+    from skilladapt.sim.scene import SceneConfig, build_world
+
+    spec = mujoco.MjSpec()
+    hammer = get_object("hammer")
+    hammer.add_assets(spec)
+    hammer.add_assets(spec, textured=False)  # already there: left alone
+    hammer.add_to_body(spec.worldbody.add_body(name="object"))
+    assert spec.compile().ntex == sum(p.finish is not None for p in hammer.parts)
+    for on in (True, False):
+        with build_world(SceneConfig(object_textures=on), hammer) as world:
+            tex = [mujoco.mj_id2name(world.model, mujoco.mjtObj.mjOBJ_TEXTURE, i) for i in range(world.model.ntex)]
+            assert any(t.startswith("hammer_") for t in tex) == on
