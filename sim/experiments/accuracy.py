@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from skilladapt import se3
 from skilladapt.metrics import DOF_NAMES, PoseErrors, pose_errors, symmetric_pose_errors
-from skilladapt.sim.experiments.common import align_pair, camera_for, sample_grasp
+from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 
@@ -105,6 +105,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     world, robot = worker_cache().world(("accuracy", spec.subject), lambda: _world(spec.subject))
     S, D, M = sample_grasps(spec, world)
     world.reset()
+    deploy_lighting(world, spec)
     world.set_grasp(S)
     robot.teleport_eef_to(world.T_world_ref)
     camera = camera_for(world, spec.method, spec.rng_seed("camera"))

@@ -106,3 +106,12 @@ def _small_info(info: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, str | int | float | bool | type(None)):
             keep[k] = v
     return keep
+
+
+def deploy_lighting(world: Any, spec: TrialSpec) -> None:
+    """Light ``world`` as trial ``spec`` deploys: a lighting draw other than the collection's
+    (:func:`skilladapt.sim.scene.deployment_scene`), the same for every method of the trial; the
+    collection's own lighting when the scene's ``lighting.change_at_deployment`` is off."""
+    from skilladapt.sim.scene import apply_lighting, deployment_scene
+
+    apply_lighting(world, deployment_scene(world.config, spec.lighting_seed()).lighting.resolve())

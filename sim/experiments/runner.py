@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 #: bump when a change to the trial procedure makes old cached results incomparable
-PROCEDURE_VERSION = 3  # 3: hand-impossible deployment grasps redrawn in the task experiments
+PROCEDURE_VERSION = 4  # 4: the honest rig (deployment lighting per trial, sensor and arm realism); 3: redrawn grasps
 #: the sources whose change can change a trial's outcome (fingerprinted into every record)
 _FINGERPRINTED = (
     "sim/*.py",
@@ -88,6 +88,11 @@ class TrialSpec:
         for p in parts:
             words.append(int(p) if isinstance(p, int | np.integer) else zlib.crc32(str(p).encode()))
         return words
+
+    def lighting_seed(self) -> int:
+        """The trial's deployment lighting draw (:func:`skilladapt.sim.scene.deployment_scene`): one per
+        trial index, the same for every method and protocol, so all of them see the same light."""
+        return int(np.random.SeedSequence(self.base_seed("lighting", *self.index)).generate_state(1)[0])
 
     def rng_seed(self, *parts: object) -> list[int]:
         """:meth:`base_seed` of this trial's index, the protocol, the method and ``parts`` (sensor noise,

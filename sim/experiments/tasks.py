@@ -25,7 +25,7 @@ import numpy as np
 
 from skilladapt import se3
 from skilladapt.metrics import pose_errors
-from skilladapt.sim.experiments.common import align_pair, camera_for, sample_grasp
+from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 
 PEG_TASKS = ("peg_2mm", "peg_4mm", "peg_8mm", "peg_12mm")
@@ -111,6 +111,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
 
     # align the skill grasp, regrasp, align the deployment grasp (in the air, at the reference pose)
     world.reset()
+    deploy_lighting(world, spec)
     task.place_fixture(world.model, world.data, T_fix)
     world.set_grasp(S)
     robot.teleport_eef_to(world.T_world_ref)

@@ -302,3 +302,21 @@ def test_split_selects_disjoint_trials_and_is_recorded(tmp_path, capsys):
     assert runs["tune"][0]["key"] != runs["test"][0]["key"]
     assert not np.allclose(runs["tune"][0]["C_true"], runs["test"][0]["C_true"])
     capsys.readouterr()
+
+
+def test_trials_deploy_under_other_lighting_than_the_collection():
+    """Every trial lights its world with a draw other than the collection's, the same for every method."""
+    from skilladapt.sim.experiments.common import deploy_lighting
+    from skilladapt.sim.scene import SceneConfig, build_world
+
+    a = TrialSpec("accuracy", "emulated", "hammer", "rgb", "rgb", 1_000_000, (0, 1))
+    b = TrialSpec("accuracy", "regrasp", "hammer", "icp", "icp", 1_000_000, (0, 1))
+    c = TrialSpec("accuracy", "emulated", "hammer", "rgb", "rgb", 1_000_000, (1, 1))
+    assert a.lighting_seed() == b.lighting_seed() != c.lighting_seed()
+    with build_world(SceneConfig()) as world:
+        before = world.model.light_diffuse.copy(), world.model.light_dir.copy()
+        deploy_lighting(world, a)
+        after = world.model.light_diffuse.copy(), world.model.light_dir.copy()
+        assert not (np.allclose(before[0], after[0]) and np.allclose(before[1], after[1]))
+        deploy_lighting(world, b)
+        np.testing.assert_array_equal(world.model.light_diffuse, after[0])
