@@ -13,15 +13,24 @@ Every file is written atomically (temporary file + rename), so an interruption l
 sample in flight: each captured sample goes to the journal at once; every ``chunk_size`` samples the
 journal is folded into a chunk, the manifest (with the chunk's sha256) is replaced, and only then
 are the journal files removed. :meth:`DatasetWriter.open` picks up a partial dataset where it
-stopped (chunks + journal). Readers verify each chunk's sha256 and raise
-:class:`~skilladapt.errors.CorruptStateError` naming the file on a mismatch.
+stopped (chunks + journal), whatever step of :meth:`DatasetWriter.flush` was interrupted: journal
+files the manifest already counts are removed, a chunk file the manifest does not name yet is
+removed (its samples are still in the journal) and so are the ``.*.tmp`` files of interrupted writes;
+a full journal is folded at once, so the chunks come out as an uninterrupted run makes them.
+
+Readers trust nothing in the manifest: its ``count`` must equal the sum of its chunks' counts;
+every file it names must be a plain relative path inside the dataset directory (no ``..``, no
+absolute path, no symlink out), a regular file (a FIFO or a directory is refused, never waited on)
+and no larger than the samples it holds imply (:func:`chunk_cap`); each chunk's sha256, fields,
+shapes, dtypes and sample indices are checked when it is loaded. Every failure is a
+:class:`~skilladapt.errors.CorruptStateError` (:class:`~skilladapt.errors.UnsafeFileError` for the
+path rules) naming the file. Chunks are written deterministically (fixed zip timestamps): the same
+samples make the same bytes.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import zipfile
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,12 +40,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt import se3
-from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError
-from skilladapt.io import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError
+from skilladapt.io import (
+    MAX_JSON_BYTES,
+    atomic_write_bytes,
+    atomic_write_json,
+    clean_temporary_files,
+    npz_bytes,
+    parse_npz,
+    read_bytes,
+    read_json,
+    resolve_inside,
+    sha256_bytes,
+    sha256_file,
+)
 from skilladapt.protocols import Frame
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
+JOURNAL = "journal"
+_JOURNAL_NAME = re.compile(r"s_(\d{8,})\.npz")
+_CHUNK_NAME = re.compile(r"chunk_\d{5,}\.npz")
 MODALITIES = ("rgb", "depth", "rgbd")
 KINDS = ("object", "eef")
 
@@ -127,26 +151,21 @@ class Samples:
 _FIELDS = ("label", "N", "T_world_eef", "index", "timestamp")
 
 
-def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)  # type: ignore[arg-type]  # uncompressed: fast, and images compress poorly anyway
-    return buf.getvalue()
+#: bytes a sample takes besides its images (label, N, T_world_eef, index, timestamp), and the
+#: fixed overhead of an .npz file (zip and .npy headers), for the size caps
+_SAMPLE_BYTES = 3 * 16 * 8 + 2 * 8
+_NPZ_OVERHEAD = 1 << 16
 
 
-def _load_npz(path: Path, expected_sha256: str | None = None) -> dict[str, np.ndarray]:
-    if not path.exists():
-        raise CorruptStateError(f"dataset file {path} is missing")
+def _load_npz(path: Path, expected_sha256: str | None = None, max_bytes: int = 1 << 30) -> dict[str, np.ndarray]:
+    data = read_bytes(path, max_bytes, "dataset file")
     if expected_sha256 is not None:
-        got = sha256_file(path)
+        got = sha256_bytes(data)
         if got != expected_sha256:
             raise CorruptStateError(
-                f"dataset file {path} is corrupt: sha256 {got[:12]}… != manifest {expected_sha256[:12]}…"
+                f"dataset file {path} is corrupt: sha256 {got[:12]}… != manifest {str(expected_sha256)[:12]}…"
             )
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-        raise CorruptStateError(f"dataset file {path} cannot be read: {e}") from e
+    return parse_npz(data, f"dataset file {path}")
 
 
 @dataclass
@@ -198,7 +217,7 @@ class Manifest:
                     f"{path}: dataset format version {d['version']}, this code reads {FORMAT_VERSION}"
                 )
             R = se3.check_rigid(np.array(d["R_world_eef"], float), "R_world_eef")
-            return Manifest(
+            m = Manifest(
                 kind=str(d["kind"]),
                 object=str(d["object"]),
                 modality=str(d["modality"]),
@@ -215,21 +234,79 @@ class Manifest:
                 complete=bool(d["complete"]),
                 extra=dict(d.get("extra", {})),
             )
+            modality_streams(m.modality)
+            if m.kind not in KINDS or min(m.resolution) < 1 or m.chunk_size < 1 or m.count < 0:
+                raise ValueError("kind, resolution, chunk_size or count out of range")
+            m.chunks = [_check_entry(c, path, "chunk") for c in m.chunks]
+            if m.reference is not None:
+                m.reference = _check_entry(m.reference, path, "reference")
+            total = sum(int(c["count"]) for c in m.chunks)
+            if total != m.count:
+                raise CorruptStateError(f"{path}: count is {m.count} but the chunks hold {total} samples")
+            return m
         except CorruptStateError:
             raise
-        except (KeyError, TypeError, ValueError, IndexError) as e:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, SkillAdaptError) as e:
             raise CorruptStateError(f"{path}: malformed dataset manifest ({type(e).__name__}: {e})") from e
+
+
+def _check_entry(c: Any, path: Path, what: str) -> dict[str, Any]:
+    """A manifest's file entry ``{file, sha256[, count]}`` with the right types (paths are checked on use)."""
+    ok = isinstance(c, dict) and isinstance(c.get("file"), str) and isinstance(c.get("sha256"), str)
+    if ok and what == "chunk":
+        ok = isinstance(c.get("count"), int) and not isinstance(c["count"], bool) and c["count"] >= 1
+    if not ok:
+        want = "{file: str, count: int >= 1, sha256: str}" if what == "chunk" else "{file: str, sha256: str}"
+        raise CorruptStateError(f"{path}: malformed {what} entry {c!r:.200}; expected {want}")
+    return dict(c)
+
+
+def chunk_cap(manifest: Manifest, n: int) -> int:
+    """The most bytes an .npz of ``n`` samples of this dataset can take (images + labels + headers)."""
+    H, W = manifest.resolution
+    rgb, depth = modality_streams(manifest.modality)
+    return n * (H * W * (3 * rgb + 4 * depth) + _SAMPLE_BYTES) + _NPZ_OVERHEAD
+
+
+def _check_samples(z: dict[str, np.ndarray], m: Manifest, n: int, first: int | None, what: str) -> None:
+    """Fields, shapes and dtypes of ``n`` samples (indices ``first ..`` when given) read from ``what``."""
+    H, W = m.resolution
+    want: dict[str, tuple[tuple[int, ...], str]] = {
+        "label": ((n, 4, 4), "f"),
+        "N": ((n, 4, 4), "f"),
+        "T_world_eef": ((n, 4, 4), "f"),
+        "index": ((n,), "i"),
+        "timestamp": ((n,), "f"),
+    }
+    rgb, depth = modality_streams(m.modality)
+    if rgb:
+        want["rgb"] = ((n, H, W, 3), "u")
+    if depth:
+        want["depth"] = ((n, H, W), "f")
+    for key, (shape, kind) in want.items():
+        a = z.get(key)
+        if a is None or a.shape != shape or a.dtype.kind != kind:
+            got = "missing" if a is None else f"{a.shape} {a.dtype}"
+            raise CorruptStateError(f"{what}: field {key!r} is {got}; expected shape {shape} of kind {kind!r}")
+    if first is not None and not np.array_equal(z["index"], np.arange(first, first + n)):
+        raise CorruptStateError(
+            f"{what}: holds samples {z['index'][:3].tolist()}…, expected {first}…{first + n - 1} (a chunk of "
+            "another dataset or out of order)"
+        )
 
 
 def _read_manifest(root: Path) -> Manifest:
     path = root / MANIFEST
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         raise CorruptStateError(f"{root} has no {MANIFEST}; not a dataset (or never started)")
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise CorruptStateError(f"{path} cannot be parsed: {e}") from e
+    d = read_json(path, MAX_JSON_BYTES, "dataset manifest")
+    if not isinstance(d, dict):
+        raise CorruptStateError(f"{path} is not a skilladapt dataset manifest (not a JSON object)")
     return Manifest.from_json(d, path)
+
+
+def _chunk_path(root: Path, m: Manifest, c: dict[str, Any]) -> Path:
+    return resolve_inside(root, c["file"], chunk_cap(m, int(c.get("count", 1))), "dataset chunk")
 
 
 class DatasetWriter:
@@ -238,20 +315,41 @@ class DatasetWriter:
     def __init__(self, root: Path, manifest: Manifest) -> None:
         self.root = Path(root)
         self.manifest = manifest
-        self.journal_dir = self.root / "journal"
+        self.journal_dir = self.root / JOURNAL
         self.journal_dir.mkdir(parents=True, exist_ok=True)
-        self._journal: list[Path] = sorted(self.journal_dir.glob("s_*.npz"))
+        self._recover()
+        self._journal: list[Path] = []
+        self._journal_indices: list[int] = []
         # verify journal files; an unreadable one cannot be a completed sample (renames are atomic),
         # so it is reported rather than silently dropped
-        self._journal_indices: list[int] = []
-        for p in self._journal:
-            z = _load_npz(p)
-            self._journal_indices.append(int(z["index"][0]))
+        cap = chunk_cap(manifest, 1)
+        for p in sorted(self.journal_dir.glob("s_*.npz")):
+            match = _JOURNAL_NAME.fullmatch(p.name)
+            if match is None:
+                raise CorruptStateError(f"{p}: not a journal file name (s_<8 digits>.npz)")
+            z = _load_npz(resolve_inside(self.journal_dir, p.name, cap, "journal file"), max_bytes=cap)
+            _check_samples(z, manifest, 1, int(match.group(1)), f"journal file {p}")
+            self._journal.append(p)
+            self._journal_indices.append(int(match.group(1)))
         expected = list(range(manifest.count, manifest.count + len(self._journal)))
         if self._journal_indices != expected:
             raise CorruptStateError(
                 f"{self.journal_dir}: journal holds samples {self._journal_indices[:5]}…, expected {expected[:5]}…"
             )
+
+    def _recover(self) -> None:
+        """Undo what an interrupted write left: ``.*.tmp`` files, a chunk the manifest does not name
+        yet (its samples are still in the journal), journal files the manifest already counts."""
+        clean_temporary_files(self.root)
+        clean_temporary_files(self.journal_dir)
+        named = {c["file"] for c in self.manifest.chunks}
+        for p in self.root.glob("chunk_*.npz"):
+            if _CHUNK_NAME.fullmatch(p.name) and p.name not in named and p.is_file() and not p.is_symlink():
+                p.unlink()
+        for p in self.journal_dir.glob("s_*.npz"):
+            match = _JOURNAL_NAME.fullmatch(p.name)
+            if match is not None and int(match.group(1)) < self.manifest.count:
+                p.unlink()  # folded into a chunk the manifest names; its removal was interrupted
 
     # -- construction ------------------------------------------------------------------------
     @staticmethod
@@ -301,9 +399,13 @@ class DatasetWriter:
         root = Path(root)
         m = _read_manifest(root)
         for c in m.chunks:
-            if not (root / c["file"]).exists() or sha256_file(root / c["file"]) != c["sha256"]:
-                raise CorruptStateError(f"dataset chunk {root / c['file']} is missing or corrupt (sha256 mismatch)")
-        return DatasetWriter(root, m)
+            p = _chunk_path(root, m, c)
+            if sha256_file(p) != c["sha256"]:
+                raise CorruptStateError(f"dataset chunk {p} is corrupt (sha256 mismatch)")
+        w = DatasetWriter(root, m)
+        if len(w._journal) >= m.chunk_size:
+            w.flush()  # the fold an interruption stopped: the chunks come out as they would have
+        return w
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -329,10 +431,12 @@ class DatasetWriter:
     def set_reference(self, frame: Frame, T_world_eef: F64) -> None:
         arrays = self._frame_arrays(frame)
         arrays["T_world_eef"] = np.asarray(T_world_eef, float)[None]
-        data = _npz_bytes(arrays)
+        data = npz_bytes(arrays)
         atomic_write_bytes(self.root / "reference.npz", data)
-        self.manifest.reference = {"file": "reference.npz", "sha256": sha256_bytes(data)}
-        atomic_write_json(self.root / MANIFEST, self.manifest.to_json())
+        doc = self.manifest.to_json()
+        doc["reference"] = {"file": "reference.npz", "sha256": sha256_bytes(data)}
+        atomic_write_json(self.root / MANIFEST, doc)
+        self.manifest.reference = doc["reference"]
 
     def append(self, frame: Frame, N: F64, T_world_eef: F64) -> None:
         """Store one sample durably (journal), folding the journal into a chunk when it is full."""
@@ -347,7 +451,7 @@ class DatasetWriter:
             timestamp=np.array([frame.timestamp], float),
         )
         p = self.journal_dir / f"s_{i:08d}.npz"
-        atomic_write_bytes(p, _npz_bytes(arrays))
+        atomic_write_bytes(p, npz_bytes(arrays))
         self._journal.append(p)
         self._journal_indices.append(i)
         if len(self._journal) >= self.manifest.chunk_size:
@@ -357,22 +461,28 @@ class DatasetWriter:
         """Fold the journal into a new chunk (no-op when the journal is empty)."""
         if not self._journal:
             return
-        parts = [_load_npz(p) for p in self._journal]
+        cap = chunk_cap(self.manifest, 1)
+        parts = [_load_npz(p, max_bytes=cap) for p in self._journal]
         arrays = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
         name = f"chunk_{len(self.manifest.chunks):05d}.npz"
-        data = _npz_bytes(arrays)
-        atomic_write_bytes(self.root / name, data)
-        self.manifest.chunks.append({"file": name, "count": len(parts), "sha256": sha256_bytes(data)})
+        data = npz_bytes(arrays)
+        atomic_write_bytes(self.root / name, data)  # not named by the manifest yet: removed on reopen
+        entry = {"file": name, "count": len(parts), "sha256": sha256_bytes(data)}
+        doc = self.manifest.to_json()
+        doc["chunks"], doc["count"] = [*self.manifest.chunks, entry], self.manifest.count + len(parts)
+        atomic_write_json(self.root / MANIFEST, doc)  # the commit point
+        self.manifest.chunks.append(entry)
         self.manifest.count += len(parts)
-        atomic_write_json(self.root / MANIFEST, self.manifest.to_json())
-        for p in self._journal:  # only now: the chunk and the manifest naming it are durable
+        folded, self._journal, self._journal_indices = self._journal, [], []
+        for p in folded:  # only now: an interruption here leaves files the next open removes
             p.unlink(missing_ok=True)
-        self._journal, self._journal_indices = [], []
 
     def finalize(self) -> Dataset:
         self.flush()
-        self.manifest.complete = self.manifest.count >= self.manifest.target_count
-        atomic_write_json(self.root / MANIFEST, self.manifest.to_json())
+        doc = self.manifest.to_json()
+        doc["complete"] = self.manifest.count >= self.manifest.target_count
+        atomic_write_json(self.root / MANIFEST, doc)
+        self.manifest.complete = doc["complete"]
         return Dataset.open(self.root)
 
 
@@ -398,9 +508,7 @@ class Dataset:
         return ds
 
     def _verify(self, c: dict[str, Any]) -> None:
-        p = self.root / c["file"]
-        if not p.exists():
-            raise CorruptStateError(f"dataset chunk {p} is missing")
+        p = _chunk_path(self.root, self.manifest, c)
         got = sha256_file(p)
         if got != c["sha256"]:
             raise CorruptStateError(f"dataset chunk {p} is corrupt: sha256 {got[:12]}… != manifest {c['sha256'][:12]}…")
@@ -420,12 +528,25 @@ class Dataset:
         ref = self.manifest.reference
         if ref is None:
             raise CorruptStateError(f"dataset {self.root} has no reference frame")
-        z = _load_npz(self.root / ref["file"], ref["sha256"])
-        return Frame(rgb=z["rgb"][0] if "rgb" in z else None, depth=z["depth"][0] if "depth" in z else None)
+        cap = chunk_cap(self.manifest, 1)
+        p = resolve_inside(self.root, ref["file"], cap, "dataset reference frame")
+        z = _load_npz(p, ref["sha256"], cap)
+        rgb, depth = modality_streams(self.manifest.modality)
+        H, W = self.manifest.resolution
+        for key, shape, on in (("rgb", (1, H, W, 3), rgb), ("depth", (1, H, W), depth)):
+            if on and (key not in z or z[key].shape != shape):
+                got = z[key].shape if key in z else "missing"
+                raise CorruptStateError(f"reference frame {p}: {key} is {got}; expected {shape}")
+        return Frame(rgb=z["rgb"][0] if rgb else None, depth=z["depth"][0] if depth else None)
 
     def iter_chunks(self) -> Iterator[Samples]:
+        first = 0
         for c in self.manifest.chunks:
-            z = _load_npz(self.root / c["file"], c["sha256"])
+            n = int(c["count"])
+            p = _chunk_path(self.root, self.manifest, c)
+            z = _load_npz(p, c["sha256"], chunk_cap(self.manifest, n))
+            _check_samples(z, self.manifest, n, first, f"dataset chunk {p}")
+            first += n
             yield Samples(
                 rgb=z.get("rgb"),
                 depth=z.get("depth"),

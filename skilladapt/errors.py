@@ -57,3 +57,8 @@ class LowConfidenceError(SkillAdaptError, RuntimeError):
 
 class SegmentationQualityError(SkillAdaptError, RuntimeError):
     """Self-supervised segmentation came out too poor to train an alignment network on."""
+
+
+class UnsafeFileError(CorruptStateError):
+    """A file named by a manifest leads outside its directory, is not a regular file (a FIFO, a
+    directory, a device) or exceeds its size cap; it was not opened (or not read)."""

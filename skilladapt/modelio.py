@@ -7,7 +7,10 @@ A model ``<dir>/<name>`` is two files: ``<name>.safetensors`` (float32 tensors) 
      "training": {...stats...}, "weights": {"file": ..., "sha256": ...}, "extra": {...}}
 
 :func:`load_model` verifies the sha256 and the format (a damaged file raises
-:class:`~skilladapt.errors.CorruptStateError`) and compares what the caller expects (object,
+:class:`~skilladapt.errors.CorruptStateError`); the weights file the manifest names must lie in the
+manifest's directory and both files must be regular files within their size caps
+(:mod:`skilladapt.io`: ``../``, an absolute path, a FIFO or a directory raise
+:class:`~skilladapt.errors.UnsafeFileError`, never a hang). It then compares what the caller expects (object,
 modality, kind, input spec) with the manifest (a mismatch raises
 :class:`~skilladapt.errors.InvalidInputError` saying both values).
 
@@ -18,7 +21,6 @@ refuses frames of the wrong size or modality.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -33,7 +35,16 @@ from safetensors.torch import save as st_save
 
 from skilladapt.dataset import check_frame, modality_streams
 from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError
-from skilladapt.io import atomic_write_bytes, atomic_write_json, sha256_bytes
+from skilladapt.io import (
+    MAX_JSON_BYTES,
+    MAX_MODEL_BYTES,
+    atomic_write_bytes,
+    atomic_write_json,
+    read_bytes,
+    read_json,
+    resolve_inside,
+    sha256_bytes,
+)
 from skilladapt.protocols import Frame
 
 FORMAT_VERSION = 1
@@ -176,35 +187,32 @@ def load_model(
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """Load and verify a model; the keyword arguments are what the caller expects it to be."""
     _wpath, mpath = _paths(path)
-    if not mpath.exists():
-        raise CorruptStateError(f"model manifest {mpath} is missing")
-    try:
-        m = json.loads(mpath.read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise CorruptStateError(f"model manifest {mpath} cannot be parsed: {e}") from e
+    m = read_json(mpath, MAX_JSON_BYTES, "model manifest")
     if not isinstance(m, dict) or m.get("format") != "skilladapt-model":
         raise CorruptStateError(f"{mpath} is not a skilladapt model manifest")
     if m.get("version") != FORMAT_VERSION:
         raise CorruptStateError(f"{mpath}: model format version {m.get('version')}, this code reads {FORMAT_VERSION}")
-    try:
-        wfile = mpath.parent / m["weights"]["file"]
-        want_sha = m["weights"]["sha256"]
-    except (KeyError, TypeError) as e:
-        raise CorruptStateError(f"{mpath}: manifest lacks the weights entry") from e
-    if not wfile.exists():
-        raise CorruptStateError(f"model weights {wfile} are missing")
-    data = wfile.read_bytes()
-    if sha256_bytes(data) != want_sha:
+    w = m.get("weights")
+    if not isinstance(w, dict) or not isinstance(w.get("sha256"), str):
+        raise CorruptStateError(f"{mpath}: manifest lacks the weights entry {{file, sha256}}")
+    wfile = resolve_inside(mpath.parent, w.get("file"), MAX_MODEL_BYTES, f"model weights of {mpath.name}")
+    data = read_bytes(wfile, MAX_MODEL_BYTES, "model weights")
+    if sha256_bytes(data) != w["sha256"]:
         raise CorruptStateError(f"model weights {wfile} are corrupt: sha256 does not match {mpath.name}")
     try:
         state = st_load(data)
     except (SafetensorError, ValueError, RuntimeError) as e:
         raise CorruptStateError(f"model weights {wfile} cannot be read: {e}") from e
+    bad = [k for k, v in state.items() if v.dtype != torch.float32]
+    if bad:
+        raise CorruptStateError(f"model weights {wfile}: tensors {bad[:3]} are not float32")
+    try:
+        got = InputSpec.from_json(m["input"]) if "input" in m else None
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise CorruptStateError(f"{mpath}: malformed input spec ({type(e).__name__}: {e})") from e
     for key, want in (("kind", kind), ("object", object_name), ("modality", modality)):
         if want is not None and m.get(key) != want:
             raise InvalidInputError(f"model {mpath} is for {key} {m.get(key)!r}, but {want!r} was expected")
-    if input_spec is not None:
-        got = InputSpec.from_json(m["input"])
-        if got != input_spec:
-            raise InvalidInputError(f"model {mpath} expects input {got}, but {input_spec} was given")
+    if input_spec is not None and got != input_spec:
+        raise InvalidInputError(f"model {mpath} expects input {got}, but {input_spec} was given")
     return state, m

@@ -9,7 +9,11 @@
     load_aligner(model_dir)                            -> VisualServoAligner (an Aligner)
 
 Configs are dataclasses; :meth:`PipelineConfig.tiny` is for tests/CI (seconds),
-:meth:`PipelineConfig.default` for the real demo (minutes on a 2-core CPU).
+:meth:`PipelineConfig.default` for the real demo (minutes on a 2-core CPU). Training stops on
+steps and epochs; a wall-clock ``budget_s`` is an opt-in of the training configs, and a model it
+cuts short makes the bundle say ``"complete": false`` (its checkpoint is kept to resume from).
+
+The model directory's files and how they are read safely: :mod:`skilladapt.bundle`.
 """
 
 from __future__ import annotations
@@ -28,11 +32,27 @@ from skilladapt.align.calibrate import emulated_alignments, fit_confidence, sele
 from skilladapt.align.model import AlignmentModel
 from skilladapt.align.servo import ServoConfig, VisualServoAligner
 from skilladapt.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
+from skilladapt.bundle import (
+    BUNDLE,
+    COARSE,
+    CONFIDENCE,
+    EEF_REFERENCE_MASK,
+    EEF_SEGMENTER,
+    FINE,
+    OBJECT_REFERENCE_MASK,
+    OBJECT_SEGMENTER,
+    bundle_complete,
+    bundle_member,
+    load_mask,
+    read_bundle,
+    save_mask,
+)
+from skilladapt.checkpoint import checkpoint_files
 from skilladapt.collect import DEFAULT_FINE_FRACTION, DEFAULT_FINE_SCALE, DEFAULT_RANGES, MoveFn, collect
 from skilladapt.confidence import ConfidenceModel
 from skilladapt.dataset import Dataset, Ranges
 from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
-from skilladapt.io import atomic_write_json
+from skilladapt.io import MAX_JSON_BYTES, atomic_write_json, clean_temporary_files, read_json
 from skilladapt.modelio import InputSpec
 from skilladapt.protocols import Camera, Robot
 from skilladapt.segment.train import (
@@ -46,14 +66,6 @@ from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 log = logging.getLogger(__name__)
-BUNDLE = "bundle.json"
-EEF_SEGMENTER = "eef_segmenter"
-OBJECT_SEGMENTER = "object_segmenter"
-COARSE = "f"
-FINE = "g"
-EEF_REFERENCE_MASK = "eef_reference_mask.npy"  # the EEF segmenter's mask on the reference frame
-OBJECT_REFERENCE_MASK = "object_reference_mask.npy"  # the object segmenter's mask on the reference frame
-CONFIDENCE = "confidence.json"  # the calibrated confidence model (calibrate_confidence)
 
 
 #: narrower ranges for the tiny preset (a tiny model cannot cover the full range in seconds)
@@ -283,11 +295,17 @@ def train_segmenters(
     model_dir.mkdir(parents=True, exist_ok=True)
     obj_ds = Dataset.open(object_dataset_dir, require_complete=True)
     eef_path = model_dir / EEF_SEGMENTER
+    reuse = None
+    if eef_segmenter is None and eef_path.with_suffix(".json").exists():
+        reuse = Segmenter.load(eef_path, role="eef", modality=obj_ds.modality)
+        if not reuse.complete:
+            log.warning("%s was cut short by a time budget: trained again", eef_path.with_suffix(".json"))
+            reuse = None
     if eef_segmenter is not None:
         eef = Segmenter.load(eef_segmenter, role="eef", modality=obj_ds.modality)
         eef.save(eef_path)
-    elif eef_path.with_suffix(".json").exists():
-        eef = Segmenter.load(eef_path, role="eef", modality=obj_ds.modality)
+    elif reuse is not None:
+        eef = reuse
     else:
         if eef_dataset_dir is None:
             raise InvalidInputError("no EEF segmenter given and no EEF dataset to train one from")
@@ -315,10 +333,13 @@ def train_alignment(
 
     ``symmetry``: the object's declared symmetry (:mod:`skilladapt.symmetry`); every label is
     replaced by its canonical equivalent, so the unobservable rotation is never learned or punished.
-    Resumes an interrupted training from ``model_dir/<f|g>.ckpt``.
+    Resumes an interrupted training from its checkpoint ``model_dir/<f|g>.ckpt.{safetensors,json}``
+    (deleted once the model is complete; an old pickled ``<f|g>.ckpt`` is deleted unread). The
+    bundle's ``complete`` is False when an opt-in ``budget_s`` cut a model (or a segmenter) short.
     """
     cfg = config or PipelineConfig()
     model_dir = Path(model_dir)
+    clean_temporary_files(model_dir)
     ds = Dataset.open(object_dataset_dir, require_complete=True)
     name = ds.manifest.object
     eef = Segmenter.load(model_dir / EEF_SEGMENTER, role="eef", modality=ds.modality)
@@ -330,9 +351,9 @@ def train_alignment(
     masks = np.stack([obj.spec.unwarp_mask(m) for m in p])
     ref_frame = ds.reference_frame()
     eef_ref = eef.predict(ref_frame)
-    np.save(model_dir / EEF_REFERENCE_MASK, np.asarray(eef_ref, bool))
+    save_mask(model_dir / EEF_REFERENCE_MASK, eef_ref)
     obj_ref = obj.predict(ref_frame)
-    np.save(model_dir / OBJECT_REFERENCE_MASK, np.asarray(obj_ref, bool))
+    save_mask(model_dir / OBJECT_REFERENCE_MASK, obj_ref)
     ref_area = float(obj_ref.sum())
     depth_far_m, depth_scale_m = obj.spec.depth_far_m, obj.spec.depth_scale_m
     depth_ref = reference_depth(ref_frame.depth, obj_ref) if cfg.depth_window_m is not None else None
@@ -340,6 +361,7 @@ def train_alignment(
         depth_far_m, depth_scale_m = depth_ref + cfg.depth_window_m, cfg.depth_window_m
     base = InputSpec(ds.modality, ds.manifest.resolution, cfg.coarse.size, None, depth_far_m, depth_scale_m)
     out: dict[str, Any] = {}
+    complete = eef.complete and obj.complete
     jobs: list[tuple[str, str, Ranges, AlignTrainConfig]] = [(COARSE, "coarse", ds.manifest.ranges, cfg.coarse)]
     if train_fine:
         fr = ds.manifest.fine_ranges or ds.manifest.ranges.scaled(DEFAULT_FINE_SCALE)
@@ -353,8 +375,13 @@ def train_alignment(
         )
         model.stats["dataset"] = str(ds.root)
         out[role] = model.save(model_dir / fname)
-        ck.unlink(missing_ok=True)
-        out[f"{role}_stats"] = {k: model.stats[k] for k in ("val", "val_identity", "img_per_s", "epochs", "seconds")}
+        if model.stats["complete"]:
+            for f in checkpoint_files(ck):
+                f.unlink(missing_ok=True)
+        complete = complete and bool(model.stats["complete"])
+        keys = ("val", "val_identity", "img_per_s", "epochs", "seconds", "complete")
+        out[f"{role}_stats"] = {k: model.stats[k] for k in keys}
+    out["complete"] = complete
     atomic_write_json(
         model_dir / BUNDLE,
         {
@@ -370,8 +397,11 @@ def train_alignment(
             "fine": FINE if train_fine else None,
             "servo": asdict(cfg.servo),
             "symmetry": None if symmetry is None else symmetry.to_json(),
+            "complete": complete,
         },
     )
+    if not complete:
+        log.warning("%s: a training budget cut a model short; the bundle says complete=false", model_dir)
     return out
 
 
@@ -399,35 +429,56 @@ def load_aligner(
     bundle's ``use_fine``, chosen at calibration (:func:`calibrate_confidence`), g when unset."""
     model_dir = Path(model_dir)
     bpath = model_dir / BUNDLE
-    if not bpath.exists():
-        raise CorruptStateError(f"{model_dir} has no {BUNDLE}; train the alignment models first")
+    b = read_bundle(model_dir)
     try:
-        b = json.loads(bpath.read_text())
         name, mod = str(b["object"]), str(b["modality"])
-    except (OSError, json.JSONDecodeError, KeyError) as e:
-        raise CorruptStateError(f"{bpath} cannot be read: {e}") from e
+    except KeyError as e:
+        raise CorruptStateError(f"{bpath} cannot be read: it lacks {e}") from e
+    if not bundle_complete(b):
+        log.warning("%s: a training budget cut these models short (bundle complete=false)", model_dir)
     if object_name is not None and name != object_name:
         raise InvalidInputError(f"models in {model_dir} are for object {name!r}, not {object_name!r}")
     if modality is not None and mod != modality:
         raise InvalidInputError(f"models in {model_dir} are for modality {mod!r}, not {modality!r}")
-    seg = Segmenter.load(model_dir / b["segmenter"], role="object", object_name=name, modality=mod)
-    f = AlignmentModel.load(model_dir / b["coarse"], object_name=name, modality=mod, role="coarse")
+    seg = Segmenter.load(
+        bundle_member(model_dir, b.get("segmenter"), "segmenter"), role="object", object_name=name, modality=mod
+    )
+    f = AlignmentModel.load(
+        bundle_member(model_dir, b.get("coarse"), "coarse model"), object_name=name, modality=mod, role="coarse"
+    )
     use_fine = bool(b.get("use_fine", True)) if fine is None else fine
     g = (
-        AlignmentModel.load(model_dir / b["fine"], object_name=name, modality=mod, role="fine")
+        AlignmentModel.load(
+            bundle_member(model_dir, b["fine"], "fine model"), object_name=name, modality=mod, role="fine"
+        )
         if b.get("fine") and use_fine
         else None
     )
-    if not np.allclose(f.R_world_eef, np.array(b["R_world_eef"], float)) or (
-        g is not None and not np.allclose(g.R_world_eef, f.R_world_eef)
-    ):
+    try:
+        R_bundle = np.array(b["R_world_eef"], float)
+        same = np.allclose(f.R_world_eef, R_bundle) and (g is None or np.allclose(g.R_world_eef, f.R_world_eef))
+    except (KeyError, TypeError, ValueError) as e:
+        raise CorruptStateError(f"{bpath}: malformed R_world_eef ({e})") from e
+    if not same:
         raise CorruptStateError(f"{model_dir}: the models disagree on the reference pose")
     if servo is None:
-        sdict = {k: v for k, v in b.get("servo", {}).items() if k in ServoConfig.__dataclass_fields__}
-        servo = ServoConfig(**sdict)
+        sd = b.get("servo", {})
+        if not isinstance(sd, dict):
+            raise CorruptStateError(f"{bpath}: servo must be a JSON object; got {sd!r:.100}")
+        try:
+            servo = ServoConfig(**{k: v for k, v in sd.items() if k in ServoConfig.__dataclass_fields__})
+        except TypeError as e:
+            raise CorruptStateError(f"{bpath}: malformed servo settings ({e})") from e
     se3.check_rigid(f.R_world_eef, "R_world_eef")
-    eef_ref, obj_ref = _load_mask(model_dir / EEF_REFERENCE_MASK), _load_mask(model_dir / OBJECT_REFERENCE_MASK)
-    conf = ConfidenceModel.load(model_dir / CONFIDENCE) if (model_dir / CONFIDENCE).exists() else None
+    eef_ref = load_mask(model_dir / EEF_REFERENCE_MASK, seg.spec.resolution)
+    obj_ref = load_mask(model_dir / OBJECT_REFERENCE_MASK, seg.spec.resolution)
+    conf = None
+    cpath = model_dir / CONFIDENCE
+    if cpath.exists() or cpath.is_symlink():
+        d = read_json(cpath, MAX_JSON_BYTES, "confidence model")
+        if not isinstance(d, dict):
+            raise CorruptStateError(f"{cpath} is not a confidence model (not a JSON object)")
+        conf = ConfidenceModel.from_json(d, str(cpath))
     return VisualServoAligner(
         seg,
         f,
@@ -439,15 +490,6 @@ def load_aligner(
         confidence_model=conf,
         reference_depth_m=b.get("reference_depth_m"),
     )
-
-
-def _load_mask(path: Path) -> NDArray[np.bool_] | None:
-    if not path.exists():
-        return None
-    try:
-        return np.load(path).astype(bool)
-    except (OSError, ValueError) as e:
-        raise CorruptStateError(f"{path} cannot be read: {e}") from e
 
 
 def calibrate_confidence(
@@ -467,10 +509,7 @@ def calibrate_confidence(
     alignment) and the warning is logged; the error is re-raised with ``strict``."""
     model_dir = Path(model_dir)
     bpath = model_dir / BUNDLE
-    try:
-        bundle = json.loads(bpath.read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise CorruptStateError(f"{bpath} cannot be read: {e}") from e
+    bundle = read_bundle(model_dir)
     symmetry = Symmetry.from_json(bundle.get("symmetry"))
     full = load_aligner(model_dir, fine=True)
     variants = {"f->g": full, "f": load_aligner(model_dir, fine=False)} if full.fine is not None else {"f": full}

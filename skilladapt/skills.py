@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from skilladapt import se3
 from skilladapt.correction import adapt_delta, adapt_pose, adapt_twist
-from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError
+from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError
 
 F64 = NDArray[np.float64]
 
@@ -179,7 +179,7 @@ def adapt(skill: Skill, C_eef: ArrayLike) -> Skill:
 
 def save_skill(skill: Skill, path: str | Path) -> Path:
     """Write a skill to ``path`` (``.npz``), atomically."""
-    from skilladapt.io import atomic_write_bytes
+    from skilladapt.io import atomic_write_bytes, npz_bytes
 
     arrays: dict[str, Any]
     if isinstance(skill, PoseTrajectory):
@@ -193,30 +193,61 @@ def save_skill(skill: Skill, path: str | Path) -> Path:
         dt = skill.twists.dt
     else:
         raise InvalidInputError(f"save_skill takes a recorded skill; got {type(skill).__name__}")
-    import io
-
-    buf = io.BytesIO()
     header = json.dumps({"kind": arrays.pop("kind"), "dt": dt, "format": 1})
-    np.savez(buf, header=np.array(header), **arrays)
-    return atomic_write_bytes(Path(path), buf.getvalue())
+    return atomic_write_bytes(Path(path), npz_bytes({"header": np.array(header), **arrays}))
 
 
-def load_skill(path: str | Path) -> Skill:
-    """Read a skill written by :func:`save_skill`."""
+#: what each kind of skill file holds besides its header: array name -> its shape (-1: any length >= 1)
+SKILL_FIELDS: dict[str, dict[str, tuple[int, ...]]] = {
+    "pose_trajectory": {"T_world_start": (4, 4), "T_start_eef": (-1, 4, 4)},
+    "twist_sequence": {"twists_eef": (-1, 6)},
+    "dome": {"T_world_bottleneck": (4, 4), "twists_eef": (-1, 6)},
+}
+#: the largest skill file :func:`load_skill` reads (bytes): ~8 h of poses at 100 Hz
+MAX_SKILL_BYTES = 4 << 30
+
+
+def load_skill(path: str | Path, *, max_bytes: int = MAX_SKILL_BYTES) -> Skill:
+    """Read a skill written by :func:`save_skill`.
+
+    Anything else is a :class:`~skilladapt.errors.CorruptStateError` saying what is wrong: a
+    missing, truncated or garbled file, a directory or FIFO (refused without blocking, as
+    :class:`~skilladapt.errors.UnsafeFileError`), a file over ``max_bytes``, a bad header, an
+    unknown kind, a missing array, wrong shapes or dtypes (real floats expected), non-rigid poses."""
+    from skilladapt.io import parse_npz, read_bytes
+
     path = Path(path)
+    z = parse_npz(read_bytes(path, max_bytes, "skill file"), f"skill file {path}")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            kind = header["kind"]
-            dt = float(header["dt"])
-            if kind == "pose_trajectory":
-                return PoseTrajectory(z["T_world_start"], z["T_start_eef"], dt)
-            if kind == "twist_sequence":
-                return TwistSequence(z["twists_eef"], dt)
-            if kind == "dome":
-                return DomeSkill(z["T_world_bottleneck"], TwistSequence(z["twists_eef"], dt))
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+        h = z.get("header")
+        if h is None or h.shape != () or h.dtype.kind != "U":
+            raise ValueError("no text header (a 0-d string array 'header')")
+        header = json.loads(str(h))
+        if not isinstance(header, dict):
+            raise ValueError("the header is not a JSON object")
+        kind, dt = header.get("kind"), header.get("dt")
+        if kind not in SKILL_FIELDS:
+            raise CorruptStateError(
+                f"{path} holds an unknown skill kind {kind!r}; expected pose_trajectory, twist_sequence or dome"
+            )
+        if isinstance(dt, bool) or not isinstance(dt, int | float):
+            raise ValueError(f"dt must be a number of seconds; got {dt!r}")
+        arrays: dict[str, F64] = {}
+        for name, shape in SKILL_FIELDS[kind].items():
+            a = z.get(name)
+            if a is None:
+                raise ValueError(f"the {kind} skill lacks its array {name!r}")
+            fits = a.ndim == len(shape) and all(w in (-1, g) for w, g in zip(shape, a.shape, strict=True))
+            if a.dtype.kind not in "fiu" or not fits:
+                want = "(" + ", ".join("N" if w == -1 else str(w) for w in shape) + ")"
+                raise ValueError(f"{name} is {a.shape} {a.dtype}; expected real numbers of shape {want}")
+            arrays[name] = a.astype(np.float64)
+        if kind == "pose_trajectory":
+            return PoseTrajectory(arrays["T_world_start"], arrays["T_start_eef"], float(dt))
+        if kind == "twist_sequence":
+            return TwistSequence(arrays["twists_eef"], float(dt))
+        return DomeSkill(arrays["T_world_bottleneck"], TwistSequence(arrays["twists_eef"], float(dt)))
+    except CorruptStateError:
+        raise
+    except (ValueError, KeyError, TypeError, json.JSONDecodeError, SkillAdaptError) as exc:
         raise CorruptStateError(f"cannot read a skill from {path}: {exc}") from exc
-    raise CorruptStateError(
-        f"{path} holds an unknown skill kind {kind!r}; expected pose_trajectory, twist_sequence or dome"
-    )

@@ -25,7 +25,7 @@ from torch.nn import functional as F  # noqa: N812
 
 from skilladapt import se3
 from skilladapt.dataset import Ranges
-from skilladapt.errors import InvalidInputError
+from skilladapt.errors import CorruptStateError, InvalidInputError, SkillAdaptError
 from skilladapt.modelio import InputSpec, load_model, save_model
 from skilladapt.protocols import Frame
 from skilladapt.segment.unet import ConvBlock
@@ -231,19 +231,22 @@ class AlignmentModel:
         state, m = load_model(path, kind="align", object_name=object_name, modality=modality, input_spec=input_spec)
         if role is not None and m.get("role") != role:
             raise InvalidInputError(f"alignment model {path} is the {m.get('role')!r} model, not {role!r}")
-        net = AlignNet(AlignArch.from_json(m["arch"]))
         try:
+            net = AlignNet(AlignArch.from_json(m["arch"]))
             net.load_state_dict(state)
-        except RuntimeError as e:
-            from skilladapt.errors import CorruptStateError
-
-            raise CorruptStateError(f"alignment model {path}: weights do not fit the architecture: {e}") from e
-        return AlignmentModel(
-            net,
-            InputSpec.from_json(m["input"]),
-            Ranges.from_json(m["ranges"]),
-            np.array(m["R_world_eef"], float),
-            str(m["object"]),
-            str(m["role"]),
-            m.get("training"),
-        )
+            return AlignmentModel(
+                net,
+                InputSpec.from_json(m["input"]),
+                Ranges.from_json(m["ranges"]),
+                np.array(m["R_world_eef"], float),
+                str(m["object"]),
+                str(m["role"]),
+                m.get("training"),
+            )
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+            if isinstance(e, SkillAdaptError):
+                raise CorruptStateError(f"alignment model {path}: {e}") from e
+            raise CorruptStateError(
+                f"alignment model {path}: manifest or weights malformed (the weights must fit the "
+                f"architecture; {type(e).__name__}: {e})"
+            ) from e

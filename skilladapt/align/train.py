@@ -10,17 +10,20 @@ the reference pose (EEF segmenter on the reference frame). Per model:
 * **Loss**: smooth-L1 on the displacement ``N`` normalised per axis by the sampling range
   (translation in range units: the coarse x range ±6 cm makes 1 unit = 60 mm; rotation-vector
   components likewise); AdamW; cosine decay with warm-up over the planned steps (``epochs`` × steps per
-  epoch), so what is learned does not depend on the machine's speed or load; the wall-clock
-  ``budget_s`` is only a safety net (a run it stops is marked ``stopped_by_budget``); the epoch
-  with the lowest held-out error is kept.
-* **Checkpoint**: after every epoch (atomically) — an interrupted training resumes from it.
+  epoch), so what is learned does not depend on the machine's speed or load. Training stops after
+  ``epochs`` epochs; a wall-clock cap ``budget_s`` is off by default and only an explicit opt-in: a
+  run it cuts short is labelled ``complete: false`` (and ``stopped_by: "budget_s"``) in its stats,
+  which the model's manifest and the bundle carry. The epoch with the lowest held-out error is kept.
+* **Checkpoint**: after every epoch (atomically), as safetensors + JSON
+  (:mod:`skilladapt.checkpoint`, no pickle) — an interrupted or budget-stopped training resumes
+  from it. An old pickled ``*.ckpt`` file is deleted unread.
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
 import json
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -42,13 +45,22 @@ from skilladapt.augment import (
     procedural_backgrounds,
     test_time_input,
 )
+from skilladapt.checkpoint import (
+    discard_legacy,
+    finite_or_none,
+    flatten_optimizer,
+    load_checkpoint,
+    save_checkpoint,
+    unflatten_optimizer,
+    with_prefix,
+)
 from skilladapt.dataset import Ranges, Samples
-from skilladapt.errors import InvalidInputError
-from skilladapt.io import atomic_write_bytes
+from skilladapt.errors import CorruptStateError, InvalidInputError
 from skilladapt.modelio import InputSpec
 
 F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -61,7 +73,9 @@ class AlignTrainConfig:
     lr: float = 2e-3
     weight_decay: float = 1e-4
     epochs: int = 40
-    budget_s: float = 3600.0  # safety net only (training is epoch-limited)
+    #: opt-in wall-clock cap (s; None: off). Training is epoch-limited; a run the cap stops is
+    #: labelled ``complete: false`` and its checkpoint kept so that it can be resumed
+    budget_s: float | None = None
     val_fraction: float = 0.1
     seed: int = 0
     crop_margin: float = 0.12
@@ -187,7 +201,14 @@ def train_alignment_model(
     checkpoint: Path | None = None,
     progress: bool = True,
 ) -> AlignmentModel:
-    """Train one alignment model (f or g) on a :class:`TrainingSet`; resumes from ``checkpoint``."""
+    """Train one alignment model (f or g) on a :class:`TrainingSet`; resumes from ``checkpoint``.
+
+    ``checkpoint``: the stem of the checkpoint files (``<checkpoint>.safetensors`` and
+    ``<checkpoint>.json``, see :mod:`skilladapt.checkpoint`); a file at ``<checkpoint>`` itself
+    ending in ``.ckpt`` is an old pickled checkpoint and is deleted unread. A checkpoint of another
+    configuration or a damaged one is ignored (with a warning): training starts afresh.
+    ``config.budget_s`` (opt-in) stops training after that many seconds; the model's stats then say
+    ``complete: False``."""
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     n = len(ts.x)
@@ -219,32 +240,30 @@ def train_alignment_model(
         "best": None,
         "history": [],
     }
-    if checkpoint is not None and Path(checkpoint).exists():
-        ck = torch.load(io.BytesIO(Path(checkpoint).read_bytes()), weights_only=False)
-        if ck.get("fingerprint") == fp:
-            net.load_state_dict(ck["net"])
-            opt.load_state_dict(ck["opt"])
-            g.set_state(ck["gen"])
-            rng = np.random.default_rng()
-            rng.bit_generator.state = ck["rng"]
-            state = ck["state"]
+    if checkpoint is not None:
+        if Path(checkpoint).suffix == ".ckpt":
+            discard_legacy(Path(checkpoint))
+        resumed = _resume(Path(checkpoint), fp, net, opt, g)
+        if resumed is not None:
+            rng, state = resumed
 
     def save_ck() -> None:
         if checkpoint is None:
             return
-        buf = io.BytesIO()
-        torch.save(
-            {
-                "fingerprint": fp,
-                "net": net.state_dict(),
-                "opt": opt.state_dict(),
-                "gen": g.get_state(),
-                "rng": rng.bit_generator.state,
-                "state": state,
-            },
-            buf,
-        )
-        atomic_write_bytes(Path(checkpoint), buf.getvalue())
+        opt_tensors, opt_meta = flatten_optimizer(opt.state_dict())
+        tensors = {f"net.{k}": v for k, v in net.state_dict().items()}
+        tensors.update(opt_tensors)
+        tensors["gen"] = g.get_state()
+        if state["best"] is not None:
+            tensors.update({f"best.{k}": v for k, v in state["best"].items()})
+        meta = {
+            "fingerprint": fp,
+            "optimizer": opt_meta,
+            "numpy_rng": rng.bit_generator.state,
+            "state": {k: v for k, v in state.items() if k != "best"}
+            | {"best_val": finite_or_none(state["best_val"]), "has_best": state["best"] is not None},
+        }
+        save_checkpoint(Path(checkpoint), tensors, meta)
 
     Xv = test_time_input(X[val].float(), OBJ[val], EEF)
 
@@ -266,7 +285,7 @@ def train_alignment_model(
         losses = []
         for b in range(steps_per_epoch):
             elapsed = time.monotonic() - t_start
-            if elapsed > config.budget_s:
+            if config.budget_s is not None and elapsed > config.budget_s:
                 stop = True
                 break
             prog = state["step"] / max(planned, 1)
@@ -302,10 +321,22 @@ def train_alignment_model(
 
     pred = outputs_to_alignment(out, scales)
     ident = np.broadcast_to(np.eye(4), pred.shape)
+    complete = bool(state["epoch"] >= config.epochs)
+    if not complete:
+        log.warning(
+            "alignment model %s stopped by budget_s=%s after %d of %d epochs: labelled complete=False",
+            role,
+            config.budget_s,
+            state["epoch"],
+            config.epochs,
+        )
     stats = {
         "epochs": state["epoch"],
+        "epochs_planned": config.epochs,
         "steps": state["step"],
-        "stopped_by_budget": bool(state["epoch"] < config.epochs),
+        "complete": complete,
+        "stopped_by": "epochs" if complete else "budget_s",
+        "stopped_by_budget": not complete,
         "seconds": round(float(state["elapsed"]), 2),
         "img_per_s": round(seen / max(train_s, 1e-9), 1),
         "n_train": len(tr),
@@ -316,3 +347,46 @@ def train_alignment_model(
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()},
     }
     return AlignmentModel(net, ts.spec, ts.ranges, R_world_eef, object_name, role, stats)
+
+
+def _resume(
+    checkpoint: Path, fingerprint: str, net: AlignNet, opt: torch.optim.Optimizer, g: torch.Generator
+) -> tuple[np.random.Generator, dict[str, Any]] | None:
+    """Load the checkpoint into ``net``, ``opt`` and ``g``; the numpy RNG and the loop state.
+    None (start afresh) when there is none, it is another configuration's or it is damaged."""
+    try:
+        ck = load_checkpoint(checkpoint)
+        if ck is None:
+            return None
+        tensors, meta = ck
+        if meta.get("fingerprint") != fingerprint:
+            log.warning("checkpoint %s is of another configuration: training starts afresh", checkpoint)
+            return None
+        saved = dict(meta["state"])
+        state: dict[str, Any] = {
+            "epoch": int(saved["epoch"]),
+            "step": int(saved["step"]),
+            "elapsed": float(saved["elapsed"]),
+            "best_val": float("inf") if saved["best_val"] is None else float(saved["best_val"]),
+            "best": with_prefix(tensors, "best.") if saved["has_best"] else None,
+            "history": list(saved["history"]),
+        }
+        rng = np.random.default_rng()
+        rng.bit_generator.state = dict(meta["numpy_rng"])
+        net_state, opt_state = with_prefix(tensors, "net."), unflatten_optimizer(tensors, meta["optimizer"])
+        before = ({k: v.clone() for k, v in net.state_dict().items()}, opt.state_dict(), g.get_state())
+        try:
+            net.load_state_dict(net_state)
+            if state["best"] is not None:
+                AlignNet(net.arch).load_state_dict(state["best"])
+            opt.load_state_dict(opt_state)
+            g.set_state(tensors["gen"])
+        except BaseException:
+            net.load_state_dict(before[0])
+            opt.load_state_dict(before[1])
+            g.set_state(before[2])
+            raise
+        return rng, state
+    except (CorruptStateError, KeyError, TypeError, ValueError, RuntimeError) as e:
+        log.warning("checkpoint %s cannot be resumed (%s): training starts afresh", checkpoint, e)
+        return None

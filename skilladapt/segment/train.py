@@ -24,6 +24,7 @@ from the object masks afterwards).
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,13 +38,14 @@ from torch.nn import functional as F  # noqa: N812
 from tqdm.auto import tqdm
 
 from skilladapt.dataset import Dataset, Samples, modality_streams
-from skilladapt.errors import InvalidInputError, SegmentationQualityError
+from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
 from skilladapt.modelio import InputSpec, load_model, save_model
 from skilladapt.protocols import Frame
 from skilladapt.segment.flow import changed, clean_mask, dataset_masks, iou
 from skilladapt.segment.unet import UNet
 
 Mask = NDArray[np.bool_]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -53,7 +55,9 @@ class SegmenterConfig:
     steps: int = 600
     batch: int = 16
     lr: float = 3e-3
-    budget_s: float = 1200.0  # a safety net only: training is step-limited so results do not depend on load
+    #: opt-in wall-clock cap (s; None: off): training is step-limited so results do not depend on
+    #: load; a run the cap stops is labelled ``complete: False`` in its stats (and its manifest)
+    budget_s: float | None = None
     val_fraction: float = 0.1
     n_partners: int = 6
     seed: int = 0
@@ -109,10 +113,19 @@ class Segmenter:
         state, m = load_model(path, kind="segmenter", object_name=object_name, modality=modality)
         if role is not None and m.get("role") != role:
             raise InvalidInputError(f"segmenter {path} is a {m.get('role')!r} segmenter, not {role!r}")
-        arch = m["arch"]
-        net = UNet(int(arch["in_channels"]), tuple(arch["widths"]))
-        net.load_state_dict(state)
-        return Segmenter(net, InputSpec.from_json(m["input"]), str(m["role"]), str(m["object"]), m.get("training"))
+        try:
+            arch = m["arch"]
+            net = UNet(int(arch["in_channels"]), tuple(int(w) for w in arch["widths"]))
+            net.load_state_dict(state)
+            spec = InputSpec.from_json(m["input"])
+            return Segmenter(net, spec, str(m["role"]), str(m["object"]), m.get("training"))
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+            raise CorruptStateError(f"segmenter {path}: manifest or weights malformed ({type(e).__name__}: {e})") from e
+
+    @property
+    def complete(self) -> bool:
+        """False when an opt-in wall-clock budget cut the training short (``SegmenterConfig.budget_s``)."""
+        return self.stats.get("complete", True) is not False
 
 
 def primary_images(samples: Samples) -> NDArray[Any]:
@@ -183,12 +196,23 @@ def fit_unet(
         losses.append(float(loss.detach()))
         if step % 20 == 0:
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
-        if time.monotonic() - t0 > config.budget_s:
+        if config.budget_s is not None and time.monotonic() - t0 > config.budget_s:
             break
     net.eval()
     stopped_early = step + 1 < config.steps
+    if stopped_early:
+        log.warning(
+            "%s stopped by budget_s=%s after %d of %d steps: labelled complete=False",
+            desc,
+            config.budget_s,
+            step + 1,
+            config.steps,
+        )
     stats: dict[str, Any] = {
         "steps": step + 1,
+        "steps_planned": config.steps,
+        "complete": not stopped_early,
+        "stopped_by": "budget_s" if stopped_early else "steps",
         "stopped_by_budget": stopped_early,
         "seconds": round(time.monotonic() - t0, 2),
         "final_loss": float(np.mean(losses[-20:])),

@@ -69,7 +69,7 @@ def _rig_training_set(n, ranges, cfg):
 
 def test_alignment_model_trained_briefly_beats_the_identity():
     cfg = AlignTrainConfig(
-        size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, budget_s=600, n_backgrounds=32
+        size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, n_backgrounds=32
     )
     ts, ds = _rig_training_set(320, pipeline.TINY_RANGES, cfg)
     m = train_alignment_model(
@@ -81,19 +81,95 @@ def test_alignment_model_trained_briefly_beats_the_identity():
     assert m.stats["img_per_s"] > 0
 
 
-def test_training_resumes_from_its_checkpoint(tmp_path):
-    cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=2, budget_s=30, n_backgrounds=8)
+def test_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):
+    """A run interrupted after an epoch resumes from its safetensors + JSON checkpoint and ends
+    bit-identical to an uninterrupted one; a finished run extended by an epoch continues its history."""
+    import skilladapt.align.train as train_mod
+    from skilladapt.checkpoint import checkpoint_files
+
+    cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=3, n_backgrounds=8)
+    ts, ds = _rig_training_set(40, pipeline.TINY_RANGES, cfg)
+    kw = {"role": "coarse", "R_world_eef": ds.R_world_eef, "object_name": "h", "progress": False}
+    straight = train_alignment_model(ts, config=cfg, **kw)
+    assert straight.stats["complete"] and straight.stats["stopped_by"] == "epochs"
+
+    ck = tmp_path / "f.ckpt"
+    saves = []
+    real_save = train_mod.save_checkpoint
+
+    def save_then_die(*a, **k):
+        out = real_save(*a, **k)
+        saves.append(out)
+        if len(saves) == 2:
+            raise KeyboardInterrupt  # killed right after epoch 2's checkpoint
+        return out
+
+    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        train_alignment_model(ts, config=cfg, checkpoint=ck, **kw)
+    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    tensors, meta = checkpoint_files(ck)
+    assert tensors.exists() and meta.exists() and not ck.exists()
+    assert json.loads(meta.read_text())["meta"]["state"]["epoch"] == 2
+    resumed = train_alignment_model(ts, config=cfg, checkpoint=ck, **kw)
+    assert resumed.stats["history"] == straight.stats["history"]
+    for k, v in straight.net.state_dict().items():
+        assert torch.equal(v, resumed.net.state_dict()[k]), k
+
+    more = AlignTrainConfig(**{**cfg.__dict__, "epochs": 4})
+    m = train_alignment_model(ts, config=more, checkpoint=ck, **kw)
+    assert m.stats["epochs"] == 4 and [h["epoch"] for h in m.stats["history"]] == [1, 2, 3, 4]
+
+
+def test_an_old_pickled_checkpoint_is_deleted_unread(tmp_path, caplog):
+    """A planted ``.ckpt`` pickle would run code when unpickled: it is never opened."""
+    import pickle
+
+    marker = tmp_path / "pwned"
+
+    class Boom:
+        def __reduce__(self):
+            return (marker.write_text, ("ran",))
+
+    cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=1, n_backgrounds=8)
     ts, ds = _rig_training_set(40, pipeline.TINY_RANGES, cfg)
     ck = tmp_path / "f.ckpt"
-    train_alignment_model(
-        ts, role="coarse", R_world_eef=ds.R_world_eef, object_name="h", config=cfg, checkpoint=ck, progress=False
-    )
-    assert ck.exists()
-    more = AlignTrainConfig(**{**cfg.__dict__, "epochs": 3})
+    ck.write_bytes(pickle.dumps(Boom()))
+    with caplog.at_level("WARNING"):
+        m = train_alignment_model(
+            ts, role="coarse", R_world_eef=ds.R_world_eef, object_name="h", config=cfg, checkpoint=ck, progress=False
+        )
+    assert not marker.exists() and not ck.exists() and m.stats["epochs"] == 1
+    assert "old pickled checkpoint" in caplog.text
+
+
+def test_a_damaged_checkpoint_is_ignored_and_training_starts_afresh(tmp_path, caplog):
+    from skilladapt.checkpoint import checkpoint_files
+
+    cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=1, n_backgrounds=8)
+    ts, ds = _rig_training_set(40, pipeline.TINY_RANGES, cfg)
+    kw = {"role": "coarse", "R_world_eef": ds.R_world_eef, "object_name": "h", "progress": False}
+    ck = tmp_path / "f.ckpt"
+    train_alignment_model(ts, config=cfg, checkpoint=ck, **kw)
+    tensors, _ = checkpoint_files(ck)
+    tensors.write_bytes(tensors.read_bytes()[:-10])
+    more = AlignTrainConfig(**{**cfg.__dict__, "epochs": 2})
+    with caplog.at_level("WARNING"):
+        m = train_alignment_model(ts, config=more, checkpoint=ck, **kw)
+    assert "cannot be resumed" in caplog.text and [h["epoch"] for h in m.stats["history"]] == [1, 2]
+
+
+def test_a_budget_is_opt_in_and_labels_the_model_incomplete(tmp_path):
+    """No wall-clock cap unless asked for; a run the cap stops says ``complete: False``."""
+    assert AlignTrainConfig().budget_s is None
+    cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=50, n_backgrounds=8, budget_s=0.0)
+    ts, ds = _rig_training_set(40, pipeline.TINY_RANGES, cfg)
     m = train_alignment_model(
-        ts, role="coarse", R_world_eef=ds.R_world_eef, object_name="h", config=more, checkpoint=ck, progress=False
+        ts, role="coarse", R_world_eef=ds.R_world_eef, object_name="h", config=cfg, progress=False
     )
-    assert m.stats["epochs"] == 3 and [h["epoch"] for h in m.stats["history"]] == [1, 2, 3]
+    assert m.stats["complete"] is False and m.stats["stopped_by"] == "budget_s" and m.stats["epochs"] < 50
+    path = m.save(tmp_path / "f")
+    assert json.loads(path.read_text())["training"]["complete"] is False
 
 
 def test_end_to_end_smoke_on_the_synthetic_rig(tiny_models):
