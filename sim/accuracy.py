@@ -47,6 +47,7 @@ from skilladapt.sim import splits
 from skilladapt.sim.descriptions import load_scene, resolve_object
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.learning import DEFAULT_ROOT, ensure_models, reference_grasp, timings
+from skilladapt.sim.proxies import protocol_rig
 
 F64 = NDArray[np.float64]
 VARIANTS = ("none", "single-shot f", "f-only servo", "f->g servo")
@@ -153,7 +154,8 @@ def run(
         robot = SimRobot(world)
         bot = DisplacedRobot(robot)
         camera = SimCamera(world, modality, seed=stream_seed("accuracy", object_name, modality, seed))
-        rates = inference_rate(full, camera)
+        seen = protocol_rig(bot, camera)  # what the learned aligner receives: the protocols only
+        rates = inference_rate(full, seen[1])
         methods = {"single-shot f": (single_shot, full), "f-only servo": (servo, f_only), "f->g servo": (servo, full)}
         k = 0
         for i in range(K):
@@ -190,7 +192,7 @@ def run(
                             world.set_grasp(S)
                             bot.M = se3.identity()
                             robot.teleport_eef_to(world.T_world_ref)
-                            S_cache[v] = fn(al, bot, camera)
+                            S_cache[v] = fn(al, *seen)
                         S_X, s_info = S_cache[v]
                         if protocol == "emulated":
                             world.set_grasp(S)
@@ -199,7 +201,7 @@ def run(
                             world.set_grasp(D)
                             bot.M = se3.identity()
                         robot.teleport_eef_to(world.T_world_ref)
-                        D_X, d_info = fn(al, bot, camera)
+                        D_X, d_info = fn(al, *seen)
                         C = corrective_transform(S_X, D_X)
                         x_err[v]["S"].append(S_X)
                         x_err[v]["S_true"].append(R_grasp @ se3.inverse(S))

@@ -89,7 +89,8 @@ def collect(args: argparse.Namespace) -> int:
     )
     for what, d in (("empty gripper", eef_dir), (args.object, obj_dir)):
         ds = Dataset.open(d, require_complete=True)
-        print(f"{what}: {len(ds)} samples ({ds.modality}) in {d}")
+        robot_s = float(ds.manifest.extra.get("robot_time_s", 0.0))  # modelled for the sim's teleports
+        print(f"{what}: {len(ds)} samples ({ds.modality}) in {d}; {robot_s / 60:.1f} min of robot time")
     return 0
 
 
@@ -102,6 +103,7 @@ def train(args: argparse.Namespace) -> int:
     )
     t = timings(model_dir)
     steps = ("collect_eef_s", "collect_object_s", "eef_segmenter_s", "segmenters_s", "alignment_s", "calibrate_s")
+    steps += ("collect_eef_robot_s", "collect_object_robot_s")  # the collections' robot time (not compute)
     print(f"models: {model_dir}")
     print(
         "time: "
@@ -142,6 +144,7 @@ def align(args: argparse.Namespace) -> int:
     from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.learning import ModelPaths, models_ready
     from skilladapt.sim.objects import get_object
+    from skilladapt.sim.proxies import protocol_rig
     from skilladapt.sim.robot import SimRobot
     from skilladapt.sim.scene import build_world
 
@@ -163,7 +166,8 @@ def align(args: argparse.Namespace) -> int:
         D = _grasp(world, args, R_grasp)
         world.set_grasp(D)
         seed = stream_seed("align", args.object, args.modality, args.seed)
-        robot, camera = SimRobot(world), SimCamera(world, args.modality, seed=seed)
+        # the learned aligner receives the Robot / Camera protocols only (skilladapt.sim.proxies)
+        robot, camera = protocol_rig(SimRobot(world), SimCamera(world, args.modality, seed=seed))
         t0 = robot.now()
         try:
             a = aligner.align(robot, camera)

@@ -46,6 +46,7 @@ from skilladapt.sim.learning import (
     segmentation_eval,
     timings,
 )
+from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
 from skilladapt.sim.skills_scripted import record_demo
@@ -148,7 +149,8 @@ def run_demo(
         adapter = GraspAdapter({object_name: aligner})
         world.set_grasp(S)
         t0 = time.perf_counter()
-        s_align = adapter.record_skill_grasp(task.name, object_name, robot, camera)
+        seen = protocol_rig(robot, camera)  # what the learned aligner receives: the protocols only
+        s_align = adapter.record_skill_grasp(task.name, object_name, *seen)
         t_skill = time.perf_counter() - t0
         demo = record_demo(task, T_fix, S)
 
@@ -156,7 +158,7 @@ def run_demo(
         task.place_fixture(world.model, world.data, T_fix)
         world.set_grasp(D)
         t0 = time.perf_counter()
-        d_align = adapter.deploy(object_name, robot, camera)
+        d_align = adapter.deploy(object_name, *seen)
         t_deploy = time.perf_counter() - t0
         corr = adapter.correction(task.name)
         C_true = corrective_from_grasps(S, D)

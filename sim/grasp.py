@@ -16,6 +16,19 @@ Fingers close "until contact": the finger joints start at the object's ``grasp_h
 and are refined with signed geom distances (``mj_geomDistance``) so the pads touch the actual
 geometry at the grasp point. Invalid grasps raise :class:`~skilladapt.errors.InvalidInputError`
 saying which condition failed.
+
+Slip under load (:class:`GraspSlip`, on by default through ``SceneConfig.robot.slip``). The grasp is
+a weld, so nothing in the physics lets the object move in the fingers; a real pinch grasp creeps
+when a task loads it (a hammer strike, a peg pushed into its hole). After every control cycle the
+simulated robot sums the contact forces on the grasped object; each time the sum rises above
+``slip_force_n`` (default 15 N: a firm push, well above the weight of the tools) the grasp
+``T_eef_obj`` shifts by one random slip, drawn in the object frame: along the handle (O x) std
+0.3 mm, across it std 0.05 mm, and a rotation of std 0.15° per axis. One slip per loading event,
+not per cycle; drawn from the robot's seeded generator, so a run is deterministic per seed. The
+slipped grasp is the true grasp from then on (:func:`get_grasp`, what the oracle and the scoring
+read). Measured on the tasks' scripted runs (10 seeds x skill / no-adapt / oracle runs): peak
+contact forces 17 N (screwdriver) to 150-400 N (pegs, bread, spoon, wrench) and kN impulses (the
+hammer's strikes); 0.03 (screwdriver) to 4.5 (hammer) slips per run.
 """
 
 from __future__ import annotations
@@ -28,7 +41,7 @@ from numpy.typing import NDArray
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError
-from skilladapt.sim.scene import ObjectModel, SimWorld
+from skilladapt.sim.scene import ObjectModel, RobotRealism, SimWorld
 
 F64 = NDArray[np.float64]
 
@@ -317,3 +330,75 @@ class GraspSampler:
 
     def samples(self, n: int) -> list[F64]:
         return [self.sample() for _ in range(n)]
+
+
+def object_contact_force(world: SimWorld) -> float:
+    """Sum of the contact force magnitudes (N) on the grasped object's geoms in the live state."""
+    m, d = world.model, world.data
+    if d.ncon == 0 or len(world.object_geoms) == 0:
+        return 0.0
+    lut = _object_lut(world)
+    g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+    idx = np.nonzero(lut[g1] | lut[g2])[0]
+    total = 0.0
+    f = np.zeros(6)
+    for i in idx:
+        mujoco.mj_contactForce(m, d, int(i), f)
+        total += float(np.linalg.norm(f[:3]))
+    return total
+
+
+def _object_lut(world: SimWorld) -> NDArray[np.bool_]:
+    lut = getattr(world, "_object_geom_lut", None)
+    if lut is None:
+        lut = np.zeros(world.model.ngeom, dtype=bool)
+        lut[world.object_geoms] = True
+        world._object_geom_lut = lut  # type: ignore[attr-defined]
+    return lut
+
+
+class GraspSlip:
+    """The grasped object creeping in the fingers under load (see the module docstring).
+
+    ``update()`` after every control cycle: when the object's contact force rises above
+    ``realism.slip_force_n`` the grasp shifts by one random slip from ``rng``. ``slips`` counts them;
+    ``last_force_n`` is the force seen by the last update."""
+
+    def __init__(self, world: SimWorld, realism: RobotRealism, rng: np.random.Generator) -> None:
+        self.world = world
+        self.realism = realism
+        self.rng = rng
+        self.loaded = False
+        self.slips = 0
+        self.last_force_n = 0.0
+
+    def update(self) -> bool:
+        """Check the load once; returns whether the grasp slipped."""
+        if self.world.obj is None:
+            return False
+        f = object_contact_force(self.world)
+        self.last_force_n = f
+        loaded = f > self.realism.slip_force_n
+        rising = loaded and not self.loaded
+        self.loaded = loaded
+        if not rising:
+            return False
+        self.slip()
+        return True
+
+    def draw(self) -> F64:
+        """One random slip ``T_obj_obj'`` in the object frame (metres, radians)."""
+        r, g = self.realism, self.rng
+        t = g.normal(0.0, [r.slip_along_handle_std_m, r.slip_across_std_m, r.slip_across_std_m])
+        w = g.normal(0.0, np.radians(r.slip_rotation_std_deg), 3)
+        return se3.make(se3.so3_exp(w), t)
+
+    def slip(self) -> F64:
+        """Shift the grasp by one slip now; returns the new ``T_eef_obj``."""
+        w = self.world
+        T = get_grasp(w) @ self.draw()
+        _place_object(w, T)
+        w.T_eef_obj_current = T.copy()
+        mujoco.mj_kinematics(w.model, w.data)
+        self.slips += 1
+        return T

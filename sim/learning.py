@@ -34,12 +34,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import pipeline
+from skilladapt import pipeline, se3
 from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
 from skilladapt.io import atomic_write_json
 from skilladapt.protocols import Frame
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
+from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
 from skilladapt.symmetry import Symmetry
@@ -63,10 +64,44 @@ def reference_grasp(object_name: str) -> F64:
     return np.eye(4)
 
 
-def object_symmetry(object_name: str) -> Symmetry | None:
-    """The symmetry an object declares (in the EEF frame of its reference grasp), or None."""
+#: how far (degrees) the simulated user's declared symmetry axis is tilted off the true one: a user
+#: reads the axis of the held tool off by eye or a drawing, a few degrees out
+DECLARED_AXIS_ERROR_DEG = 3.0
+
+
+def true_object_symmetry(object_name: str) -> Symmetry | None:
+    """The simulator's true symmetry of an object in the EEF frame of its reference grasp, or None
+    (ground truth: scoring only; what the method is given is :func:`object_symmetry`)."""
     axis = get_object(object_name).symmetry_axis
     return None if axis is None else Symmetry.from_object(axis, reference_grasp(object_name))
+
+
+def tilted_symmetry(symmetry: Symmetry, angle_deg: float, seed: int) -> Symmetry:
+    """``symmetry`` with its axis tilted by ``angle_deg`` about a seeded random direction
+    perpendicular to it (same point on the line)."""
+    if not (np.isfinite(angle_deg) and 0.0 <= angle_deg <= 90.0):
+        raise InvalidInputError(f"a declared axis error must be in [0, 90] degrees; got {angle_deg}")
+    u = np.asarray(symmetry.axis_eef, float)
+    v = np.random.default_rng(seed).normal(size=3)
+    v -= float(v @ u) * u
+    v /= np.linalg.norm(v)
+    a = se3.so3_exp(v * np.radians(angle_deg)) @ u
+    return Symmetry((float(a[0]), float(a[1]), float(a[2])), symmetry.point_eef_m)
+
+
+def object_symmetry(
+    object_name: str, *, axis_error_deg: float = DECLARED_AXIS_ERROR_DEG, seed: int = 0
+) -> Symmetry | None:
+    """The symmetry the user declares for an object (EEF frame of its reference grasp), or None.
+
+    A declaration, not the truth: the sim's user declares the true axis tilted by ``axis_error_deg``
+    (default :data:`DECLARED_AXIS_ERROR_DEG`, 3°) in a direction drawn from ``seed`` and the object's
+    name, as a person measuring a held glass would. ``axis_error_deg=0`` gives the truth
+    (:func:`true_object_symmetry`). ``tests/sim/test_robot_realism.py`` measures what the tilt costs."""
+    truth = true_object_symmetry(object_name)
+    if truth is None or axis_error_deg == 0.0:
+        return truth
+    return tilted_symmetry(truth, axis_error_deg, stream_seed("declared symmetry", object_name, seed))
 
 
 def _fingerprint(value: Any) -> str:
@@ -293,9 +328,12 @@ def _ensure(
         """Algorithm 1 on the sim: ``held`` is the object in the gripper (None: the empty gripper)."""
         world = _world(scene, held)
         try:
-            robot = SimRobot(world)
             seed = stream_seed("collect", held or "eef", modality, scene.seed, cfg.collect.seed)  # its own noise
-            camera = SimCamera(world, modality, seed=seed)
+            # the method sees the Robot / Camera protocols only (sim.proxies); the robot's own errors
+            # (encoder noise, arrivals) are drawn per collection too
+            robot, camera = protocol_rig(
+                SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
+            )
             common = {"config": cfg.collect, "R_world_eef": world.T_world_ref, "move": robot.teleport_eef_to}
             if held is None:
                 pipeline.collect_eef(robot, camera, paths.eef_data, progress=progress, **common)
@@ -327,6 +365,10 @@ def _ensure(
     paths.models.mkdir(parents=True, exist_ok=True)
     cached("collect_eef_s", collect_eef, paths.eef_data)
     cached("collect_object_s", collect_object, paths.data)
+    # the robot time the collections took (the sim teleports: its modelled time, skilladapt.collect),
+    # beside their compute time; "_robot_s" keys are not part of total_s
+    for key, where in (("collect_eef_robot_s", paths.eef_data), ("collect_object_robot_s", paths.data)):
+        timings[key] = _robot_time_s(where)
     if collect_only:
         atomic_write_json(paths.timings, timings)
         return paths.data
@@ -381,13 +423,27 @@ def _ensure(
             paths.data, paths.models, config=cfg, progress=progress, symmetry=object_symmetry(object_name)
         ),
     )
-    timings["total_s"] = sum(v for k, v in timings.items() if k.endswith("_s") and k != "total_s")
+    timings["total_s"] = _total_s(timings)
     timings["cpu_load_1min"] = os.getloadavg()[0]  # the machine's load when it finished (shared CPUs)
     timings["torch_threads"] = float(__import__("torch").get_num_threads())
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
     _finish(paths, object_name, modality, scene, cfg)
     return paths.models
+
+
+def _total_s(t: dict[str, float]) -> float:
+    """The pipeline's compute time: its steps' seconds, not the collections' robot time."""
+    return sum(v for k, v in t.items() if k.endswith("_s") and k != "total_s" and not k.endswith("_robot_s"))
+
+
+def _robot_time_s(dataset_dir: Path) -> float:
+    """The robot time a collection took (its manifest's ``extra["robot_time_s"]``; 0 when not recorded)."""
+    try:
+        m = json.loads((Path(dataset_dir) / "manifest.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return 0.0
+    return float((m.get("extra") or {}).get("robot_time_s", 0.0))
 
 
 def _publish(cache: Path, make: Callable[[Path], Any]) -> None:
@@ -424,11 +480,13 @@ def _finish(
         world = _world(scene, object_name)
         try:
             seed = stream_seed("calibrate", object_name, modality, scene.seed)
-            robot, camera = SimRobot(world), SimCamera(world, modality, seed=seed)
+            robot, camera = protocol_rig(
+                SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
+            )
             _timed(t, "calibrate_s", lambda: pipeline.calibrate_confidence(m, robot, camera, n=cfg.calibration_n))
         finally:
             world.close()
-        t["total_s"] = sum(v for k, v in t.items() if k.endswith("_s") and k != "total_s")
+        t["total_s"] = _total_s(t)
         atomic_write_json(paths.timings, t)
     _evaluate_segmentation(paths, object_name, scene)
 

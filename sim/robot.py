@@ -18,13 +18,19 @@ fast enough for ≥ 15 collected samples/s.
 The solver: ``dq = Jᵀ(JJᵀ + λ²I)⁻¹ e + (I - J⁺J) dq₀`` with ``e`` the 6-D pose error (world frame),
 ``dq₀`` a null-space pull towards a rest posture and away from joint limits (the Sawyer has 7
 joints, one redundant DoF), joint limits enforced by clipping, random restarts when a solve
-stalls, and :class:`~skilladapt.errors.UnreachablePoseError` when none converges.
+stalls, and :class:`~skilladapt.errors.UnreachablePoseError` when none converges. The random
+restart postures of a solve are drawn from a generator seeded by that solve's own inputs (the
+target, the warm start, the solver's ``seed``; :func:`_restart_rng`): the same target from the same
+state gives the same joints whatever was solved before (issue 15: a generator carried over between
+trials made the earlier trials choose the IK branch).
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -32,7 +38,8 @@ from numpy.typing import NDArray
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
-from skilladapt.sim.scene import SimWorld
+from skilladapt.sim.grasp import GraspSlip
+from skilladapt.sim.scene import RobotRealism, SimWorld
 
 F64 = NDArray[np.float64]
 
@@ -96,10 +103,8 @@ class IKSolver:
     limit_margin_rad: float = 0.3
     seed: int = 0
     q_rest: F64 | None = None
-    _rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._rng = np.random.default_rng(self.seed)
         w = self.world
         self.lo = w.arm_limits[:, 0].copy()
         self.hi = w.arm_limits[:, 1].copy()
@@ -183,7 +188,9 @@ class IKSolver:
         best = self._solve_from(T, q0, iters)
         total = best.iterations
         seeds = [self.q_rest] if n_restarts > 0 else []
-        seeds += [self._rng.uniform(self.lo, self.hi) for _ in range(max(0, n_restarts - 1))]
+        if n_restarts > 1:
+            rng = _restart_rng(self.seed, "solve", T, q0)
+            seeds += [rng.uniform(self.lo, self.hi) for _ in range(n_restarts - 1)]
         k = 0
         for s in seeds:
             if best.success:
@@ -228,7 +235,8 @@ class IKSolver:
             s[6] += d6
             seeds.append(s)
         seeds.append(np.asarray(self.q_rest, float))
-        seeds += [self._rng.uniform(self.lo, self.hi) for _ in range(max(0, self.restarts - 1))]
+        rng = _restart_rng(self.seed, "nearest", np.asarray(T_world_eef, float), q_from)
+        seeds += [rng.uniform(self.lo, self.hi) for _ in range(max(0, self.restarts - 1))]
         best, best_jump = None, np.inf
         for s in seeds:
             r = self.solve(T_world_eef, np.clip(s, self.lo, self.hi), restarts=0)
@@ -238,6 +246,18 @@ class IKSolver:
         if best is None:
             return self.solve_or_raise(T_world_eef, q_from)  # raises unless its own restarts converge
         return best
+
+
+def _restart_rng(seed: int, kind: str, T: F64, q0: F64) -> np.random.Generator:
+    """The generator of one solve's random restart postures: a function of the solve's own inputs
+    (the solver's ``seed``, which search, the target's and the warm start's exact float64 bytes), so no
+    state carries over from one solve to the next."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(kind.encode())
+    h.update(np.ascontiguousarray(T, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(q0, dtype=np.float64).tobytes())
+    words = np.frombuffer(h.digest(), dtype=np.uint32).tolist()
+    return np.random.default_rng([int(seed) & 0xFFFFFFFF, *words])
 
 
 def reference_posture(world: SimWorld, ik: IKSolver | None = None) -> F64:
@@ -298,6 +318,43 @@ class SimRobot:
     is given ``q + (kv/kp) q̇_d`` (``q̇_d`` the commanded joint velocity), which turns its
     ``kp (q_cmd - q) - kv q̇`` into a PD on the tracking error: a streamed path is tracked without the
     velocity lag (~4 mm at 5 cm/s before, < 1 mm now). When no new command comes the servo holds ``q``.
+
+    **An uncalibrated arm** (``realism``, default ``world.config.robot``, a
+    :class:`~skilladapt.sim.scene.RobotRealism`; ``RobotRealism.off()`` for a perfect arm). The
+    controller works in its own joint coordinates, the *encoder* readings ``q_enc = q + δ + n``:
+
+    * ``δ``, the joint zero offsets (calibration error), drawn once per arm from
+      ``realism.calibration_seed``: std 0.06° per joint. A Sawyer-class arm without a kinematic
+      calibration is ~1 mm off in absolute position: over 40 calibration seeds these offsets put the
+      true EEF 1.0 mm (RMS) from where the controller believes it at the reference pose; seed 0 (the
+      default arm) 0.84 mm / 0.066°. The error is consistent (the same posture, the same error) but
+      not a fixed EEF offset: it changes with the posture, so two IK postures of one pose (the
+      redundant 7th joint) differ by ~0.06 mm, and poses across the workspace by more.
+    * ``n``, encoder noise, fresh at every reading: std 0.002° per joint (a few counts of a
+      high-resolution absolute encoder), 0.04 mm RMS at the EEF.
+
+    :meth:`eef_pose` (what the method sees, the protocol's "measured" pose) is the forward
+    kinematics of the nominal model at ``q_enc``; commands are solved by IK on the same nominal model
+    and executed as ``q_enc - δ``, so commanding ``T`` puts the true EEF slightly off ``T``, the same
+    way every time, while the arm reports ``T``. :meth:`true_eef_pose` is the truth (the simulator's
+    scoring and the oracle use it; the method never does).
+
+    * Repeatability: every arrival (the end of a teleport or a move) lands off its command by a
+      random joint error, std 0.0022° per joint: ISO 9283 repeatability (mean + 3 std of the distance
+      to the mean arrival) 0.09 mm at the EEF alone, the Sawyer's published ±0.1 mm; 0.14 mm with
+      the posture-dependent calibration error of the default arm. The encoders see it (it is a real
+      displacement), so the reported pose follows it.
+    * Slip: the grasped object shifts in the fingers under load (:class:`~skilladapt.sim.grasp.GraspSlip`,
+      checked after every control cycle).
+    * Robot time: a teleport advances :meth:`now` (and so the frames' timestamps) by the time the
+      same joint motion takes at the arm's planned joint speed and acceleration limits plus a settle
+      time (:func:`joint_move_time`; Rethink's ``sawyer_moveit_config`` limits, 0.75-1.0 rad/s and
+      2 rad/s², and 0.3 s settle). That is the robot time reported for a collection; moves and servo
+      cycles take their simulated time as before.
+
+    The random draws (noise, repeatability, slip) come from one generator seeded by ``noise_seed``
+    (default ``world.config.seed``); two robots with different seeds (the empty-gripper and the
+    object collections) draw different errors; :meth:`reseed` restarts it (one trial, one stream).
     """
 
     def __init__(
@@ -313,6 +370,8 @@ class SimRobot:
         settle_time_s: float = 1.0,
         ik: IKSolver | None = None,
         velocity_feedforward: bool = True,
+        realism: RobotRealism | None = None,
+        noise_seed: int | Sequence[int] | None = None,
     ) -> None:
         self.world = world
         dt = world.config.control_dt if control_dt is None else float(control_dt)
@@ -339,6 +398,17 @@ class SimRobot:
         kv = -m.actuator_biasprm[world.arm_actuators, 2]
         self._lead_s = np.where(kp > 0, kv / np.maximum(kp, 1e-12), 0.0)
         self._q_ref: F64 | None = None
+        self.realism = _check_realism(world.config.robot if realism is None else realism, len(world.arm_qpos_adr))
+        #: the joint zero offsets δ (rad) of this arm's encoders: q_enc = q_true + δ (+ noise)
+        self.joint_offset_rad = joint_offsets(self.realism, len(world.arm_qpos_adr))
+        self._slip: GraspSlip | None = None
+        self.reseed(world.config.seed if noise_seed is None else noise_seed)
+
+    def reseed(self, seed: int | Sequence[int]) -> None:
+        """Restart the generator of the encoder noise, the arrival errors and the slips from ``seed``."""
+        words = [int(seed)] if np.ndim(seed) == 0 else [int(x) for x in seed]  # type: ignore[union-attr]
+        self._rng = np.random.default_rng([0x5A7E, *(w % (1 << 64) for w in words)])
+        self._slip = GraspSlip(self.world, self.realism, self._rng) if self.realism.slip else None
 
     # ---- Robot protocol ------------------------------------------------------------------------
 
@@ -350,6 +420,12 @@ class SimRobot:
         return float(self.world.data.time)
 
     def eef_pose(self) -> F64:
+        """The measured ``T_world_eef``: the nominal forward kinematics at the encoder reading (the
+        controller's belief; see the class docstring). The truth is :meth:`true_eef_pose`."""
+        return self.ik.fk(self.joint_positions)
+
+    def true_eef_pose(self) -> F64:
+        """The true ``T_world_eef`` (simulator ground truth: scoring and the oracle only)."""
         return self.world.eef_pose()
 
     def move_eef_to(self, T_world_eef: NDArray[np.float64], *, max_duration_s: float | None = None) -> None:
@@ -387,7 +463,8 @@ class SimRobot:
             reconfigured = self.now() - t0 + m * self._dt > budget
             for k in range(1, m + 1):
                 self._command(q + (q_goal - q) * (k / m))
-        self._command(q_goal)
+        # the arrival: the servo settles where the arm's repeatability lets it
+        self._command(q_goal + self._arrival_error())
         # settle on the goal
         deadline = min(budget, dur + self.settle_time_s)
         if reconfigured:
@@ -418,12 +495,19 @@ class SimRobot:
     # ---- extras --------------------------------------------------------------------------------
 
     def teleport_eef_to(self, T_world_eef: NDArray[np.float64]) -> F64:
-        """Kinematic move (no dynamics, no time passes): IK, set the joints, ``mj_forward``.
+        """Kinematic move (no dynamics): IK on the nominal model, set the joints (plus the arrival
+        error), ``mj_forward``. With ``realism.robot_time`` the robot's clock advances by the time
+        the move would take (:func:`joint_move_time`), else no time passes.
 
-        Returns the joint positions. Raises :class:`UnreachablePoseError`."""
+        Returns the commanded joint positions (the controller's coordinates). Raises
+        :class:`UnreachablePoseError`."""
         T = se3.check_rigid(T_world_eef, "T_world_eef")
-        q = self.ik.solve_or_raise(T, self.world.arm_qpos)
-        self.world.set_arm_qpos(q)
+        q_from = self.world.arm_qpos + self.joint_offset_rad
+        q = self.ik.solve_or_raise(T, q_from)
+        self.world.set_arm_qpos(q - self.joint_offset_rad + self._arrival_error())
+        if self.realism.robot_time:
+            r = self.realism
+            self.world.data.time += joint_move_time(q - q_from, r.joint_speed_rad_s, r.joint_accel_rad_s2, r.settle_s)
         return q
 
     def hold(self, duration_s: float) -> None:
@@ -433,25 +517,40 @@ class SimRobot:
 
     @property
     def joint_positions(self) -> F64:
-        return self.world.arm_qpos
+        """The encoder reading ``q_enc = q_true + δ + noise`` (rad): what the controller measures."""
+        q = self.world.arm_qpos + self.joint_offset_rad
+        if self.realism.encoder_noise:
+            q = q + self._rng.normal(0.0, np.radians(self.realism.encoder_noise_std_deg), q.shape)
+        return q
+
+    def _arrival_error(self) -> F64:
+        n = len(self.world.arm_qpos_adr)
+        if not self.realism.repeatability:
+            return np.zeros(n)
+        return self._rng.normal(0.0, np.radians(self.realism.repeatability_std_deg), n)
 
     def _pose_error(self, T_goal: F64) -> tuple[float, float]:
         T = self.eef_pose()
         return float(np.linalg.norm(T[:3, 3] - T_goal[:3, 3])), float(se3.geodesic_angle(T[:3, :3].T @ T_goal[:3, :3]))
 
-    @property
-    def commanded_q(self) -> F64:
-        """The joint positions last commanded (without the velocity feed-forward), a copy."""
+    def _commanded_true(self) -> F64:
         w = self.world
         ctrl = w.data.ctrl[w.arm_actuators]
         if self._q_ref is None or not np.array_equal(ctrl, self._q_ref):
             return ctrl.copy()  # someone else set the controls (reset, set_arm_qpos): start from them
         return self._q_ref.copy()
 
+    @property
+    def commanded_q(self) -> F64:
+        """The joint positions last commanded (without the velocity feed-forward), in the
+        controller's joint coordinates (the servo's true targets plus the offsets δ), a copy."""
+        return self._commanded_true() + self.joint_offset_rad
+
     def _command(self, q: F64) -> None:
+        """Command controller joint positions ``q`` for one cycle (the servo gets ``q - δ``)."""
         w = self.world
-        q = np.asarray(q, float)
-        prev = self.commanded_q
+        q = np.asarray(q, float) - self.joint_offset_rad
+        prev = self._commanded_true()
         if self.velocity_feedforward:
             w.data.ctrl[w.arm_actuators] = q + self._lead_s * (q - prev) / self._dt
             self._step()
@@ -464,6 +563,54 @@ class SimRobot:
 
     def _step(self) -> None:
         self.world.step(self._substeps)
+        if self._slip is not None:
+            self._slip.update()
+
+
+def joint_offsets(realism: RobotRealism, n_joints: int = 7) -> F64:
+    """The arm's joint zero offsets δ (rad): ``N(0, joint_offset_std_deg)`` per joint from
+    ``realism.calibration_seed`` (zeros without ``realism.calibration``)."""
+    if not realism.calibration:
+        return np.zeros(n_joints)
+    rng = np.random.default_rng([0xCA1B, int(realism.calibration_seed) & 0xFFFFFFFF])
+    return rng.normal(0.0, np.radians(realism.joint_offset_std_deg), n_joints)
+
+
+def joint_move_time(
+    dq: NDArray[np.float64], speed_rad_s: Sequence[float], accel_rad_s2: Sequence[float], settle_s: float = 0.0
+) -> float:
+    """Seconds a synchronised joint move by ``dq`` (rad) takes: each joint's trapezoidal (or
+    triangular, when it never reaches full speed) profile at its speed and acceleration limit, the
+    slowest joint deciding, plus ``settle_s``."""
+    d = np.abs(np.asarray(dq, float))
+    v, a = np.asarray(speed_rad_s, float), np.asarray(accel_rad_s2, float)
+    full = d >= v * v / a
+    t = np.where(full, d / v + v / a, 2.0 * np.sqrt(d / a))
+    return float(t.max(initial=0.0)) + float(settle_s)
+
+
+def _check_realism(r: RobotRealism, n_joints: int) -> RobotRealism:
+    if not isinstance(r, RobotRealism):
+        raise InvalidInputError(f"realism must be a skilladapt.sim.scene.RobotRealism; got {type(r).__name__}")
+    stds = {
+        "joint_offset_std_deg": r.joint_offset_std_deg,
+        "encoder_noise_std_deg": r.encoder_noise_std_deg,
+        "repeatability_std_deg": r.repeatability_std_deg,
+        "slip_along_handle_std_m": r.slip_along_handle_std_m,
+        "slip_across_std_m": r.slip_across_std_m,
+        "slip_rotation_std_deg": r.slip_rotation_std_deg,
+        "settle_s": r.settle_s,
+    }
+    bad = {k: v for k, v in stds.items() if not (np.isfinite(v) and v >= 0)}
+    if bad:
+        raise InvalidInputError(f"RobotRealism: {bad} must be finite and >= 0")
+    if not (np.isfinite(r.slip_force_n) and r.slip_force_n > 0):
+        raise InvalidInputError(f"RobotRealism.slip_force_n must be a positive force (N); got {r.slip_force_n}")
+    for name in ("joint_speed_rad_s", "joint_accel_rad_s2"):
+        v = np.asarray(getattr(r, name), float)
+        if v.shape != (n_joints,) or not (np.isfinite(v).all() and (v > 0).all()):
+            raise InvalidInputError(f"RobotRealism.{name} must be {n_joints} positive limits; got {getattr(r, name)}")
+    return r
 
 
 def time_ik(world: SimWorld, n: int = 50, seed: int = 0) -> dict[str, float]:

@@ -20,6 +20,13 @@ collection (a subset of a uniform box would hold ``fine_scale⁶`` of the data: 
 
 Sample ``i`` draws its displacement from ``np.random.default_rng([seed, i, attempt])``, so a resumed
 collection produces the same dataset as an uninterrupted one.
+
+Robot time. The dataset's manifest records ``extra["robot_time_s"]``: how far the robot's clock
+(:meth:`Robot.now`) advanced during the collection, from the first move to the return to the
+reference pose, summed over resumed sessions. On a real arm that is the collection's duration on the
+robot; the simulator teleports for speed and advances its clock by the time each move would take at
+the arm's joint limits plus a settle time (:meth:`skilladapt.sim.robot.SimRobot.teleport_eef_to`), so
+there it is that modelled robot time, not the compute time the collection took.
 """
 
 from __future__ import annotations
@@ -82,7 +89,8 @@ def collect(
     ``R_world_eef``: the reference pose (default: where the EEF is now). ``move``: how to send the
     EEF to a pose (default ``robot.move_eef_to``; a simulator may pass a faster kinematic move).
     With ``resume`` an existing partial dataset in ``root`` is continued (its settings must match).
-    A pose the robot refuses (:class:`UnreachablePoseError`) is replaced by a fresh draw.
+    A pose the robot refuses (:class:`UnreachablePoseError`) is replaced by a fresh draw. The
+    manifest's ``extra["robot_time_s"]`` is the robot time the collection took (module docstring).
     """
     root = Path(root)
     if n_samples < 1:
@@ -133,6 +141,8 @@ def collect(
     fine_fraction = float(writer.manifest.extra.get("fine_fraction", fine_fraction))
     fine_ranges = writer.manifest.fine_ranges
 
+    robot_time_s = float(writer.manifest.extra.get("robot_time_s", 0.0))
+    t_start, count0, had_reference = robot.now(), writer.count, writer.has_reference
     if not writer.has_reference:
         do_move(R)
         writer.set_reference(camera.capture(), robot.eef_pose())
@@ -158,8 +168,10 @@ def collect(
             # label from the measured pose (forward kinematics), not the command
             writer.append(frame, se3.project_to_se3(se3.inverse(R) @ T_meas), T_meas)
             bar.update(1)
+        do_move(R)
     finally:
         bar.close()
         writer.manifest.extra["skipped"] = skipped
-    do_move(R)
+        if writer.count > count0 or not had_reference:  # re-opening a finished dataset adds nothing
+            writer.manifest.extra["robot_time_s"] = robot_time_s + max(0.0, robot.now() - t_start)
     return writer.finalize()

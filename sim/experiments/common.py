@@ -23,8 +23,9 @@ from numpy.typing import NDArray
 from skilladapt import se3
 from skilladapt.adapter import GraspAdapter
 from skilladapt.errors import SkillAdaptError
-from skilladapt.sim.experiments.methods import CAMERA_MODALITY, MethodContext, build_aligner
+from skilladapt.sim.experiments.methods import CAMERA_MODALITY, LEARNED, MethodContext, build_aligner
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
+from skilladapt.sim.proxies import protocol_rig
 
 F64 = NDArray[np.float64]
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
@@ -79,6 +80,8 @@ def align_pair(
     try:
         aligner = build_aligner(spec.method, world, camera, ctx, seed=int(spec.rng_seed("aligner")[-1]))
         adapter = GraspAdapter({world.obj.name: aligner})
+        if spec.method in LEARNED:  # the learned method receives the Robot / Camera protocols only
+            robot, camera = protocol_rig(robot, camera)
         t0 = robot.now()
         a_s = adapter.record_skill_grasp("skill", world.obj.name, robot, camera)
         out["skill_robot_s"] = robot.now() - t0

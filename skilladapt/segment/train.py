@@ -253,7 +253,9 @@ def train_eef_segmenter(
     return Segmenter(net, spec, "eef", "eef", stats)
 
 
-PAIR_ATOL_N = 1e-6  # displacements of paired samples are the same draws
+#: measured displacements of paired samples: the same draws, landed within the arm's repeatability
+#: and read through its encoders (~0.1 mm, ~0.1 mrad apart); two different draws differ by centimetres
+PAIR_ATOL_N = 1e-3
 PAIR_ATOL_M = 1e-3  # measured EEF positions of paired samples (1 mm)
 
 

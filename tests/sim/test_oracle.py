@@ -8,6 +8,7 @@ from skilladapt import se3
 from skilladapt.aligner import Aligner
 from skilladapt.correction import corrective_transform
 from skilladapt.sim import GraspSampler, Oracle, OracleAligner, SimCamera, SimRobot, set_grasp
+from skilladapt.sim.scene import RobotRealism
 
 
 def test_true_poses(box_world):
@@ -18,7 +19,8 @@ def test_true_poses(box_world):
 
 def test_corrective_transform_and_oracle_aligner(fresh_box_world):
     world = fresh_box_world
-    robot, cam = SimRobot(world), SimCamera(world, "rgb", resolution=(32, 32))
+    # a perfect arm: commanding T puts the EEF at T (the calibration error is the arm's, not the oracle's)
+    robot, cam = SimRobot(world, realism=RobotRealism.off()), SimCamera(world, "rgb", resolution=(32, 32))
     R = se3.identity()  # reference grasp
     S, D = GraspSampler(world, seed=0).samples(2)
     aligner = OracleAligner(world, R)

@@ -9,6 +9,8 @@ from skilladapt import se3
 from skilladapt.errors import InvalidTransformError, UnreachablePoseError
 from skilladapt.protocols import Robot
 from skilladapt.sim import IKSolver, SimRobot
+from skilladapt.sim.robot import joint_move_time
+from skilladapt.sim.scene import RobotRealism
 
 
 def test_is_a_robot(box_world):
@@ -120,14 +122,34 @@ def test_servo_eef_is_one_control_cycle_towards_the_target(fresh_box_world):
     assert np.linalg.norm(robot.eef_pose()[:3, 3] - target[:3, 3]) < 1e-3
 
 
-def test_teleport_is_kinematic_and_exact(fresh_box_world):
+def test_teleport_is_kinematic_and_exact_on_a_perfect_arm(fresh_box_world):
     world = fresh_box_world
-    robot = SimRobot(world)
+    robot = SimRobot(world, realism=RobotRealism.off())
     T = world.T_world_ref @ se3.from_xyz_rotvec([0.1, 0.05, -0.05, 0.3, 0.2, -0.4])
     t0 = robot.now()
     robot.teleport_eef_to(T)
     assert robot.now() == t0
     np.testing.assert_allclose(robot.eef_pose(), T, atol=2e-5)
+    np.testing.assert_array_equal(robot.eef_pose(), robot.true_eef_pose())
+
+
+def test_teleport_on_the_default_arm_takes_robot_time_and_reports_the_command(fresh_box_world):
+    world = fresh_box_world
+    robot = SimRobot(world)
+    robot.teleport_eef_to(world.T_world_ref)
+    q0 = robot.commanded_q
+    T = world.T_world_ref @ se3.from_xyz_rotvec([0.1, 0.05, -0.05, 0.3, 0.2, -0.4])
+    t0 = robot.now()
+    q = robot.teleport_eef_to(T)
+    r = robot.realism
+    expected = joint_move_time(q - q0, r.joint_speed_rad_s, r.joint_accel_rad_s2, r.settle_s)
+    # the warm start is the landed pose (q0 plus its arrival error, a few 1e-5 rad): same time to 1 ms
+    assert robot.now() - t0 == pytest.approx(expected, abs=1e-3)
+    assert robot.now() - t0 > r.settle_s + 0.1
+    # the arm reports (about) the command, within the encoder noise and the arrival error ...
+    assert np.linalg.norm(robot.eef_pose()[:3, 3] - T[:3, 3]) < 3e-4
+    # ... while the true EEF is off by the calibration error
+    assert np.linalg.norm(robot.true_eef_pose()[:3, 3] - T[:3, 3]) > 2e-4
 
 
 def _track(world, robot, path):
@@ -146,7 +168,7 @@ def test_velocity_feedforward_cuts_the_tracking_lag_and_holds_without_offset(fre
     path = np.stack([T0 @ se3.make(np.eye(3), [0.0, 0.1 * si, -0.06 * si]) for si in s])  # 10 cm in 1.2 s
     lag = {}
     for ff in (False, True):
-        robot = SimRobot(world, velocity_feedforward=ff)
+        robot = SimRobot(world, velocity_feedforward=ff, realism=RobotRealism.off())
         robot.teleport_eef_to(T0)
         lag[ff] = _track(world, robot, path).max()
         robot.hold(0.6)
@@ -155,3 +177,35 @@ def test_velocity_feedforward_cuts_the_tracking_lag_and_holds_without_offset(fre
         assert np.linalg.norm(world.eef_pose()[:3, 3] - path[-1][:3, 3]) < 2e-4
     assert lag[True] < 0.4 * lag[False], lag
     assert lag[True] < 0.003  # ~0.18 m/s peak
+
+
+def test_ik_restarts_do_not_depend_on_what_was_solved_before(fresh_box_world):
+    """Issue 15: the same target from the same warm start gives bit-identical joints on a fresh
+    solver and on one that solved other targets first (the restarts are seeded by the solve's inputs)."""
+    world = fresh_box_world
+    T_ref = world.T_world_ref
+    lo, hi = world.arm_limits[:, 0], world.arm_limits[:, 1]
+    q_ref = IKSolver(world).solve_or_raise(T_ref)
+    # a warm start (and rest posture) from which the local solve fails: the random restarts decide
+    q_far = np.clip(q_ref + 0.6 * np.array([1, -1, 1, -1, 1, -1, 1]), lo, hi)
+    A = T_ref @ se3.from_xyz_rotvec([0.05, -0.1, 0.08, 0.6, -0.4, 1.0])
+    B = T_ref @ se3.from_xyz_rotvec([-0.08, 0.06, 0.1, -0.5, 0.7, -1.2])
+
+    def solver(seed=0):
+        return IKSolver(world, seed=seed, q_rest=q_far)
+
+    def run(ik, T):
+        r = ik.solve(T, q_far, max_iters=20)
+        return r.q, r.restarts, r.success, ik.solve_nearest(T, q_far)
+
+    fresh = run(solver(), A)
+    used = solver()
+    first = run(used, A)
+    run(used, B)
+    again = run(used, A)
+    assert fresh[2] and fresh[1] >= 2  # converged on a random restart (not the warm start, not q_rest) ...
+    assert np.abs(run(solver(seed=1), A)[0] - fresh[0]).max() > 0.5  # ... whose draw decides the branch
+    for got in (first, again):
+        np.testing.assert_array_equal(got[0], fresh[0])
+        assert got[1:3] == fresh[1:3]
+        np.testing.assert_array_equal(got[3], fresh[3])
