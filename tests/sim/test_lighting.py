@@ -198,3 +198,26 @@ def test_run_time_lighting_matches_a_built_draw_and_resets(fresh_box_world, tool
     np.testing.assert_array_equal(cam.render_rgb(), base)
     randomize_appearance(world, np.random.default_rng(4), strength=0.0)  # no variation: only the reset
     np.testing.assert_array_equal(cam.render_rgb(), base)
+
+
+def test_sim_bench_reports_the_shadow_costs_and_collection_rates(tmp_path):
+    """``python -m skilladapt.sim.bench`` (tiny settings): every shadow set-up timed, the chosen one
+    and the shadowless one named, collection measured with and without shadows, the JSON written."""
+    import json
+
+    from skilladapt.sim import bench
+
+    out = tmp_path / "results" / "sim_bench.json"
+    assert bench.main(["--resolution", "32", "32", "--samples", "3", "--frames", "1", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    table = res["shadow_table"]
+    assert len(table) == 1 + len(bench.SHADOW_MAP_SIZES) * len(bench.SHADOW_LIGHTS)
+    assert {(r["shadow_map_size"], r["shadow_lights"]) for r in table if r["shadows"]} == {
+        (s, n) for s in bench.SHADOW_MAP_SIZES for n in bench.SHADOW_LIGHTS
+    }
+    assert all(r["rgb_ms"] > 0 for r in table)
+    assert res["shadow_set_up"] == {"shadows": True, "shadow_map_size": 1024, "shadow_lights": 1}
+    assert res["rgb_ms"] == next(r["rgb_ms"] for r in table if (r["shadow_map_size"], r["shadow_lights"]) == (1024, 1))
+    for key in ("collect", "collect_no_shadows"):
+        assert res[key]["samples"] == 3 and res[key]["samples_per_s"] > 0
+    assert res["collection_samples_per_s"] > 0 and res["collection_no_shadows_samples_per_s"] > 0
