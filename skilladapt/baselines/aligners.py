@@ -7,6 +7,15 @@ turn that camera-frame motion of the object into a world motion ``W = T_world_ca
 T_world_cam⁻¹`` (the calibration the paper gave its baselines), move the EEF by it, and repeat until
 the step is small or the time budget is spent. ``X = R_world_eef⁻¹ · T_world_eef(final)`` then
 aligns the grasp to the first one, so ``C = S_X⁻¹ · D_X`` holds as for the learned aligner.
+
+As a user of ICP runs it: the segmented points are first cropped to the working volume (a box of
+half-sizes ``working_volume_half_m`` around the reference EEF pose, in its axes: where the held
+object can be) and cleaned by statistical outlier removal (``outlier_neighbors``,
+``outlier_std_ratio``; Open3D's defaults of its tutorial, 20 and 2.0); the correspondence method
+drops matches outside the same volume. Pass ``None`` to skip either step. Registration errors of
+any kind (too few points, Open3D's or OpenCV's exceptions) are raised as
+:class:`~skilladapt.errors.AlignmentError`, so the experiments score them like every other
+method's failed alignment.
 """
 
 from __future__ import annotations
@@ -22,13 +31,16 @@ from skilladapt import se3
 from skilladapt.aligner import Alignment
 from skilladapt.baselines.registration import (
     Cloud,
+    WorkingVolume,
     check_intrinsics,
     colored_icp,
     correspondence_registration,
+    crop,
     depth_to_cloud,
     icp,
+    remove_statistical_outliers,
 )
-from skilladapt.errors import AlignmentError, InvalidInputError
+from skilladapt.errors import AlignmentError, InvalidInputError, SkillAdaptError
 from skilladapt.protocols import Camera, Frame, Robot
 
 log = logging.getLogger(__name__)
@@ -54,6 +66,9 @@ class RegistrationAligner:
         stop_rotation_rad: float = np.radians(0.1),
         max_step_translation_m: float = 0.05,
         max_step_rotation_rad: float = np.radians(30),
+        working_volume_half_m: tuple[float, float, float] | None = (0.3, 0.3, 0.3),
+        outlier_neighbors: int | None = 20,
+        outlier_std_ratio: float = 2.0,
         seed: int = 0,
     ) -> None:
         if method not in ("icp", "colored_icp", "correspondence"):
@@ -70,13 +85,38 @@ class RegistrationAligner:
         self.max_step_translation_m = max_step_translation_m
         self.max_step_rotation_rad = max_step_rotation_rad
         self.rng = np.random.default_rng(seed)
+        self.volume = (
+            None
+            if working_volume_half_m is None
+            else WorkingVolume.around(self.R_world_eef, self.T_world_cam, working_volume_half_m)
+        )
+        if outlier_neighbors is not None and int(outlier_neighbors) < 1:
+            raise InvalidInputError(f"outlier_neighbors must be >= 1 or None; got {outlier_neighbors!r}")
+        self.outlier_neighbors = outlier_neighbors
+        self.outlier_std_ratio = float(outlier_std_ratio)
+        #: point counts of the last cloud: ``segmented``, ``in_volume``, ``kept`` (after outlier removal)
+        self.last_cloud_sizes: dict[str, int] = {}
         self.reference: tuple[Frame, NDArray[np.bool_]] | None = None
 
     # ------------------------------------------------------------------ registration
     def _cloud(self, frame: Frame, mask: NDArray[np.bool_]) -> Cloud:
         if frame.depth is None:
             raise InvalidInputError(f"the {self.method} baseline needs depth; the camera gave none")
-        return depth_to_cloud(frame.depth, self.K, mask, frame.rgb)
+        cloud = depth_to_cloud(frame.depth, self.K, mask, frame.rgb)
+        sizes = {"segmented": len(cloud)}
+        if self.volume is not None:
+            cloud = crop(cloud, self.volume)
+            if len(cloud) == 0 and sizes["segmented"] > 0:
+                raise AlignmentError(
+                    f"none of the {sizes['segmented']} segmented points lies in the working volume "
+                    f"(half-sizes {self.volume.half_extent_m} m around the reference EEF pose)"
+                )
+        sizes["in_volume"] = len(cloud)
+        if self.outlier_neighbors is not None:
+            cloud = remove_statistical_outliers(cloud, self.outlier_neighbors, self.outlier_std_ratio)
+        sizes["kept"] = len(cloud)
+        self.last_cloud_sizes = sizes
+        return cloud
 
     def register(self, frame: Frame, mask: NDArray[np.bool_]) -> F64:
         """``T_cam`` moving the object as seen in ``frame`` onto the stored reference view."""
@@ -87,14 +127,28 @@ class RegistrationAligner:
             if frame.rgb is None or ref_frame.rgb is None or frame.depth is None or ref_frame.depth is None:
                 raise InvalidInputError("the correspondence baseline needs RGB and depth")
             T, _ = correspondence_registration(
-                frame.rgb, frame.depth, mask, ref_frame.rgb, ref_frame.depth, ref_mask, self.K, rng=self.rng
+                frame.rgb,
+                frame.depth,
+                mask,
+                ref_frame.rgb,
+                ref_frame.depth,
+                ref_mask,
+                self.K,
+                rng=self.rng,
+                volume=self.volume,
             )
             return T
-        src, tgt = self._cloud(frame, mask), self._cloud(ref_frame, ref_mask)
+        tgt = self._cloud(ref_frame, ref_mask)
+        src = self._cloud(frame, mask)  # second, so last_cloud_sizes describes the current view
         # initialise with the centroid shift: ICP's basin is narrow for large grasp changes
         init = se3.make(np.eye(3), tgt.points.mean(axis=0) - src.points.mean(axis=0)) if len(src) and len(tgt) else None
         fn = icp if self.method == "icp" else colored_icp
-        T, _ = fn(src, tgt, init=init)
+        try:
+            T, _ = fn(src, tgt, init=init)
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+            if isinstance(exc, SkillAdaptError):
+                raise
+            raise AlignmentError(f"{self.method} failed: {type(exc).__name__}: {exc}"[:300]) from exc
         return T
 
     # ------------------------------------------------------------------ aligner
@@ -134,5 +188,7 @@ class RegistrationAligner:
             "converged": converged,
             "time_s": robot.now() - t0,
         }
+        for k, v in self.last_cloud_sizes.items():  # the last registered cloud (ICP methods)
+            info[f"points_{k}"] = v
         log.info("%s alignment: %s", self.method, info)
         return Alignment(X, 1.0, info)

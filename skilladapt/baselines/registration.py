@@ -6,6 +6,11 @@ DINO and AspanFormer rows, whose pretrained weights we cannot download).
 Every function returns ``T_cam`` with ``P_target ≈ T_cam · P_source`` for points in the camera
 frame. They need the camera intrinsics ``K``; the aligners in :mod:`skilladapt.baselines.aligners`
 also need the extrinsics — the calibration the paper gave its baselines and our method does without.
+
+Clean-up as a user of these tools does it before registering: :func:`crop` keeps the points inside a
+:class:`WorkingVolume` (a box around where the object is held) and
+:func:`remove_statistical_outliers` drops flying pixels and stray depth (Open3D's
+``remove_statistical_outlier``).
 """
 
 from __future__ import annotations
@@ -65,6 +70,64 @@ def depth_to_cloud(
     y = (v - K[1, 2]) * z / K[1, 1]
     colors = np.zeros((len(z), 3)) if rgb is None else rgb[v, u].astype(np.float64) / 255.0
     return Cloud(np.stack([x, y, z], axis=1), colors, np.stack([u, v], axis=1).astype(np.int64))
+
+
+@dataclass(frozen=True)
+class WorkingVolume:
+    """A box the object is held in: ``T_cam_box`` the pose of its centre and axes in the camera frame,
+    ``half_extent_m`` its half-sizes along those axes (metres)."""
+
+    T_cam_box: F64
+    half_extent_m: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        T = se3.check_rigid(np.asarray(self.T_cam_box, dtype=np.float64), "WorkingVolume.T_cam_box")
+        h = np.asarray(self.half_extent_m, dtype=np.float64)
+        if h.shape != (3,) or not np.isfinite(h).all() or (h <= 0).any():
+            raise InvalidInputError(
+                f"WorkingVolume.half_extent_m must be three positive metres; got {self.half_extent_m!r}"
+            )
+        object.__setattr__(self, "T_cam_box", T)
+        object.__setattr__(self, "half_extent_m", (float(h[0]), float(h[1]), float(h[2])))
+
+    @classmethod
+    def around(cls, T_world_centre: F64, T_world_cam: F64, half_extent_m: tuple[float, float, float]) -> WorkingVolume:
+        """The box centred on the world pose ``T_world_centre`` (e.g. the reference EEF pose), seen by a
+        camera at ``T_world_cam``."""
+        T_wc = se3.check_rigid(np.asarray(T_world_centre, dtype=np.float64), "T_world_centre")
+        T_cam = se3.check_rigid(np.asarray(T_world_cam, dtype=np.float64), "T_world_cam")
+        return cls(se3.inverse(T_cam) @ T_wc, half_extent_m)
+
+    def contains(self, points_cam: F64) -> NDArray[np.bool_]:
+        """Which of the camera-frame points ``(N, 3)`` lie inside the box."""
+        P = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+        local = se3.transform_points(se3.inverse(self.T_cam_box), P)
+        return np.all(np.abs(local) <= np.asarray(self.half_extent_m), axis=1)
+
+
+def _subset(cloud: Cloud, keep: NDArray[np.bool_] | NDArray[np.int64]) -> Cloud:
+    return Cloud(cloud.points[keep], cloud.colors[keep], cloud.pixels[keep])
+
+
+def crop(cloud: Cloud, volume: WorkingVolume) -> Cloud:
+    """The points of ``cloud`` inside ``volume``."""
+    return _subset(cloud, volume.contains(cloud.points))
+
+
+def remove_statistical_outliers(cloud: Cloud, neighbors: int = 20, std_ratio: float = 2.0) -> Cloud:
+    """Open3D's statistical outlier removal: drop points whose mean distance to their ``neighbors``
+    nearest neighbours exceeds the cloud's mean of that distance by ``std_ratio`` standard deviations
+    (flying pixels at depth edges, stray returns). Clouds with at most ``neighbors`` points are returned as is."""
+    if int(neighbors) < 1 or not (np.isfinite(std_ratio) and std_ratio > 0):
+        raise InvalidInputError(f"neighbors must be >= 1 and std_ratio > 0; got {neighbors!r}, {std_ratio!r}")
+    if len(cloud) <= int(neighbors):
+        return cloud
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud()
+    pc.points = o3d.utility.Vector3dVector(cloud.points)
+    _, idx = pc.remove_statistical_outlier(nb_neighbors=int(neighbors), std_ratio=float(std_ratio))
+    return _subset(cloud, np.asarray(idx, dtype=np.int64))
 
 
 def _to_o3d(cloud: Cloud, voxel_m: float) -> Any:
@@ -274,11 +337,23 @@ def correspondence_registration(
     *,
     rng: np.random.Generator,
     inlier_m: float = 0.004,
+    volume: WorkingVolume | None = None,
 ) -> tuple[F64, int]:
-    """Features matched source→target, lifted with depth, rigid fit (RANSAC + SVD): ``(T_cam, inliers)``."""
-    pa, pb = match_features(rgb_src, rgb_tgt, mask_src, mask_tgt)
+    """Features matched source→target, lifted with depth, rigid fit (RANSAC + SVD): ``(T_cam, inliers)``.
+
+    With ``volume``, matches whose 3D point (in either view) lies outside it are dropped first.
+    Raises :class:`AlignmentError` when too few matches survive or the fit fails."""
+    try:
+        pa, pb = match_features(rgb_src, rgb_tgt, mask_src, mask_tgt)
+    except Exception as exc:  # cv2.error on malformed images: a failed alignment, typed
+        raise AlignmentError(f"feature matching failed: {type(exc).__name__}: {exc}") from exc
     Pa, oka = lift(pa, depth_src, K)
     Pb, okb = lift(pb, depth_tgt, K)
     ok = oka & okb
-    T, inl = ransac_rigid(Pa[ok], Pb[ok], rng=rng, inlier_m=inlier_m)
+    if volume is not None:
+        ok &= volume.contains(Pa) & volume.contains(Pb)
+    try:
+        T, inl = ransac_rigid(Pa[ok], Pb[ok], rng=rng, inlier_m=inlier_m)
+    except np.linalg.LinAlgError as exc:
+        raise AlignmentError(f"the rigid fit of {int(ok.sum())} correspondences failed: {exc}") from exc
     return T, int(inl.sum())

@@ -108,3 +108,82 @@ def test_open3d_errors_are_reported_without_colour_codes():
     raw = "\x1b[1;31m[Open3D Error] (f) ColoredICP.cpp:102: No correspondences found.\n\x1b[0;m"
     assert _open3d_message(RuntimeError(raw)) == "No correspondences found."
     assert _open3d_message(RuntimeError("")) == "RuntimeError"
+
+
+def test_working_volume_crops_to_a_rotated_box():
+    from skilladapt.baselines.registration import WorkingVolume, crop
+    from skilladapt.errors import InvalidInputError
+
+    T_world_cam = se3.make(se3.so3_exp([0.3, -0.2, 0.1]), [0.2, -0.5, 1.0])
+    T_world_box = se3.make(se3.so3_exp([0.0, 0.0, 0.7]), [0.6, 0.0, 1.15])
+    vol = WorkingVolume.around(T_world_box, T_world_cam, (0.1, 0.05, 0.02))
+    rng = np.random.default_rng(5)
+    local = rng.uniform(-0.2, 0.2, (5000, 3))
+    inside = np.all(np.abs(local) <= [0.1, 0.05, 0.02], axis=1)
+    P_cam = se3.transform_points(se3.inverse(T_world_cam) @ T_world_box, local)
+    cloud = Cloud(P_cam, np.zeros_like(P_cam), np.zeros((len(P_cam), 2), dtype=np.int64))
+    np.testing.assert_array_equal(vol.contains(P_cam), inside)
+    assert len(crop(cloud, vol)) == inside.sum() > 0
+    for bad in ((0.1, 0.0, 0.1), (0.1, -1.0, 0.1), (0.1, np.nan, 0.1)):
+        with pytest.raises(InvalidInputError, match="half_extent"):
+            WorkingVolume(np.eye(4), bad)
+
+
+def test_outlier_removal_and_crop_let_icp_ignore_background_and_flying_pixels():
+    from skilladapt.baselines.registration import WorkingVolume, crop, remove_statistical_outliers
+
+    rng = np.random.default_rng(11)
+    obj = _box_surface()
+    centre = obj.points.mean(axis=0)
+    T_true = se3.make(np.eye(3), centre) @ se3.make(se3.so3_exp([0.02, 0.04, -0.06]), [0.003, 0.004, -0.002])
+    T_true = T_true @ se3.make(np.eye(3), -centre)
+    moved = _moved(obj, T_true)
+
+    def dirty(c: Cloud) -> Cloud:
+        # a wall 0.5 m behind (leaked through the mask) and flying pixels between object and wall;
+        # pixels[:, 0] labels each point: 0 object, 1 wall, 2 flying pixel
+        wall = np.column_stack([rng.uniform(-0.3, 0.3, 1500), rng.uniform(-0.3, 0.3, 1500), np.full(1500, 1.1)])
+        fly = c.points[rng.integers(len(c), size=60)] + np.array([0.0, 0.0, 1.0]) * rng.uniform(0.03, 0.4, (60, 1))
+        P = np.concatenate([c.points, wall, fly])
+        label = np.concatenate([np.zeros(len(c)), np.ones(len(wall)), np.full(len(fly), 2)]).astype(np.int64)
+        return Cloud(P, np.full((len(P), 3), 0.5), np.stack([label, label], axis=1))
+
+    src, tgt = dirty(obj), dirty(moved)
+    vol = WorkingVolume(se3.make(np.eye(3), centre), (0.15, 0.15, 0.15))
+    cropped = crop(src, vol)
+    assert not (cropped.pixels[:, 0] == 1).any()  # the wall is gone
+    assert (cropped.pixels[:, 0] == 0).sum() == len(obj)  # the object is all there
+    n_fly_in = int((cropped.pixels[:, 0] == 2).sum())
+    clean_src = remove_statistical_outliers(cropped)
+    clean_tgt = remove_statistical_outliers(crop(tgt, vol))
+    assert (clean_src.pixels[:, 0] == 0).sum() >= 0.97 * len(obj)  # the object stays
+    kept_fly = int((clean_src.pixels[:, 0] == 2).sum())
+    assert n_fly_in > 5 and kept_fly <= 0.25 * n_fly_in, (kept_fly, n_fly_in)
+    T, fitness = icp(clean_src, clean_tgt)
+    err = se3.inverse(T_true) @ T
+    assert fitness > 0.9
+    assert np.linalg.norm(err[:3, 3]) < 2e-3 and se3.geodesic_angle(err) < np.radians(1.0)
+
+
+def test_registration_aligner_crops_and_cleans_its_clouds():
+    from skilladapt.baselines import RegistrationAligner
+    from skilladapt.protocols import Frame
+
+    T_world_cam = se3.make(np.eye(3), [0.0, 0.0, 0.0])
+    R_world_eef = se3.make(np.eye(3), [0.0, 0.0, 0.6])  # the reference EEF pose, 0.6 m in front of the camera
+    depth = np.full((128, 128), 2.0, np.float32)  # a wall 2 m away ...
+    depth[40:90, 30:100] = 0.6 + 0.01 * np.random.default_rng(0).random((50, 70))  # ... and the held object
+    mask = np.zeros((128, 128), bool)
+    mask[35:95, 25:105] = True  # a segmentation that leaks onto the wall around the object
+    frame = Frame(rgb=np.zeros((128, 128, 3), np.uint8), depth=depth, timestamp=0.0, meta={})
+    kw = dict(K=K, T_world_cam=T_world_cam, segment=lambda f: mask, R_world_eef=R_world_eef)
+    al = RegistrationAligner("icp", **kw)
+    cloud = al._cloud(frame, mask)
+    assert al.last_cloud_sizes["segmented"] == mask.sum()
+    assert al.last_cloud_sizes["in_volume"] == 50 * 70 == len(cloud) + (50 * 70 - al.last_cloud_sizes["kept"])
+    assert np.all(cloud.points[:, 2] < 0.7)
+    raw = RegistrationAligner("icp", **kw, working_volume_half_m=None, outlier_neighbors=None)._cloud(frame, mask)
+    assert len(raw) == mask.sum()
+    elsewhere = RegistrationAligner("icp", **{**kw, "R_world_eef": se3.make(np.eye(3), [0.0, 0.0, 5.0])})
+    with pytest.raises(AlignmentError, match="working volume"):
+        elsewhere._cloud(frame, mask)
