@@ -68,9 +68,7 @@ def _rig_training_set(n, ranges, cfg):
 
 
 def test_alignment_model_trained_briefly_beats_the_identity():
-    cfg = AlignTrainConfig(
-        size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, n_backgrounds=32
-    )
+    cfg = AlignTrainConfig(size=32, widths=(8, 16, 32), hidden=64, batch=16, lr=3e-3, epochs=30, n_backgrounds=32)
     ts, ds = _rig_training_set(320, pipeline.TINY_RANGES, cfg)
     m = train_alignment_model(
         ts, role="coarse", R_world_eef=ds.R_world_eef, object_name="hammer", config=cfg, progress=False
@@ -262,3 +260,38 @@ def test_wrong_size_or_modality_images_are_refused(tiny_models):
         aligner.segmenter.predict(Frame(rgb=np.zeros((96, 95, 3), np.uint8), depth=None))
     with pytest.raises(InvalidInputError):
         f.predict_inputs(np.zeros((1, 1, 32, 32), np.float32))
+
+
+def test_a_budget_cut_bundle_says_incomplete_keeps_its_checkpoint_and_resumes(
+    tmp_path, tiny_datasets, tiny_models, tiny_config, caplog
+):
+    """train_alignment: a model an opt-in budget stops leaves ``complete: false`` in the bundle and
+    its checkpoint in place; run again without the budget it resumes and the bundle is complete."""
+    import shutil
+    from dataclasses import replace
+
+    from skilladapt.checkpoint import checkpoint_files
+
+    _, obj = tiny_datasets
+    models, _ = tiny_models
+    d = tmp_path / "models"
+    d.mkdir()
+    for name in ("eef_segmenter", "object_segmenter"):
+        for ext in (".json", ".safetensors"):
+            shutil.copy2(models / f"{name}{ext}", d / f"{name}{ext}")
+    coarse = replace(tiny_config.coarse, epochs=3, budget_s=0.05)
+    cfg = replace(tiny_config, coarse=coarse)
+    stats = pipeline.train_alignment(obj.root, d, config=cfg, progress=False, train_fine=False)
+    bundle = json.loads((d / pipeline.BUNDLE).read_text())
+    assert stats["complete"] is False and bundle["complete"] is False and not pipeline.bundle_complete(bundle)
+    assert json.loads((d / "f.json").read_text())["training"]["stopped_by"] == "budget_s"
+    assert all(p.exists() for p in checkpoint_files(d / "f.ckpt"))
+    with caplog.at_level("WARNING"):
+        pipeline.load_aligner(d)  # still loads, with a warning
+    assert "complete=false" in caplog.text
+    stats = pipeline.train_alignment(
+        obj.root, d, config=replace(cfg, coarse=replace(coarse, budget_s=None)), progress=False, train_fine=False
+    )
+    bundle = json.loads((d / pipeline.BUNDLE).read_text())
+    assert stats["complete"] is True and bundle["complete"] is True and stats["coarse_stats"]["epochs"] == 3
+    assert not any(p.exists() for p in checkpoint_files(d / "f.ckpt"))

@@ -48,3 +48,23 @@ def test_cache_paths_change_with_the_rig_and_the_object() -> None:
     assert wrench.eef_data == base.eef_data and wrench.eef_segmenter == base.eef_segmenter
     assert learning.object_fingerprint("hammer") != learning.object_fingerprint("wrench")
     assert learning.scene_fingerprint(SceneConfig()) == learning.scene_fingerprint(SceneConfig())
+
+
+def test_the_model_cache_never_takes_an_incomplete_model_for_a_finished_one(tmp_path) -> None:
+    """``models_ready`` (and the segmenter caches' check) refuse models an opt-in budget cut short."""
+    import json
+
+    paths = learning.ModelPaths(tmp_path, "hammer", "rgb", "tiny")
+    assert not learning.models_ready(paths)
+    paths.models.mkdir(parents=True)
+    bundle = {"format": "skilladapt-bundle", "object": "hammer", "modality": "rgb"}
+    (paths.models / pipeline.BUNDLE).write_text(json.dumps(bundle))
+    (paths.models / "f.json").write_text(json.dumps({"training": {"complete": True}}))
+    assert learning.models_ready(paths)  # a bundle written before the flag existed is complete
+    (paths.models / pipeline.BUNDLE).write_text(json.dumps(bundle | {"complete": False}))
+    assert not learning.models_ready(paths)
+    (paths.models / pipeline.BUNDLE).write_text(json.dumps(bundle | {"complete": True}))
+    (paths.models / "object_segmenter.json").write_text(json.dumps({"training": {"complete": False}}))
+    assert not learning.models_ready(paths)
+    assert not learning._complete(paths.models, ["object_segmenter.json"])
+    assert not learning._complete(paths.models, ["absent.json"])
