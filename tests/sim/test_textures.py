@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skilladapt import se3
-from skilladapt.baselines.registration import lift, match_features
+from skilladapt.baselines.registration import correspondence_registration, depth_to_cloud, lift, match_features
 from skilladapt.errors import InvalidInputError, ShapeError
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.objects import OBJECTS, get_object
@@ -85,8 +85,10 @@ def _render(name: str, textured: bool) -> dict[str, object]:
             cam.render_depth_true(),
             w.object_pose(),
         )
+        zs0 = cam.render_depth()  # as the time-of-flight sensor model reports it (noisy)
         w.set_grasp(NEARBY, validate=False)
         rgb1, seg1, T1 = cam.render_rgb().copy(), cam.render_segmentation(), w.object_pose()
+        z1, zs1 = cam.render_depth_true(), cam.render_depth()
         parts = {}
         for g in w.object_geoms:
             px = seg0 == g
@@ -97,6 +99,8 @@ def _render(name: str, textured: bool) -> dict[str, object]:
             "rgb": (rgb0, rgb1),
             "mask": (np.isin(seg0, w.object_geoms), np.isin(seg1, w.object_geoms)),
             "z0": z0,
+            "z1": z1,
+            "sensor_depth": (zs0, zs1),
             "K": K,
             "T_cam": T_cam,
             "parts": parts,
@@ -118,7 +122,7 @@ def _correct_matches(r: dict[str, object]) -> int:
 def renders():
     # the three objects that fill the most of the 256² frame at the reference pose; the flat spoon
     # and wrench are seen nearly edge-on there and gain little (measured: 2 -> 1-4, 9 -> 4-6)
-    return {(n, t): _render(n, t) for n in ("hammer", "bread", "peg") for t in (False, True)}
+    return {(n, t): _render(n, t) for n in ("hammer", "bread", "peg", "screwdriver") for t in (False, True)}
 
 
 def test_textured_objects_give_sift_something_to_match(renders):
@@ -136,6 +140,30 @@ def test_textured_parts_keep_their_plain_mean_colour(renders):
             # within 14/255 per channel as rendered (the print covers more of the visible face than
             # of the whole texture; measured: <= 11)
             assert np.abs(textured[part] - rgb).max() <= 14.0, (part, rgb, textured[part])  # type: ignore[index]
+
+
+@pytest.mark.parametrize("name", ["hammer", "bread", "peg", "screwdriver"])
+def test_correspondence_baseline_recovers_the_motion_of_a_textured_object(renders, name):
+    """The known motion between the two renders, from SIFT + depth + RANSAC/SVD: the error is measured
+    at the object's own points (mean / max displacement, mm). Measured with ideal depth: mean 0.29-0.50,
+    max 0.52-1.24; with the time-of-flight model's depth: mean 0.70-1.82, max 1.97-5.24. (Plain, the
+    screwdriver gives too few matches to try.)"""
+    r = renders[(name, True)]
+    P = depth_to_cloud(r["z0"], r["K"], r["mask"][0]).points
+    for depths, tol_mean, tol_max in (((r["z0"], r["z1"]), 1.0, 2.5), (r["sensor_depth"], 3.0, 8.0)):
+        T, inliers = correspondence_registration(
+            r["rgb"][0],
+            depths[0],
+            r["mask"][0],
+            r["rgb"][1],
+            depths[1],
+            r["mask"][1],
+            r["K"],
+            rng=np.random.default_rng(0),
+        )
+        err_mm = 1e3 * np.linalg.norm(se3.transform_points(T, P) - se3.transform_points(r["T_cam"], P), axis=1)
+        assert inliers >= 10
+        assert err_mm.mean() < tol_mean and err_mm.max() < tol_max, (err_mm.mean(), err_mm.max(), inliers)
 
 
 def test_cluttered_backdrop_is_deterministic_per_seed_and_keeps_the_mean():
