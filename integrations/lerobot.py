@@ -143,7 +143,14 @@ def resolve_correction(source: CorrectionSource) -> F64:
             "correction=<4x4 C_eef or a zero-argument callable returning it> to the skilladapt LeRobot step"
         )
     C = source() if callable(source) else source
-    if hasattr(C, "C_eef"):  # a skilladapt.adapter.Correction
+    if hasattr(C, "C_eef"):  # a skilladapt.adapter.Correction: checked (confidence, age, range) before use
+        check = getattr(C, "check", None)
+        if callable(check):
+            check()
+        else:
+            from skilladapt.safety import check_confidence
+
+            check_confidence(getattr(C, "confidence", None), what="correction")
         C = C.C_eef
     if C is None:
         raise NoSkillGraspError(
@@ -631,49 +638,33 @@ class EEFSafetyStep(RobotActionProcessorStep):
     guard: Any = field(default=None, repr=False)  # CommandGuard (without emit); not serialised
     keys: Any = None  # six ee.* keys; None -> ee.x … ee.wz
     eef_pose: Any = field(default=None, repr=False)
+    control_dt: Any = None  # the robot's cycle time (s), for a default guard; never assumed
 
-    _armed: bool = field(default=False, init=False, repr=False)
+    _core: Any = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        from skilladapt.safety import CommandGuard
+        from skilladapt.safety import CommandGuard, SafetyLimits
+        from skilladapt.safety.actions import ActionGuard
 
         if self.guard is None:
-            self.guard = CommandGuard()
+            if self.control_dt is None:
+                raise InvalidInputError(
+                    "EEFSafetyStep needs the robot's cycle time: pass "
+                    "guard=CommandGuard(SafetyLimits.for_robot(robot)) or control_dt=<seconds> "
+                    "(the limits are per second; a guessed cycle time would scale them)"
+                )
+            self.guard = CommandGuard(SafetyLimits(control_dt=self.control_dt), name="lerobot")
         if not isinstance(self.guard, CommandGuard):
             raise InvalidInputError(f"guard must be a skilladapt.safety.CommandGuard; got {type(self.guard).__name__}")
-        self.keys = [str(k) for k in (self.keys or EE_POSE_KEYS)]
-        if len(self.keys) != 6 or len(set(self.keys)) != 6:
-            raise InvalidInputError(f"keys must name six distinct entries (x, y, z, wx, wy, wz); got {self.keys}")
-
-    def _measured(self, observation: Any) -> F64:
-        if self.eef_pose is not None:
-            return se3.check_rigid(_to_f64(self.eef_pose(observation), "eef_pose()"), "eef_pose() (measured EEF pose)")
-        if isinstance(observation, Mapping) and all(k in observation for k in EE_POSE_KEYS):
-            return se3.from_xyz_rotvec(_read_keys(observation, EE_POSE_KEYS, "observation"))
-        raise InvalidInputError(
-            "the safety step starts from the measured EEF pose: pass eef_pose=<callable observation -> "
-            f"T_world_eef>, or provide {list(EE_POSE_KEYS)} in the transition's observation"
-        )
+        self._core = ActionGuard(self.guard, self.keys, self.eef_pose)
+        self.keys = list(self._core.keys)
 
     def action(self, action: RobotAction) -> RobotAction:
-        missing = [k for k in self.keys if k not in action]
-        if missing:
-            raise InvalidInputError(f"action has no {missing} entries; expected absolute EEF targets {self.keys}")
-        for k, val in action.items():
-            if k not in self.keys:
-                _check_finite(val, f"action[{k!r}]")
-        if not self._armed:  # first action after reset(): start from the measured pose
-            self.guard.start(self._measured(self.transition.get(TransitionKey.OBSERVATION)))
-            self._armed = True
-        # validated by the guard, so a bad target is counted, logged and latches a halt
-        target = self.guard.validate_incoming([action[k] for k in self.keys], "xyz_rotvec")
-        result = self.guard.filter(se3.from_xyz_rotvec(target))
-        out = dict(action)
-        _write_keys(out, self.keys, se3.to_xyz_rotvec(result.T_out))
-        return out
+        # every refusal (a missing key, a non-finite value, a limit) is counted by the guard and latches its halt
+        return self._core.action(action, self.transition.get(TransitionKey.OBSERVATION))
 
     def reset(self) -> None:
-        self._armed = False  # the next action restarts the guard from the measured pose
+        self._core.reset()  # the next action restarts the guard from the measured pose
 
     def get_config(self) -> dict[str, Any]:
         return {"keys": list(self.keys)}

@@ -21,7 +21,8 @@ import numpy as np
 
 from skilladapt import se3
 from skilladapt.adapter import COMMAND_KINDS, AdaptedPolicy, CommandKind, GraspAdapter
-from skilladapt.errors import InvalidInputError
+from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.safety import DEFAULT_GUARD, MissingActionKeyError
 
 Policy = Callable[[Mapping[str, Any]], Any]
 
@@ -44,7 +45,7 @@ def grasp_adapted(
     pose_layout: str = "matrix",
     action_key: str | None = None,
     command: CommandKind = "pose",
-    guard: Any | None = None,
+    guard: Any = DEFAULT_GUARD,
 ) -> Callable[[Policy], Policy]:
     """Decorator: adapt a dict-observation policy to the grasp held now.
 
@@ -52,6 +53,8 @@ def grasp_adapted(
     (4x4) or ``"xyz_rotvec"`` (6-vector). ``action_key``: the EEF command inside an action dict
     (``None``: the policy returns the command itself). ``command``: the command's kind (see
     :data:`skilladapt.adapter.COMMAND_KINDS`); chunks with a leading dimension are mapped whole.
+    ``guard``: as :class:`skilladapt.adapter.AdaptedPolicy` (a guard by default; ``None`` disables it, with
+    a warning). A missing observation or action key is a refusal: it raises and latches the guard.
     """
     if pose_layout not in ("matrix", "xyz_rotvec"):
         raise InvalidInputError(f"pose_layout must be 'matrix' or 'xyz_rotvec'; got {pose_layout!r}")
@@ -69,7 +72,7 @@ def grasp_adapted(
             if action_key is None:
                 return action
             if not isinstance(action, Mapping) or action_key not in action:
-                raise InvalidInputError(
+                raise MissingActionKeyError(
                     f"policy action must be a mapping with key {action_key!r}; got {type(action).__name__}"
                 )
             rest.update(action)
@@ -79,11 +82,22 @@ def grasp_adapted(
 
         @functools.wraps(policy)
         def wrapped(obs: Mapping[str, Any], *args: Any, **kwargs: Any) -> Any:
-            if pose_key not in obs:
-                raise InvalidInputError(
-                    f"observation has no {pose_key!r} entry (keys: {sorted(obs)}); expected the measured EEF pose"
+            g = adapted._the_guard()
+            if not isinstance(obs, Mapping) or pose_key not in obs:
+                exc = MissingActionKeyError(
+                    f"observation has no {pose_key!r} entry "
+                    f"(keys: {sorted(obs) if isinstance(obs, Mapping) else obs!r}); expected the measured EEF pose"
                 )
-            cmd = adapted(_pose_from_obs(obs[pose_key], pose_layout, pose_key), obs, *args, **kwargs)
+                raise exc if g is None else g.refuse(exc)
+            try:
+                T = _pose_from_obs(obs[pose_key], pose_layout, pose_key)
+            except InvalidInputError as exc:
+                raise exc if g is None else g.refuse(MissingActionKeyError(str(exc))) from None
+            except SkillAdaptError as exc:
+                if g is None:
+                    raise
+                raise g.refuse(UnsafeCommandError(f"observation[{pose_key!r}]: {exc}")) from None
+            cmd = adapted(T, obs, *args, **kwargs)
             if action_key is None:
                 return cmd
             return {**rest, action_key: cmd}

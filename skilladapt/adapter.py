@@ -20,6 +20,7 @@ import functools
 import inspect
 import json
 import logging
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -44,10 +45,23 @@ from skilladapt.errors import (
     InvalidInputError,
     LowConfidenceError,
     NoSkillGraspError,
+    SkillAdaptError,
     UnknownObjectError,
 )
 from skilladapt.io import atomic_write_json, sha256_bytes
 from skilladapt.protocols import Camera, Robot
+from skilladapt.safety import (
+    DEFAULT_GUARD,
+    CorrectionBounds,
+    CorrectionStamp,
+    PolicyFailedError,
+    SafetyLimits,
+    UnsafeCommandError,
+    check_confidence,
+    command_to_pose,
+    resolve_guard,
+    validate_correction,
+)
 from skilladapt.skills import Skill, adapt
 
 log = logging.getLogger(__name__)
@@ -65,6 +79,13 @@ COMMAND_KINDS: tuple[str, ...] = get_args(CommandKind)
 
 STATE_FORMAT = 1
 
+#: ``min_confidence`` when none is given: a :class:`skilladapt.confidence.ConfidenceModel` (calibrated
+#: or its documented defaults) scores exactly 0.5 at its thresholds, so 0.5 refuses any alignment with
+#: a signal beyond its calibrated threshold; aligners without a confidence model report 1.0 and pass.
+DEFAULT_MIN_CONFIDENCE = 0.5
+#: How old a correction may be (s of robot time) before adapt() / the routes refuse it.
+DEFAULT_MAX_CORRECTION_AGE_S = SafetyLimits().max_correction_age_s
+
 
 @dataclass(frozen=True)
 class Correction:
@@ -72,7 +93,11 @@ class Correction:
 
     ``C_eef`` rewrites EEF commands (``T · C``); ``S_X`` and ``D_X`` are the alignments it came
     from; ``grasp_id`` counts deployments of the object so a correction for an earlier grasp can
-    be told apart; ``created_at`` is wall-clock seconds (``time.time()``).
+    be told apart; ``created_at`` is robot time (s, :meth:`skilladapt.protocols.Robot.now` of the robot
+    that aligned the deployment grasp, or the adapter's ``clock``). :meth:`check` refuses it (typed
+    :class:`~skilladapt.errors.UnsafeCommandError`) when its confidence is not finite or below
+    ``min_confidence``, when it is older than ``max_age_s`` or outside ``bounds`` (the trained range the
+    object's aligner exposes as ``correction_bounds``).
     """
 
     skill: str
@@ -83,6 +108,10 @@ class Correction:
     grasp_id: int
     confidence: float
     created_at: float
+    min_confidence: float = 0.0
+    bounds: CorrectionBounds | None = None
+    max_age_s: float = DEFAULT_MAX_CORRECTION_AGE_S
+    clock: Callable[[], float] | None = field(default=None, repr=False, compare=False)
 
     @property
     def translation_m(self) -> float:
@@ -91,6 +120,26 @@ class Correction:
     @property
     def rotation_rad(self) -> float:
         return float(se3.geodesic_angle(self.C_eef))
+
+    def stamp(self) -> CorrectionStamp:
+        """This correction as a :class:`skilladapt.safety.CorrectionStamp` (grasp id as a string)."""
+        return CorrectionStamp(self.C_eef, self.object, str(self.grasp_id), self.created_at, self.confidence)
+
+    def check(self, now: float | None = None) -> F64:
+        """``C_eef`` if it may be applied at robot time ``now`` (default: its adapter's clock), else raise."""
+        if now is None:
+            if self.clock is None:
+                raise InvalidInputError("Correction.check needs now= (robot time): this correction has no clock")
+            now = self.clock()
+        return validate_correction(
+            self.stamp(),
+            expected_object=self.object,
+            expected_grasp_id=str(self.grasp_id),
+            now=now,
+            max_age_s=self.max_age_s,
+            bounds=self.bounds,
+            min_confidence=self.min_confidence,
+        )
 
 
 @dataclass
@@ -128,6 +177,12 @@ class _AlignmentRecord:
             raise CorruptStateError(f"adapter state entry {where} is malformed: {exc}") from exc
 
 
+def _min_confidence_of(*values: float) -> float:
+    """The smaller confidence, NaN if either is not finite (``min(1.0, nan)`` is 1.0: never fail open)."""
+    vals = [float(v) for v in values]
+    return min(vals) if all(math.isfinite(v) for v in vals) else math.nan
+
+
 def _jsonable(info: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in info.items():
@@ -147,26 +202,44 @@ class GraspAdapter:
 
     ``min_confidence``: alignments whose confidence is below it raise :class:`LowConfidenceError`
     (the alignment is still recorded in ``rejected_alignments`` for inspection) — 0 disables it.
-    A calibrated :class:`skilladapt.confidence.ConfidenceModel` puts 0.5 at its thresholds.
+    Default :data:`DEFAULT_MIN_CONFIDENCE` (0.5): a :class:`skilladapt.confidence.ConfidenceModel` puts
+    0.5 at its calibrated thresholds. A confidence that is not a finite number in [0, 1] (NaN, None, a
+    string) is refused with :class:`skilladapt.safety.UntrustedCorrectionError`, never read as trusted.
     ``realign_attempts``: before refusing, ask the aligner again that many times from other EEF
     start poses (:data:`REALIGN_OFFSETS`; only aligners whose ``align`` takes ``start_offset``);
     the most confident answer is kept. Every decision is logged with its confidence and signals.
     ``camera_reference``: a :class:`skilladapt.camera_check.CameraReference` captured when the
-    models were trained; every alignment first checks the camera has not moved since, and raises
-    :class:`skilladapt.camera_check.CameraMovedError` (before moving the robot) if it has.
+    models were trained (default: the aligner's own ``camera_reference`` when its model carries a
+    reference view); every alignment first checks the camera has not moved since, and raises
+    :class:`skilladapt.camera_check.CameraMovedError` if it has.
+    ``clock``: robot time for the corrections' ``created_at`` and age (default: ``robot.now`` of the
+    robot last given to :meth:`deploy` / :meth:`record_skill_grasp`, else ``time.monotonic``).
+    ``max_correction_age_s``: corrections older than this (robot time) are refused by :meth:`adapt`
+    and every guarded route.
     """
 
     def __init__(
         self,
         aligners: Mapping[str, Aligner] | None = None,
         *,
-        min_confidence: float = 0.0,
+        min_confidence: float = DEFAULT_MIN_CONFIDENCE,
         realign_attempts: int = 0,
         camera_reference: Any | None = None,
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] | None = None,
+        max_correction_age_s: float = DEFAULT_MAX_CORRECTION_AGE_S,
     ) -> None:
         if realign_attempts < 0:
             raise InvalidInputError(f"realign_attempts must be >= 0; got {realign_attempts}")
+        if isinstance(min_confidence, bool) or not isinstance(min_confidence, int | float):
+            raise InvalidInputError(f"min_confidence must be a number in [0, 1]; got {min_confidence!r}")
+        if not (math.isfinite(min_confidence) and 0.0 <= min_confidence <= 1.0):
+            raise InvalidInputError(f"min_confidence must be a number in [0, 1]; got {min_confidence!r}")
+        if not (math.isfinite(float(max_correction_age_s)) and float(max_correction_age_s) > 0):
+            raise InvalidInputError(f"max_correction_age_s must be positive; got {max_correction_age_s!r}")
+        if clock is not None and not callable(clock):
+            raise InvalidInputError(f"clock must be a zero-argument callable (robot time); got {clock!r}")
+        self.max_correction_age_s = float(max_correction_age_s)
+        self.robot: Any = None  # the robot last used to align: its clock is the adapter's time
         self.realign_attempts = int(realign_attempts)
         self._aligners: dict[str, Aligner] = {}
         self._skills: dict[str, _AlignmentRecord] = {}
@@ -174,10 +247,28 @@ class GraspAdapter:
         self._grasp_counter: dict[str, int] = {}
         self.min_confidence = float(min_confidence)
         self.camera_reference = camera_reference
-        self.clock = clock
+        self._clock = clock
         self.rejected_alignments: list[Alignment] = []
         for name, aligner in (aligners or {}).items():
             self.add_object(name, aligner)
+
+    # ---------------------------------------------------------------- time
+    def clock(self) -> float:
+        """Robot time (s): the given ``clock``, else the last aligning robot's ``now()``, else monotonic."""
+        if self._clock is not None:
+            return float(self._clock())
+        if self.robot is not None:
+            return float(self.robot.now())
+        return time.monotonic()
+
+    def correction_bounds(self, obj: str) -> CorrectionBounds | None:
+        """The range the object's aligner was trained on (its optional ``correction_bounds``)."""
+        b = getattr(self.aligner(obj), "correction_bounds", None)
+        if b is not None and not isinstance(b, CorrectionBounds):
+            raise InvalidInputError(
+                f"aligner of {obj!r} exposes correction_bounds of type {type(b).__name__}; expected CorrectionBounds"
+            )
+        return b
 
     # ---------------------------------------------------------------- objects
     def add_object(self, name: str, aligner: Aligner) -> None:
@@ -210,12 +301,14 @@ class GraspAdapter:
 
     # ---------------------------------------------------------------- alignments
     def _run_aligner(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
-        if self.camera_reference is not None:
+        self.robot = robot
+        reference = self.camera_reference or getattr(self.aligner(obj), "camera_reference", None)
+        if reference is not None:
             R = getattr(self.aligner(obj), "R_world_eef", None)
             if R is not None:  # view the scene as the reference view did: the robot at the reference pose
                 robot.move_eef_to(np.asarray(R, dtype=np.float64))
             try:
-                check = self.camera_reference.check(camera)
+                check = reference.check(camera)
             except LowConfidenceError:
                 log.error("alignment of %s refused: the camera moved since collection", obj)
                 raise
@@ -268,6 +361,7 @@ class GraspAdapter:
         if not isinstance(result, Alignment):
             raise InvalidInputError(f"aligner for {obj!r} returned {type(result).__name__}; expected an Alignment")
         se3.check_rigid(result.X_eef, f"alignment of {obj!r}")
+        check_confidence(result.confidence, 0.0, f"alignment of {obj!r}")  # NaN / None / "0.9": typed, never trusted
         return result
 
     def record_skill_grasp(self, skill: str, obj: str, robot: Robot, camera: Camera) -> Alignment:
@@ -285,7 +379,8 @@ class GraspAdapter:
             raise InvalidInputError(f"skill name must be a non-empty string; got {skill!r}")
         self.aligner(obj)
         X = se3.check_rigid(S_X, f"S_X of skill {skill!r}")
-        self._skills[skill] = _AlignmentRecord(obj, X.copy(), float(confidence), self.clock(), dict(info or {}))
+        conf = check_confidence(confidence, 0.0, f"skill alignment of {skill!r}")
+        self._skills[skill] = _AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}))
         log.info("skill %s: skill grasp of %s recorded", skill, obj)
 
     def deploy(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
@@ -301,9 +396,10 @@ class GraspAdapter:
         """Record a known deployment-grasp alignment; returns the new grasp id of ``obj``."""
         self.aligner(obj)
         X = se3.check_rigid(D_X, f"D_X of object {obj!r}")
+        conf = check_confidence(confidence, 0.0, f"deployment alignment of {obj!r}")
         gid = self._grasp_counter.get(obj, 0) + 1
         self._grasp_counter[obj] = gid
-        self._deployments[obj] = _AlignmentRecord(obj, X.copy(), float(confidence), self.clock(), dict(info or {}), gid)
+        self._deployments[obj] = _AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}), gid)
         log.info("object %s: deployment grasp %d recorded", obj, gid)
         return gid
 
@@ -338,14 +434,19 @@ class GraspAdapter:
             S_X=rec.X_eef.copy(),
             D_X=dep.X_eef.copy(),
             grasp_id=dep.grasp_id,
-            confidence=min(rec.confidence, dep.confidence),
+            confidence=_min_confidence_of(rec.confidence, dep.confidence),
             created_at=dep.created_at,
+            min_confidence=self.min_confidence,
+            bounds=self.correction_bounds(rec.object),
+            max_age_s=self.max_correction_age_s,
+            clock=self.clock,
         )
 
     # ---------------------------------------------------------------- rewriting
     def adapt(self, skill: str, recorded: Skill) -> Skill:
-        """The recorded skill rewritten for the current deployment grasp."""
-        return adapt(recorded, self.correction(skill).C_eef)
+        """The recorded skill rewritten for the current deployment grasp, once the correction passes
+        :meth:`Correction.check` (confidence, age in robot time, trained range)."""
+        return adapt(recorded, self.correction(skill).check())
 
     def wrap_policy(
         self,
@@ -353,18 +454,19 @@ class GraspAdapter:
         skill: str,
         *,
         command: CommandKind = "pose",
-        guard: Any | None = None,
+        guard: Any = DEFAULT_GUARD,
     ) -> AdaptedPolicy:
         """Wrap a closed-loop policy ``policy(T_world_eef, *args, **kwargs) -> command``.
 
         The policy sees the virtual EEF ``T_world_eef · C⁻¹`` and its command (one, or a chunk
-        with a leading dimension) is mapped back to the real EEF. ``guard``: an optional
-        :class:`skilladapt.safety.CommandGuard` that checks every call (see :class:`AdaptedPolicy`).
+        with a leading dimension) is mapped back to the real EEF. ``guard``: the
+        :class:`skilladapt.safety.CommandGuard` that checks every call (see :class:`AdaptedPolicy`);
+        by default one at the aligning robot's cycle time; ``guard=None`` disables it (with a warning).
         """
         return AdaptedPolicy(policy, self, skill, command=command, guard=guard)
 
     def adapts(
-        self, skill: str, *, command: CommandKind = "pose", guard: Any | None = None
+        self, skill: str, *, command: CommandKind = "pose", guard: Any = DEFAULT_GUARD
     ) -> Callable[[Callable[..., Any]], AdaptedPolicy]:
         """Decorator form of :meth:`wrap_policy`::
 
@@ -422,13 +524,15 @@ class AdaptedPolicy:
     Calls ``policy(virtual_T_world_eef, *args, **kwargs)``; attributes (``config`` …) are forwarded
     to the wrapped policy and :meth:`reset` resets both the policy and the guard.
 
-    With a ``guard`` (:class:`skilladapt.safety.CommandGuard`) every call is checked end to end
-    before anything is returned: the measured pose and the policy's raw command are validated at
-    the boundary, the correction must be fresh, for this skill's object and for the grasp the
-    stream started with (a regrasp needs :meth:`reset`), and inside the aligner's trained range
-    (``aligner.correction_bounds`` when the aligner has one); the rewritten command — any layout,
-    one or a chunk — passes the guard's first-command, step and workspace limits as absolute
-    targets and comes back in the policy's layout. Any refusal raises a
+    ``guard`` (default :data:`skilladapt.safety.DEFAULT_GUARD`: a :class:`skilladapt.safety.CommandGuard`
+    built for the adapter's aligning robot, with its cycle time, clock and measured pose; ``None``
+    disables it, with a warning): every call is checked end to end before anything is returned: the
+    measured pose and the policy's raw command are validated at the boundary, the correction must be
+    fresh (robot time), for this skill's object and for the grasp the stream started with (a regrasp
+    needs :meth:`reset`), with a finite confidence at least the adapter's ``min_confidence``, and inside
+    the aligner's trained range (``aligner.correction_bounds``); the rewritten command — any layout,
+    one or a chunk — passes the guard's limits as absolute targets and comes back in the policy's
+    layout. Any refusal — a policy that raises included — raises a
     :class:`skilladapt.errors.UnsafeCommandError` and latches the guard: nothing is returned.
     """
 
@@ -439,7 +543,7 @@ class AdaptedPolicy:
         skill: str,
         *,
         command: CommandKind = "pose",
-        guard: Any | None = None,
+        guard: Any = DEFAULT_GUARD,
     ) -> None:
         if command not in COMMAND_KINDS:
             raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
@@ -449,7 +553,8 @@ class AdaptedPolicy:
         self.adapter = adapter
         self.skill = skill
         self.command = command
-        self.guard = guard
+        self._guard_arg = guard
+        self.guard = None if guard is DEFAULT_GUARD else resolve_guard(guard, route="AdaptedPolicy")
         self._grasp_id: int | None = None  # the deployment grasp the guarded stream started with
         if inspect.isfunction(policy) or inspect.ismethod(policy):
             # name and docstring of a plain function; never copy an object's __dict__
@@ -457,9 +562,15 @@ class AdaptedPolicy:
 
     def __getattr__(self, name: str) -> Any:
         # only reached for attributes not found on the wrapper: forward config, select_action, …
-        if name in {"policy", "__wrapped__"}:
+        if name in {"policy", "__wrapped__", "_guard_arg", "guard"}:
             raise AttributeError(name)
         return getattr(self.policy, name)
+
+    def _the_guard(self) -> Any:
+        """The default guard is built at the first call, for the robot the adapter aligned with."""
+        if self.guard is None and self._guard_arg is DEFAULT_GUARD:
+            self.guard = resolve_guard(DEFAULT_GUARD, route="AdaptedPolicy", robot=self.adapter.robot)
+        return self.guard
 
     def reset(self) -> None:
         """Reset the wrapped policy (if it has ``reset``) and re-arm the guard at the next call."""
@@ -469,27 +580,46 @@ class AdaptedPolicy:
             inner()
 
     def __call__(self, T_world_eef: ArrayLike, *args: Any, **kwargs: Any) -> Any:
-        guard = self.guard
+        guard = self._the_guard()
         if guard is None:
             T = se3.check_rigid(T_world_eef, "T_world_eef (measured EEF pose)")
             C = self.adapter.correction(self.skill).C_eef
             return self.map_command(self.policy(virtual_eef(T, C), *args, **kwargs), T, C)
-        from skilladapt.safety import CorrectionStamp
-
-        corr = self.adapter.correction(self.skill)
+        try:
+            corr = self.adapter.correction(self.skill)
+        except UnsafeCommandError as exc:
+            raise guard.refuse(exc) from None
         if self._grasp_id is None:  # (re)start the stream from the measured pose
-            guard.start(T_world_eef)
+            if guard.robot is not None:
+                guard.reset()
+            else:
+                guard.start(T_world_eef)
             self._grasp_id = corr.grasp_id
         T = guard.validate_incoming(T_world_eef, "pose")
         C = guard.accept_correction(
-            CorrectionStamp(corr.C_eef, corr.object, str(corr.grasp_id), corr.created_at),
+            corr.stamp(),
             expected_object=corr.object,
             expected_grasp_id=str(self._grasp_id),
             now=self.adapter.clock(),
-            bounds=getattr(self.adapter.aligner(corr.object), "correction_bounds", None),
+            max_age_s=min(corr.max_age_s, guard.limits.max_correction_age_s),
+            bounds=corr.bounds,
+            min_confidence=corr.min_confidence,
         )
-        raw = guard.validate_incoming(self.policy(virtual_eef(T, C), *args, **kwargs), self.command)
-        return self._guarded(self.map_command(raw, T, C), T)
+        try:
+            out = self.policy(virtual_eef(T, C), *args, **kwargs)
+        except Exception as exc:
+            raise guard.refuse(
+                PolicyFailedError(f"the policy raised {type(exc).__name__}: {exc}; nothing was sent")
+            ) from exc
+        raw = guard.validate_incoming(out, self.command)
+        try:
+            mapped = self.map_command(raw, T, C)
+            targets = command_to_pose(mapped, self.command, T, float(guard.limits.control_dt))
+        except UnsafeCommandError as exc:
+            raise guard.refuse(exc) from None
+        except SkillAdaptError as exc:
+            raise guard.refuse(UnsafeCommandError(f"rewritten command refused: {exc}")) from exc
+        return self._guarded(targets, T)
 
     def map_command(self, command: Any, T_world_eef: F64, C: F64) -> F64:
         """Map one command or a chunk ``(K, …)`` from the virtual EEF to the real EEF."""
@@ -504,15 +634,12 @@ class AdaptedPolicy:
             return adapt_world_twist(vec, T_world_eef, C)
         return se3.to_xyz_rotvec(adapt_pose(se3.from_xyz_rotvec(vec), C))  # xyz_rotvec
 
-    def _guarded(self, mapped: F64, T_world_eef: F64) -> F64:
-        """Pass rewritten command(s) through the guard as absolute targets; return them in the
-        policy's layout (relative commands re-expressed from the targets the guard let through)."""
-        from skilladapt.safety import command_to_pose
-
+    def _guarded(self, targets: F64, T_world_eef: F64) -> F64:
+        """Pass absolute targets through the guard; return them in the policy's layout (relative
+        commands re-expressed from the targets the guard let through)."""
         guard: Any = self.guard
         kind = self.command
         dt = float(guard.limits.control_dt)
-        targets = command_to_pose(mapped, kind, T_world_eef, dt)
         chunk = targets.ndim == 3
         results = guard.filter_chunk(targets if chunk else targets[None])
         T_out = np.stack([np.asarray(r.T_out) for r in results])

@@ -92,7 +92,7 @@ def test_wrapped_policy_sees_virtual_eef_and_chunks_map():
             self.resets += 1
 
     inner = Policy()
-    policy = adapter.wrap_policy(inner, "hammer_nail", command="pose")
+    policy = adapter.wrap_policy(inner, "hammer_nail", command="pose", guard=None)  # the mapping alone
     T_real = se3.exp(RNG.normal(size=6))
     chunk = policy(T_real, 4)
     np.testing.assert_allclose(seen[0], T_real @ se3.inverse(C), atol=1e-12)
@@ -111,7 +111,7 @@ def test_decorator_forms():
     adapter, *_ = _setup(S, D)
     C = adapter.correction("hammer_nail").C_eef
 
-    @adapter.adapts("hammer_nail", command="twist_eef")
+    @adapter.adapts("hammer_nail", command="twist_eef", guard=None)
     def twist_policy(T_world_eef):
         """Docstring survives."""
         return np.array([0.1, 0, 0, 0, 0, 0.2])
@@ -121,7 +121,8 @@ def test_decorator_forms():
     np.testing.assert_allclose(out, se3.adjoint(se3.inverse(C)) @ np.array([0.1, 0, 0, 0, 0, 0.2]), atol=1e-12)
 
     @grasp_adapted(
-        adapter, "hammer_nail", pose_key="ee", pose_layout="xyz_rotvec", action_key="ee_target", command="xyz_rotvec"
+        adapter, "hammer_nail", pose_key="ee", pose_layout="xyz_rotvec", action_key="ee_target", command="xyz_rotvec",
+        guard=None,
     )
     def dict_policy(obs):
         return {"ee_target": obs["ee"], "gripper": 1.0}
@@ -185,7 +186,7 @@ def test_errors_are_clear():
     with pytest.raises(InvalidInputError, match="align"):
         adapter.add_object("bad", object())
     adapter.set_deployment_alignment("hammer", np.eye(4))
-    policy = adapter.wrap_policy(lambda T: np.full((4, 4), np.nan), "hammer_nail")
+    policy = adapter.wrap_policy(lambda T: np.full((4, 4), np.nan), "hammer_nail", guard=None)
     with pytest.raises(InvalidTransformError, match="policy command"):
         policy(np.eye(4))
     with pytest.raises(InvalidInputError, match="unknown command kind"):

@@ -153,8 +153,13 @@ def test_guarded_dome_replay_reaches_the_adapted_start_smoothly():
     prof = measure_profile(sent, 0.01)
     assert prof["peak_linear_speed"] <= limits.max_linear_speed * (1 + 1e-6)
     assert prof["peak_angular_speed"] <= limits.max_angular_speed * (1 + 1e-6)
+    # the hand-off from the transition (at rest) into the skill (0.1 m/s at once) is shaped by the
+    # streamed acceleration and jerk limits too; then the skill exactly
+    assert prof["peak_linear_accel"] <= limits.max_stream_linear_accel * (1 + 1e-6)
+    assert prof["peak_linear_jerk"] <= limits.max_stream_linear_jerk * (1 + 1e-6)
+    assert guard.stats.clamped >= 1
     _, measured, _ = log.as_arrays()
-    np.testing.assert_allclose(measured @ D, np.array(poses[1:]) @ S, atol=1e-9)  # then the skill exactly
+    np.testing.assert_allclose(measured[-20:] @ D, np.array(poses[-20:]) @ S, atol=1e-9)
     with pytest.raises(InvalidInputError, match="emit"):
         replay_dome(robot, skill, C_eef=C, guard=CommandGuard(limits, emit=robot.servo_eef))
 

@@ -17,7 +17,7 @@ RNG = np.random.default_rng(11)
 
 def _path(n=30):
     T0 = se3.exp(np.array([0.5, 0.1, 0.3, 0.0, 3.0, 0.0]))
-    steps = se3.exp(RNG.normal(size=(n, 6)) * 0.02)
+    steps = se3.exp(RNG.normal(size=(n, 6)) * 0.01)  # under the 5 cm / 0.25 rad per-cycle jump limit
     out = [T0]
     for s in steps:
         out.append(out[-1] @ s)
@@ -29,15 +29,15 @@ def test_replay_moves_tool_along_skill_path(kind):
     S, D = se3.exp(RNG.normal(size=6) * 0.1), se3.exp(RNG.normal(size=6) * 0.1)
     C = corrective_from_grasps(S, D)
     T = _path()
-    robot = KinematicRobot(se3.exp(np.r_[0.4, 0, 0.5, 0, 0, 0]))
+    robot = KinematicRobot(se3.exp(np.r_[0.4, 0, 0.5, 0, 0, 0]), control_dt=0.02)  # the skill's dt: no resampling
     if kind == "pose":
-        log = replay_pose_trajectory(robot, PoseTrajectory.from_world_poses(T, 0.02), C_eef=C)
+        log = replay_pose_trajectory(robot, PoseTrajectory.from_world_poses(T, 0.02), C_eef=C, guard=None)
         skill_tool = T @ S
     elif kind == "twists":
-        log = replay_twists(robot, TwistSequence.from_world_poses(T, 0.02), T_world_start=T[0], C_eef=C)
+        log = replay_twists(robot, TwistSequence.from_world_poses(T, 0.02), T_world_start=T[0], C_eef=C, guard=None)
         skill_tool = T[1:] @ S
     else:
-        log = replay_dome(robot, DomeSkill(T[0], TwistSequence.from_world_poses(T, 0.02)), C_eef=C)
+        log = replay_dome(robot, DomeSkill(T[0], TwistSequence.from_world_poses(T, 0.02)), C_eef=C, guard=None)
         skill_tool = T[1:] @ S
     _, measured, _ = log.as_arrays()
     np.testing.assert_allclose(measured @ D, skill_tool, atol=1e-9)

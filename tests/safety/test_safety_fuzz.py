@@ -7,6 +7,7 @@ import contextlib
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -14,23 +15,28 @@ from hypothesis.extra import numpy as hnp
 from skilladapt import safety as sf
 from skilladapt import se3
 from skilladapt.errors import UnsafeCommandError
-from skilladapt.safety_bench import GENERATORS, T_HOME, fuzz_cases, run_fuzz
+from skilladapt.safety.fuzz import run_concurrent, run_guard_route
+from skilladapt.safety.fuzz_cases import GENERATORS, T_HOME, fuzz_cases
 
 N_FUZZ = 12_000
 
 
-def test_seeded_fuzz_rejects_everything_and_emits_nothing() -> None:
-    rep = run_fuzz(N_FUZZ, seed=0)
+@pytest.mark.parametrize("mid_stream", [False, True])
+def test_seeded_fuzz_catches_everything_with_its_own_check_and_emits_nothing(mid_stream: bool) -> None:
+    rep = run_guard_route(N_FUZZ, seed=0, mid_stream=mid_stream)
     assert rep.total == N_FUZZ >= 10_000
-    assert rep.escaped == []
-    assert rep.rejected == rep.total  # 100 %
-    assert rep.emitted == 0  # the guards' output callbacks were never called
-    assert set(rep.by_category) >= {k for k in GENERATORS if k != "vector"}
-    assert all(n >= N_FUZZ // len(GENERATORS) // 4 for n in rep.by_category.values())
-    # each family is caught by the check meant for it, not by a halt or a generic error
+    assert rep.missed == [] and rep.caught == rep.total and rep.emitted == 0
+    assert set(rep.by_category) >= {k for k in GENERATORS if k not in ("vector", "first_command_jump")}
     assert rep.by_error["NonFiniteCommandError"] > 2000 and rep.by_error["NonRigidCommandError"] > 2000
-    assert "GuardHaltedError" not in rep.by_error and "UnsafeCommandError" not in rep.by_error
-    assert rep.halts == rep.by_category["correction"]  # one halt per bad correction, on its own guard
+    if mid_stream:
+        assert rep.by_error["JumpLimitExceededError"] > 100 and rep.by_error["StepLimitExceededError"] > 100
+        assert rep.by_error["WorkspaceViolationError"] > 100 and "FirstCommandJumpError" not in rep.by_error
+
+
+def test_threads_sharing_a_guard_never_emit_an_over_limit_step_or_after_halt() -> None:
+    res = run_concurrent(threads=8, per_thread=250)
+    assert res["emitted"] > 100
+    assert res["steps_over_limit"] == 0 and res["emitted_after_halt"] == 0
 
 
 def test_fuzz_is_reproducible() -> None:
@@ -107,7 +113,8 @@ def test_hypothesis_emitted_stream_respects_step_and_box(
     steps: np.ndarray, scale_m: float, scale_rad: float, mode: str, dt: float
 ) -> None:
     lim = sf.SafetyLimits(control_dt=dt, on_step_violation=mode, on_workspace_violation=mode,  # type: ignore[arg-type]
-                          halt_on_reject=False)
+                          halt_on_reject=False, max_stream_linear_accel=math.inf, max_stream_angular_accel=math.inf,
+                          max_stream_linear_jerk=math.inf, max_stream_angular_jerk=math.inf)
     sent: list[np.ndarray] = []
     g = sf.CommandGuard(lim, workspace=BOX, emit=sent.append)
     g.start(T_HOME)
@@ -117,13 +124,14 @@ def test_hypothesis_emitted_stream_respects_step_and_box(
         target = se3.make(target[:3, :3] @ se3.so3_exp(row[3:] * scale_rad), target[:3, 3] + row[:3] * scale_m)
         try:
             g.filter(target)
-        except (sf.StepLimitExceededError, sf.WorkspaceViolationError):
-            assert mode == "reject" or isinstance(g, sf.CommandGuard)
+        except (sf.StepLimitExceededError, sf.WorkspaceViolationError) as exc:
+            # in clamp mode an over-limit target is reduced, never refused, unless it is a jump (always refused)
+            assert mode == "reject" or isinstance(exc, sf.JumpLimitExceededError), exc
             target = sent[-1]  # the caller re-plans from what was sent
     prev = T_HOME
     for T in sent:
         dp, dth = sf.pose_distance(prev, T)
         assert dp <= lim.step_m * (1 + 1e-12) and dth <= lim.step_rad * (1 + 1e-12)
         assert BOX.contains(T[:3, 3])
-        assert sf.rigidity_violation(T) is None
+        assert se3.is_rigid(T)
         prev = T

@@ -13,12 +13,20 @@ from skilladapt import se3
 
 HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))
 UNDER, OVER = 1.0 - 1e-6, 1.0 + 1e-6
+#: These tests check the speed (per-cycle step), jump, first-command and workspace rules on their own:
+#: the streamed acceleration and jerk limits are switched off (inf) here and tested in test_safety_rate.py.
+RATE_OFF = dict(max_stream_linear_accel=math.inf, max_stream_angular_accel=math.inf,
+                max_stream_linear_jerk=math.inf, max_stream_angular_jerk=math.inf)
+
+
+def VO(**kw: object) -> sf.SafetyLimits:
+    return sf.SafetyLimits(**{**RATE_OFF, **kw})  # type: ignore[arg-type]
 
 
 def started(limits: sf.SafetyLimits | None = None, **kw: object) -> tuple[sf.CommandGuard, list[np.ndarray], list[str]]:
     sent: list[np.ndarray] = []
     halts: list[str] = []
-    g = sf.CommandGuard(limits, emit=sent.append, on_halt=halts.append, **kw)  # type: ignore[arg-type]
+    g = sf.CommandGuard(limits or VO(), emit=sent.append, on_halt=halts.append, **kw)  # type: ignore[arg-type]
     g.start(HOME)
     return g, sent, halts
 
@@ -62,7 +70,7 @@ def test_bad_limits_are_refused(kw: dict[str, object]) -> None:
 
 # --- first command ----------------------------------------------------------------------------
 
-ROOMY = sf.SafetyLimits(max_linear_speed=1.0, max_angular_speed=2.0)  # steps 10 mm / 20 mrad: above the tolerance
+ROOMY = VO(max_linear_speed=1.0, max_angular_speed=2.0)  # steps 10 mm / 20 mrad: above the tolerance
 
 
 @pytest.mark.parametrize("axis", range(3))
@@ -101,7 +109,7 @@ def test_first_command_rule_applies_again_after_restart() -> None:
 
 
 def test_first_command_is_rejected_even_in_clamp_mode() -> None:
-    g, sent, _ = started(sf.SafetyLimits(on_step_violation="clamp"))
+    g, sent, _ = started(VO(on_step_violation="clamp"))
     with pytest.raises(sf.FirstCommandJumpError):
         g.filter(moved(HOME, 0.003))
     assert sent == []
@@ -120,7 +128,7 @@ def _after_first(limits: sf.SafetyLimits) -> tuple[sf.CommandGuard, list[np.ndar
 @pytest.mark.parametrize("dt", [0.01, 0.001, 0.05])
 @pytest.mark.parametrize("kind", ["translation", "rotation"])
 def test_step_limit_two_sided_clamp(dt: float, kind: str) -> None:
-    lim = sf.SafetyLimits(control_dt=dt, on_step_violation="clamp")
+    lim = VO(control_dt=dt, on_step_violation="clamp")
     lim_step = lim.step_m if kind == "translation" else lim.step_rad
 
     def target(x: float) -> np.ndarray:
@@ -147,7 +155,7 @@ def test_step_limit_two_sided_clamp(dt: float, kind: str) -> None:
 
 @pytest.mark.parametrize("kind", ["translation", "rotation"])
 def test_step_limit_two_sided_reject(kind: str) -> None:
-    lim = sf.SafetyLimits(on_step_violation="reject")
+    lim = VO(on_step_violation="reject")
     step = lim.step_m if kind == "translation" else lim.step_rad
 
     def target(x: float) -> np.ndarray:
@@ -163,7 +171,7 @@ def test_step_limit_two_sided_reject(kind: str) -> None:
 
 @pytest.mark.parametrize("kind", ["translation", "rotation"])
 def test_jump_limit_two_sided(kind: str) -> None:
-    lim = sf.SafetyLimits()
+    lim = VO()
     jump = lim.max_jump_m if kind == "translation" else lim.max_jump_rad
 
     def target(x: float) -> np.ndarray:
@@ -178,7 +186,7 @@ def test_jump_limit_two_sided(kind: str) -> None:
 
 
 def test_clamped_stream_catches_up_within_limits() -> None:
-    lim = sf.SafetyLimits()
+    lim = VO()
     g, sent, _ = _after_first(lim)
     goal = moved(HOME, 0.03, 0.15)
     for _ in range(20):
@@ -211,7 +219,7 @@ def test_workspace_bound_two_sided(axis: int, side: str) -> None:
     start[axis, 3] = bound - sign * 0.001  # 1 mm inside
     for mode in ("clamp", "reject"):
         sent: list[np.ndarray] = []
-        g = sf.CommandGuard(sf.SafetyLimits(on_workspace_violation=mode), workspace=BOX, emit=sent.append)  # type: ignore[arg-type]
+        g = sf.CommandGuard(VO(on_workspace_violation=mode), workspace=BOX, emit=sent.append)  # type: ignore[arg-type]
         g.start(start)
         T = start.copy()
         T[axis, 3] = bound - sign * 1e-9  # just inside
@@ -230,7 +238,7 @@ def test_workspace_bound_two_sided(axis: int, side: str) -> None:
 def test_thousand_cycles_pushing_on_the_bounds_never_cross() -> None:
     rng = np.random.default_rng(7)
     sent: list[np.ndarray] = []
-    g = sf.CommandGuard(sf.SafetyLimits(), workspace=BOX, emit=sent.append)
+    g = sf.CommandGuard(VO(), workspace=BOX, emit=sent.append)
     start = HOME.copy()
     start[:3, 3] = [0.69, 0.19, 0.49]  # 1 cm from the hi corner
     g.start(start)
@@ -259,7 +267,7 @@ def test_from_outside_only_inward_motion_passes() -> None:
     start[:3, 3] = [0.75, 0.0, 0.55]  # outside on x (+5 cm) and z (+5 cm)
     for mode in ("clamp", "reject"):
         sent: list[np.ndarray] = []
-        g = sf.CommandGuard(sf.SafetyLimits(on_workspace_violation=mode, halt_on_reject=False), workspace=BOX,
+        g = sf.CommandGuard(VO(on_workspace_violation=mode, halt_on_reject=False), workspace=BOX,
                             emit=sent.append)
         g.start(start)
         g.filter(start)
@@ -329,7 +337,7 @@ def test_start_refuses_a_bad_measured_pose() -> None:
 
 
 def test_reject_without_halt_keeps_the_stream_going() -> None:
-    g, sent, halts = started(sf.SafetyLimits(halt_on_reject=False))
+    g, sent, halts = started(VO(halt_on_reject=False))
     g.filter(HOME)
     bad = HOME.copy()
     bad[2, 3] = math.nan
@@ -388,7 +396,7 @@ def test_unforeseen_errors_become_typed_rejections(monkeypatch: pytest.MonkeyPat
     def boom(*a: object, **k: object) -> None:
         raise ZeroDivisionError("x")
 
-    monkeypatch.setattr(sf, "pose_distance", boom)
+    monkeypatch.setattr("skilladapt.safety.guard.pose_distance", boom)
     with pytest.raises(sf.UnsafeCommandError, match="could not be checked"):
         g.filter(HOME)
     assert sent == [] and g.halted

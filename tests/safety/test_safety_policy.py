@@ -61,7 +61,10 @@ class FakePolicy:
 
 def run_wrapped(policy: FakePolicy, robot: FakeRobot, steps: int) -> tuple[sf.CommandGuard, list[str], int]:
     halts: list[str] = []
-    guard = sf.CommandGuard(sf.SafetyLimits.for_robot(robot), emit=robot.servo_eef, on_halt=halts.append)
+    # 2 mm steps from rest: the streamed acceleration limit is off here (this test is about NaN, not rates)
+    rate_off = {k: math.inf for k in ("max_stream_linear_accel", "max_stream_angular_accel",
+                                      "max_stream_linear_jerk", "max_stream_angular_jerk")}
+    guard = sf.CommandGuard(sf.SafetyLimits.for_robot(robot, **rate_off), emit=robot.servo_eef, on_halt=halts.append)
     guard.start(robot.eef_pose())
     stopped = 0
     for _ in range(steps):

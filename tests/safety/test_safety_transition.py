@@ -56,7 +56,7 @@ def test_transition_peaks_stay_within_limits(profile: str, li: int, ci: int) -> 
     ]
     assert max(ratios) > 0.8
     # every sample is rigid and every step passes the guard's per-cycle limit
-    assert sf.rigidity_violation(path) is None
+    assert se3.is_rigid(path).all()
     for a, b in itertools.pairwise(path):
         dp, dth = sf.pose_distance(a, b)
         assert dp <= lim.step_m and dth <= lim.step_rad

@@ -103,9 +103,11 @@ def _last_row_off(eps: float, k: int) -> np.ndarray:
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_column_length_tolerance_two_sided(sign: float) -> None:
-    sf.validate_command(_unit_column_off(sign * 0.99e-5), "pose")
-    with pytest.raises(sf.NonRigidCommandError, match="length"):
-        sf.validate_command(_unit_column_off(sign * 1.01e-5), "pose")
+    """One rule in the package (se3.rigidity_residual: |RᵀR - I| <= 1e-5): a column of length 1 + ε
+    has a Gram diagonal 2ε + ε², so the boundary is at ε ≈ 0.5e-5."""
+    sf.validate_command(_unit_column_off(sign * 0.49e-5), "pose")
+    with pytest.raises(sf.NonRigidCommandError, match="orthonormal"):
+        sf.validate_command(_unit_column_off(sign * 0.51e-5), "pose")
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -113,7 +115,7 @@ def test_column_orthogonality_tolerance_two_sided(sign: float) -> None:
     T_ok = _non_orthogonal(sign * 0.99e-5)
     assert abs(T_ok[:3, 0] @ T_ok[:3, 2]) == pytest.approx(0.99e-5, rel=1e-6)
     sf.validate_command(T_ok, "pose")
-    with pytest.raises(sf.NonRigidCommandError, match="orthogonal"):
+    with pytest.raises(sf.NonRigidCommandError, match="orthonormal"):
         sf.validate_command(_non_orthogonal(sign * 1.01e-5), "pose")
 
 
@@ -144,7 +146,27 @@ def test_fast_and_batched_rigidity_checks_agree() -> None:
         T = se3.random_uniform_box(rng, 1.0, 3.0)
         i, j = rng.integers(0, 4), rng.integers(0, 4)
         T[i, j] += rng.choice([0.0, 1.0]) * rng.normal() * 10 ** rng.uniform(-7, -3)
-        assert (sf._rigid_violation_one(T, 1e-5) is None) == (sf.rigidity_violation(T) is None)
+        assert se3.rigidity_residual_one(T) == pytest.approx(float(se3.rigidity_residual(T)), rel=1e-9, abs=1e-15)
+        assert (se3.rigidity_residual_one(T) <= se3.RIGID_ATOL) == bool(se3.is_rigid(T))
+
+
+def test_the_guard_and_se3_check_rigid_agree_on_every_pose() -> None:
+    """One rigidity rule and one tolerance: validate_command accepts exactly what se3.check_rigid accepts."""
+    rng = np.random.default_rng(4)
+    for _ in range(2000):
+        T = se3.random_uniform_box(rng, 1.0, 3.0)
+        T[rng.integers(0, 4), rng.integers(0, 4)] += rng.normal() * 10 ** rng.uniform(-7, -3)
+        try:
+            se3.check_rigid(T)
+            se3_ok = True
+        except sf.InvalidTransformError:
+            se3_ok = False
+        try:
+            sf.validate_command(T, "pose")
+            guard_ok = True
+        except sf.NonRigidCommandError:
+            guard_ok = False
+        assert se3_ok == guard_ok
 
 
 @pytest.mark.parametrize("layout", ["Pose", "pose ", "joint_positions", "", None, 4, ("pose",)])

@@ -1,0 +1,161 @@
+"""Motion safety of rewritten end-effector commands.
+
+Rewriting a skill with a corrective transform ``C`` changes every EEF target the robot receives, so
+this package sits between whatever produces commands (a recorded skill, a policy, the adapter) and
+the robot, and decides, every cycle, whether a command may be sent, must be reduced, or must not be
+sent at all. It is numpy only, float64 throughout, and imports neither ``sim`` nor ``integrations``
+(except the fuzz bench, which drives the integration routes).
+
+* :mod:`~skilladapt.safety.errors` — the typed refusals (all :class:`skilladapt.errors.UnsafeCommandError`).
+* :mod:`~skilladapt.safety.limits` — :class:`SafetyLimits` (speed, acceleration, jerk per second of robot
+  time, stale-command timeout, tracking error, tool point), :class:`WorkspaceBox`, :class:`CorrectionBounds`.
+* :mod:`~skilladapt.safety.validation` — :func:`validate_command`, :func:`validate_correction`,
+  :func:`check_confidence`, :class:`CorrectionStamp`; one rigidity rule and tolerance, :mod:`skilladapt.se3`'s.
+* :mod:`~skilladapt.safety.rate` — the speed / acceleration / jerk limiter of one streamed command.
+* :mod:`~skilladapt.safety.guard` — :class:`CommandGuard` (thread-safe check-and-emit, latching halts),
+  :data:`DEFAULT_GUARD` and :func:`resolve_guard` (every route is guarded unless ``guard=None``).
+* :mod:`~skilladapt.safety.transitions` — :func:`plan_transition`, :func:`measure_profile`.
+* :mod:`~skilladapt.safety.fuzz` — ``python -m skilladapt.safety``: a fuzz benchmark per route.
+
+Every decision is logged on the ``skilladapt.safety`` logger: accepted commands at DEBUG, clamped
+ones at INFO, rejections at WARNING, halts at ERROR.
+"""
+
+from __future__ import annotations
+
+import numpy as _np
+from numpy.typing import NDArray as _NDArray
+
+from skilladapt.errors import (
+    InvalidInputError,
+    InvalidTransformError,
+    ShapeError,
+    SkillAdaptError,
+    UnsafeCommandError,
+)
+from skilladapt.safety.errors import (
+    AccelerationLimitExceededError,
+    CommandShapeError,
+    CorrectionMismatchError,
+    CorrectionOutOfRangeError,
+    CycleTimeError,
+    FirstCommandJumpError,
+    GuardHaltedError,
+    ImplausibleCommandError,
+    JerkLimitExceededError,
+    JumpLimitExceededError,
+    MissingActionKeyError,
+    MissingCorrectionError,
+    NonFiniteCommandError,
+    NonRigidCommandError,
+    PolicyFailedError,
+    StaleCommandError,
+    StaleCorrectionError,
+    StepLimitExceededError,
+    TrackingErrorExceededError,
+    TransitionRefusedError,
+    UnknownCommandLayoutError,
+    UnknownFrameError,
+    UntrustedCorrectionError,
+    WorkspaceViolationError,
+    error_code,
+)
+from skilladapt.safety.geometry import pose_distance
+from skilladapt.safety.guard import (
+    DEFAULT_GUARD,
+    CommandGuard,
+    GuardDisabledWarning,
+    GuardResult,
+    GuardStats,
+    logger,
+    resolve_guard,
+)
+from skilladapt.safety.limits import (
+    MAX_CONTROL_DT,
+    MIN_CONTROL_DT,
+    CorrectionBounds,
+    Mode,
+    SafetyLimits,
+    WorkspaceBox,
+    check_control_dt,
+)
+from skilladapt.safety.transitions import measure_profile, plan_transition, transition_duration
+from skilladapt.safety.validation import (
+    FRAMES,
+    LAYOUTS,
+    MAX_ABS_VALUE,
+    MAX_ROTVEC_ANGLE,
+    CommandLayout,
+    CorrectionStamp,
+    check_confidence,
+    command_to_pose,
+    describe_non_rigid,
+    validate_command,
+    validate_correction,
+    validate_pose,
+)
+
+F64 = _NDArray[_np.float64]
+
+__all__ = [
+    "DEFAULT_GUARD",
+    "FRAMES",
+    "LAYOUTS",
+    "MAX_ABS_VALUE",
+    "MAX_CONTROL_DT",
+    "MAX_ROTVEC_ANGLE",
+    "MIN_CONTROL_DT",
+    "AccelerationLimitExceededError",
+    "CommandGuard",
+    "CommandLayout",
+    "CommandShapeError",
+    "CorrectionBounds",
+    "CorrectionMismatchError",
+    "CorrectionOutOfRangeError",
+    "CorrectionStamp",
+    "CycleTimeError",
+    "FirstCommandJumpError",
+    "GuardDisabledWarning",
+    "GuardHaltedError",
+    "GuardResult",
+    "GuardStats",
+    "ImplausibleCommandError",
+    "InvalidInputError",
+    "InvalidTransformError",
+    "JerkLimitExceededError",
+    "JumpLimitExceededError",
+    "MissingActionKeyError",
+    "MissingCorrectionError",
+    "Mode",
+    "NonFiniteCommandError",
+    "NonRigidCommandError",
+    "PolicyFailedError",
+    "SafetyLimits",
+    "ShapeError",
+    "SkillAdaptError",
+    "StaleCommandError",
+    "StaleCorrectionError",
+    "StepLimitExceededError",
+    "TrackingErrorExceededError",
+    "TransitionRefusedError",
+    "UnknownCommandLayoutError",
+    "UnknownFrameError",
+    "UnsafeCommandError",
+    "UntrustedCorrectionError",
+    "WorkspaceBox",
+    "WorkspaceViolationError",
+    "check_confidence",
+    "check_control_dt",
+    "command_to_pose",
+    "describe_non_rigid",
+    "error_code",
+    "logger",
+    "measure_profile",
+    "plan_transition",
+    "pose_distance",
+    "resolve_guard",
+    "transition_duration",
+    "validate_command",
+    "validate_correction",
+    "validate_pose",
+]

@@ -1,0 +1,438 @@
+"""Fuzz benchmark of every route (``python -m skilladapt.safety``).
+
+Routes, each fed >= 10,000 malformed inputs from a seeded generator (:func:`fuzz_cases`):
+
+* ``guard_first`` — :meth:`CommandGuard.filter` / ``filter_chunk`` / ``filter_command`` /
+  :func:`validate_command` / corrections, on a guard right after ``start`` (first commands);
+* ``guard_mid`` — the same malformed inputs mid-stream (the guard has emitted a few commands), plus
+  jumps, over-limit rates (reject mode) and targets outside the workspace box;
+* ``adapted_policy`` — :class:`skilladapt.adapter.AdaptedPolicy` (default guard) whose policy returns
+  the malformed command, raises, or whose correction is stale, untrusted or out of range;
+* ``replay`` — :mod:`skilladapt.integrations.replay` with malformed corrections, twists and ``dt``;
+* ``lerobot_step`` — :class:`skilladapt.safety.actions.ActionGuard`, the pure part of the LeRobot
+  ``EEFSafetyStep``, with malformed action dicts;
+* ``concurrent`` — threads sharing one guard (:func:`run_concurrent`).
+
+A case is *caught* when it raises the typed error meant for it (:data:`EXPECTED`) and nothing reached
+the robot; anything else — accepted, emitted, or refused by another check — is a *miss*, so removing
+any single validation shows up as misses (the mutation test in ``tests/safety/test_safety_mutation.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from skilladapt import safety as sf
+from skilladapt import se3
+from skilladapt.errors import SkillAdaptError, UnsafeCommandError
+
+F64 = sf.F64
+
+from skilladapt.safety.fuzz_cases import FUZZ_BOUNDS, GENERATORS, T_HOME, FuzzCase, _near_home, fuzz_cases  # noqa: E402
+
+_CORR = (sf.MissingCorrectionError, sf.NonFiniteCommandError, sf.NonRigidCommandError, sf.CorrectionMismatchError,
+         sf.StaleCorrectionError, sf.CorrectionOutOfRangeError, sf.UntrustedCorrectionError)
+#: The error each category must be refused with (anything else is a miss).
+EXPECTED: dict[str, tuple[type[Exception], ...]] = {
+    "nan_quiet": (sf.NonFiniteCommandError,), "nan_signalling": (sf.NonFiniteCommandError,),
+    "inf": (sf.NonFiniteCommandError,), "non_unit_column": (sf.NonRigidCommandError,),
+    "non_orthogonal": (sf.NonRigidCommandError,), "reflection": (sf.NonRigidCommandError,),
+    "bad_last_row": (sf.NonRigidCommandError,), "bad_shape": (sf.CommandShapeError,),
+    "bad_dtype": (sf.UnknownCommandLayoutError,), "unknown_layout": (sf.UnknownCommandLayoutError,),
+    "bad_frame": (sf.UnknownFrameError,), "implausible_magnitude": (sf.ImplausibleCommandError,),
+    "chunk_one_bad": (sf.NonFiniteCommandError, sf.NonRigidCommandError),
+    "first_command_jump": (sf.FirstCommandJumpError,), "jump": (sf.JumpLimitExceededError,),
+    "over_rate": (sf.StepLimitExceededError,), "outside_box": (sf.WorkspaceViolationError,),
+    "non_rigid_chunk": (sf.NonRigidCommandError,),
+    "correction": _CORR,
+}
+for _layout in ("twist_eef", "twist_world", "xyz_rotvec"):
+    EXPECTED[f"vector_{_layout}"] = (sf.NonFiniteCommandError, sf.ImplausibleCommandError, sf.CommandShapeError)
+BOX = sf.WorkspaceBox([0.2, -0.4, 0.05], [0.8, 0.4, 0.6])
+
+
+@dataclass
+class RouteReport:
+    """One route's figures: inputs, caught as expected, misses (and a few of them), commands emitted."""
+
+    route: str
+    total: int = 0
+    caught: int = 0
+    emitted: int = 0
+    by_category: Counter[str] = field(default_factory=Counter)
+    by_error: Counter[str] = field(default_factory=Counter)
+    missed: list[str] = field(default_factory=list)
+
+    @property
+    def misses(self) -> int:
+        return self.total - self.caught
+
+    def to_json(self) -> dict[str, Any]:
+        return {"route": self.route, "total": self.total, "caught": self.caught, "misses": self.misses,
+                "emitted": self.emitted, "by_error": dict(sorted(self.by_error.items())),
+                "first_misses": self.missed[:5]}
+
+
+def _record(rep: RouteReport, category: str, run: Callable[[], object], sent_before: int, sent: list[Any]) -> None:
+    rep.total += 1
+    rep.by_category[category] += 1
+    expected = EXPECTED.get(category, (UnsafeCommandError,))
+    try:
+        run()
+        rep.missed.append(f"{category}: accepted")
+        rep.emitted += len(sent) - sent_before
+    except expected as exc:
+        if len(sent) == sent_before:
+            rep.caught += 1
+            rep.by_error[type(exc).__name__] += 1
+        else:
+            rep.missed.append(f"{category}: refused after emitting")
+            rep.emitted += len(sent) - sent_before
+    except Exception as exc:  # another check (or an untyped error) caught it: the check meant for it did not
+        rep.missed.append(f"{category}: {type(exc).__name__}: {str(exc)[:80]}")
+        rep.by_error["other:" + type(exc).__name__] += 1
+
+
+def _mid_cases(rng: np.random.Generator, case: FuzzCase) -> FuzzCase:
+    """Mid-stream twins: a first-command jump becomes a jump, a jump, a rate or a box violation."""
+    if case.category != "first_command_jump":
+        return case
+    k = int(rng.integers(0, 3))
+    if k == 0:
+        d = rng.normal(size=3)
+        d *= rng.uniform(0.0501, 1.0) / np.linalg.norm(d)
+        return FuzzCase("jump", "filter", se3.make(T_HOME[:3, :3], T_HOME[:3, 3] + d))
+    if k == 1:
+        d = rng.normal(size=3)
+        d *= rng.uniform(0.0041, 0.049) / np.linalg.norm(d)  # over 0.4 m/s at 10 ms (reject mode)
+        return FuzzCase("over_rate", "filter_reject", se3.make(T_HOME[:3, :3], T_HOME[:3, 3] + d))
+    T = T_HOME.copy()
+    T[2, 3] = BOX.lo[2] - rng.uniform(1e-6, 1e-3)  # below the box, reachable at the rate limits
+    T0 = T_HOME.copy()
+    T0[2, 3] = BOX.lo[2] + 1e-6
+    return FuzzCase("outside_box", "box", (T0, T))
+
+
+def run_guard_route(n: int = 12_000, seed: int = 0, mid_stream: bool = False) -> RouteReport:
+    """The guard's own entry points, first commands or (``mid_stream``) mid-stream."""
+    rep = RouteReport("guard_mid" if mid_stream else "guard_first")
+    sent: list[F64] = []
+    rng = np.random.default_rng(seed + 1000)
+    slow = dict(max_stream_linear_accel=math.inf, max_stream_angular_accel=math.inf,
+                max_stream_linear_jerk=math.inf, max_stream_angular_jerk=math.inf)
+    lim = sf.SafetyLimits(halt_on_reject=False, **slow)  # stay armed: each case meets its check, not a halt
+    guard = sf.CommandGuard(lim, emit=sent.append, name="fuzz")
+    rguard = sf.CommandGuard(sf.SafetyLimits(on_step_violation="reject", halt_on_reject=False, **slow),
+                             emit=sent.append, name="fuzz-reject")
+    bguard = sf.CommandGuard(sf.SafetyLimits(on_workspace_violation="reject", halt_on_reject=False, **slow),
+                             workspace=BOX, emit=sent.append, name="fuzz-box")
+    cguard = sf.CommandGuard(sf.SafetyLimits(), emit=sent.append, name="fuzz-correction")
+
+    def arm(g: sf.CommandGuard, T0: F64 = T_HOME) -> None:
+        g.start(T0)
+        if mid_stream:
+            for _ in range(3):
+                g.filter(T0)
+        sent.clear()
+
+    for case in fuzz_cases(n, seed):
+        if mid_stream:
+            case = _mid_cases(rng, case)
+
+        def run(case: FuzzCase = case) -> object:
+            if case.route == "validate":
+                return sf.validate_command(case.value, case.layout, frame=case.frame)
+            if case.route == "correction":
+                arm(cguard)
+                cguard.accept_correction(case.value, expected_object="hammer", expected_grasp_id="g1", now=100.0,
+                                         max_age_s=5.0, bounds=FUZZ_BOUNDS, min_confidence=0.5)
+                return cguard.filter(_near_home(np.random.default_rng(rep.total)))
+            if case.route == "filter_reject":
+                return rguard.filter(case.value)
+            if case.route == "box":
+                T0, T = case.value
+                bguard.start(T0)
+                return bguard.filter(T)
+            if case.route == "chunk":
+                return guard.filter_chunk(case.value)
+            if case.route == "command":
+                return guard.filter_command(case.value, case.layout)
+            return guard.filter(case.value)
+
+        if mid_stream and case.route in ("filter", "chunk", "command"):
+            arm(guard)
+        elif not mid_stream and case.route in ("filter", "chunk", "command"):
+            guard.start(T_HOME)
+        if case.route == "filter_reject":
+            arm(rguard)
+        sent.clear()
+        _record(rep, case.category, run, 0, sent)
+    return rep
+
+
+class _Robot:
+    """A kinematic robot for the routes: perfect tracking, robot time advancing one cycle per command."""
+
+    def __init__(self, T: F64, dt: float = 0.01) -> None:
+        self.T, self._dt, self.t, self.sent = T.copy(), dt, 0.0, []  # type: ignore[var-annotated]
+
+    @property
+    def control_dt(self) -> float:
+        return self._dt
+
+    def now(self) -> float:
+        return self.t
+
+    def eef_pose(self) -> F64:
+        return self.T.copy()
+
+    def move_eef_to(self, T: F64, *, max_duration_s: float | None = None) -> None:  # pragma: no cover
+        self.T = np.asarray(T, float).copy()
+        self.t += 1.0
+
+    def servo_eef(self, T: F64) -> None:
+        self.sent.append(np.asarray(T, float).copy())
+        self.T = np.asarray(T, float).copy()
+        self.t += self._dt
+
+
+def run_policy_route(n: int = 10_000, seed: int = 0) -> RouteReport:
+    """AdaptedPolicy with its default guard: malformed commands, a raising policy, bad corrections."""
+    from skilladapt.adapter import GraspAdapter
+    from skilladapt.aligner import FixedAligner
+
+    rep = RouteReport("adapted_policy")
+    rng = np.random.default_rng(seed)
+    returned: list[Any] = []
+    gens = [g for k, g in GENERATORS.items() if k not in ("unknown_layout", "bad_frame", "vector", "correction")]
+    for i in range(n):
+        robot = _Robot(T_HOME)
+        adapter = GraspAdapter({"hammer": FixedAligner(np.eye(4))}, clock=robot.now)
+        adapter.robot = robot
+        k = i % 4
+        conf: Any = 1.0
+        category = "policy_command"
+        value: Any = None
+        if k == 0:  # a malformed command (a pose in the virtual frame, C = I)
+            case = gens[int(rng.integers(0, len(gens)))](rng)
+            value, category = case.value, case.category
+            shape = np.shape(value)
+            if category == "bad_shape" and len(shape) == 3 and shape[0] >= 1 and shape[1:] == (4, 4):
+                category = "non_rigid_chunk"
+        adapter.set_skill_alignment("s", "hammer", np.eye(4))
+        adapter.set_deployment_alignment("hammer", se3.from_xyz_rotvec(rng.uniform(-1e-4, 1e-4, 6)), confidence=conf)
+        if k == 1:
+            category = "policy_raises"
+        elif k == 2:
+            category = "correction"
+            robot.t += float(rng.uniform(600.001, 1e6))  # stale (robot time)
+        elif k == 3:
+            category = "correction"
+            adapter.min_confidence = float(rng.uniform(0.5, 1.0))
+            adapter._deployments["hammer"].confidence = float(rng.choice([math.nan, -1.0, 0.4, 0.0]))
+
+        def policy(T_virtual: F64, k: int = k, value: Any = value) -> Any:
+            if k == 1:
+                raise RuntimeError("policy crashed")
+            return value if k == 0 else T_virtual
+
+        wrapped = adapter.wrap_policy(policy, "s")
+        if category in ("first_command_jump",):
+            EXPECTED.setdefault("first_command_jump", (sf.FirstCommandJumpError,))
+        EXPECTED.setdefault("policy_raises", (sf.PolicyFailedError,))
+        EXPECTED.setdefault("policy_command", (UnsafeCommandError,))
+        n_before = len(returned)
+        _record(rep, category, lambda w=wrapped, r=robot: returned.append(w(r.eef_pose())), n_before, returned)
+    return rep
+
+
+def run_replay_route(n: int = 10_000, seed: int = 0) -> RouteReport:
+    """The replays (default guard): malformed corrections, twists and sample periods."""
+    from skilladapt.integrations.replay import Expect, replay_dome, replay_pose_trajectory, replay_twists
+    from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence
+
+    rep = RouteReport("replay")
+    rng = np.random.default_rng(seed)
+    EXPECTED.setdefault("replay_input", (SkillAdaptError,))
+    corr_gen = GENERATORS["correction"]
+    for i in range(n):
+        robot = _Robot(T_HOME)
+        k = i % 3
+        twists = rng.uniform(-0.05, 0.05, (5, 6))
+        dt = 0.01
+        C: Any = None
+        category = "replay_input"
+        j = int(rng.integers(0, 3))
+        if j == 0:
+            twists[int(rng.integers(0, 5)), int(rng.integers(0, 6))] = float(rng.choice([np.nan, np.inf, 1e300, -1e7]))
+        elif j == 1:
+            dt = float(rng.choice([1e6, 1e-7, 50.0, 1e-5]))
+        else:
+            stamp = corr_gen(rng).value  # stamped at t = 100 s; the robot's clock reads 100 s too
+            robot.t = 100.0
+            C, category = stamp, "correction"
+            EXPECTED.setdefault("correction", _CORR)
+        try:
+            seq = TwistSequence(twists, dt)
+        except SkillAdaptError as exc:  # the skill type itself refuses it: caught before any route
+            rep.total += 1
+            rep.caught += 1
+            rep.by_error["skills:" + type(exc).__name__] += 1
+            continue
+
+        ex = Expect("hammer", "g1", FUZZ_BOUNDS, 0.5, max_age_s=5.0)
+
+        def run(k: int = k, seq: TwistSequence = seq, C: Any = C, r: _Robot = robot, ex: Expect = ex) -> object:
+            if k == 0:
+                return replay_twists(r, seq, C_eef=C, expect=ex)
+            if k == 1:
+                return replay_dome(r, DomeSkill(T_HOME, seq), C_eef=C, expect=ex)
+            poses = seq.integrate(T_HOME)
+            return replay_pose_trajectory(r, PoseTrajectory.from_world_poses(poses, seq.dt), C_eef=C, expect=ex)
+
+        _record(rep, category, run, 0, robot.sent)
+    return rep
+
+
+def run_action_route(n: int = 10_000, seed: int = 0) -> RouteReport:
+    """The LeRobot safety step's pure part (:class:`skilladapt.safety.actions.ActionGuard`)."""
+    from skilladapt.safety.actions import EE_POSE_KEYS, ActionGuard
+
+    rep = RouteReport("lerobot_step")
+    rng = np.random.default_rng(seed)
+    x0 = se3.to_xyz_rotvec(T_HOME)
+    obs = {k: float(v) for k, v in zip(EE_POSE_KEYS, x0, strict=True)}
+    EXPECTED.setdefault("action", (UnsafeCommandError,))
+    sent: list[Any] = []
+    for _ in range(n):
+        step = ActionGuard(sf.CommandGuard(sf.SafetyLimits(), name="fuzz-lerobot"))
+        step.action(dict(obs), obs)  # armed and one good action
+        act: dict[str, Any] = dict(obs)
+        k = int(rng.integers(0, 7))
+        key = EE_POSE_KEYS[int(rng.integers(0, 6))]
+        if k == 0:
+            del act[key]
+        elif k == 1:
+            act[key] = float(rng.choice([np.nan, np.inf, -np.inf]))
+        elif k == 2:
+            act[key] = str(rng.choice(["0.1", "nan", ""]))
+        elif k == 3:
+            act[key] = float(rng.choice([-1.0, 1.0])) * 10.0 ** rng.uniform(6.01, 300)
+        elif k == 4:
+            act["ee.wx"], act["ee.wy"], act["ee.wz"] = (rng.normal(size=3) * 10.0).tolist()
+        elif k == 5:
+            act["ee.x"] = obs["ee.x"] + float(rng.uniform(0.051, 2.0))
+        else:
+            act["ee.gripper_pos"] = float("nan")
+        before = len(sent)
+        _record(rep, "action", lambda a=act, s=step: sent.append(s.action(a, obs)), before, sent)
+    return rep
+
+
+def run_concurrent(threads: int = 8, per_thread: int = 1250, seed: int = 0) -> dict[str, Any]:
+    """Threads sharing one guard, each sending ``last_emitted + 3.99 mm`` (and random steps); one thread
+    halts it part-way. Checks every consecutive emitted pair against the limits and that nothing was
+    emitted after ``halt()`` returned."""
+    emitted: list[F64] = []
+    lim = sf.SafetyLimits(halt_on_reject=False)
+
+    def emit(T: F64) -> None:
+        time.sleep(0)  # yield the GIL, as a robot driver's I/O would: other threads run mid-emission
+        emitted.append(T)
+
+    guard = sf.CommandGuard(lim, emit=emit, name="fuzz-threads")
+    guard.start(T_HOME)
+    guard.filter(T_HOME)
+    halted_at: list[int] = []
+    rng_seeds = np.random.SeedSequence(seed).spawn(threads)
+
+    def worker(idx: int) -> None:
+        rng = np.random.default_rng(rng_seeds[idx])
+        for j in range(per_thread):
+            last = guard.last_emitted
+            if last is None:
+                return
+            d = rng.normal(size=3)
+            T = last.copy()
+            T[:3, 3] += 0.00399 * d / np.linalg.norm(d)
+            with contextlib.suppress(UnsafeCommandError):
+                guard.filter(T)
+            if idx == 0 and j == per_thread // 2 and not halted_at:
+                guard.halt("fuzz: halt from thread 0")
+                halted_at.append(len(emitted))
+
+    ts = [threading.Thread(target=worker, args=(i,)) for i in range(threads)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    prof = sf.measure_profile(np.concatenate([T_HOME[None], np.asarray(emitted)]), lim.control_dt)
+    over = sum(
+        1 for a, b in zip([T_HOME, *emitted[:-1]], emitted, strict=True)
+        if sf.pose_distance(a, b)[0] > lim.step_m * (1 + 1e-9)
+    )
+    return {
+        "route": "concurrent", "threads": threads, "commands": threads * per_thread, "emitted": len(emitted),
+        "steps_over_limit": over, "emitted_after_halt": len(emitted) - halted_at[0] if halted_at else None,
+        "peak_linear_speed": prof["peak_linear_speed"], "peak_linear_accel": prof["peak_linear_accel"],
+        "peak_linear_jerk": prof["peak_linear_jerk"],
+    }
+
+
+ROUTES: dict[str, Callable[[int, int], RouteReport]] = {
+    "guard_first": lambda n, s: run_guard_route(n, s, mid_stream=False),
+    "guard_mid": lambda n, s: run_guard_route(n, s, mid_stream=True),
+    "adapted_policy": run_policy_route,
+    "replay": run_replay_route,
+    "lerobot_step": run_action_route,
+}
+
+
+def run_all(n: int = 10_000, seed: int = 0, threads: int = 8, per_thread: int = 1250) -> dict[str, Any]:
+    out: dict[str, Any] = {"seed": seed, "routes": {}}
+    for name, fn in ROUTES.items():
+        t0 = time.perf_counter()
+        rep = fn(n, seed)
+        out["routes"][name] = {**rep.to_json(), "seconds": round(time.perf_counter() - t0, 2)}
+    out["concurrent"] = run_concurrent(threads, per_thread, seed)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m skilladapt.safety", description=__doc__.splitlines()[0])
+    ap.add_argument("--fuzz", type=int, default=10_000, help="malformed inputs per route")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=8)
+    ap.add_argument("--per-thread", type=int, default=1250)
+    ap.add_argument("--out", default="docs/results/safety_fuzz.json")
+    args = ap.parse_args(argv)
+    res = run_all(args.fuzz, args.seed, args.threads, args.per_thread)
+    bad = 0
+    for name, r in res["routes"].items():
+        print(f"{name:15s} {r['total']:6d} inputs  caught {r['caught']:6d}  misses {r['misses']:4d}  "
+              f"emitted {r['emitted']:3d}  ({r['seconds']} s)")
+        for m in r["first_misses"]:
+            print(f"    miss: {m}")
+        bad += r["misses"] + r["emitted"]
+    c = res["concurrent"]
+    print(f"concurrent      {c['commands']} commands from {c['threads']} threads: emitted {c['emitted']}, steps over "
+          f"the limit {c['steps_over_limit']}, emitted after halt() returned {c['emitted_after_halt']}")
+    bad += c["steps_over_limit"] + (c["emitted_after_halt"] or 0)
+    if args.out:
+        p = Path(args.out)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
+        print(f"wrote {p}")
+    return 0 if bad == 0 else 1
