@@ -40,6 +40,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt import se3
+from skilladapt.dataset_files import check_entry as _check_entry
+from skilladapt.dataset_files import check_samples, npz_cap
+from skilladapt.dataset_files import load_npz as _load_npz
 from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError
 from skilladapt.io import (
     MAX_JSON_BYTES,
@@ -47,8 +50,6 @@ from skilladapt.io import (
     atomic_write_json,
     clean_temporary_files,
     npz_bytes,
-    parse_npz,
-    read_bytes,
     read_json,
     resolve_inside,
     sha256_bytes,
@@ -151,23 +152,6 @@ class Samples:
 _FIELDS = ("label", "N", "T_world_eef", "index", "timestamp")
 
 
-#: bytes a sample takes besides its images (label, N, T_world_eef, index, timestamp), and the
-#: fixed overhead of an .npz file (zip and .npy headers), for the size caps
-_SAMPLE_BYTES = 3 * 16 * 8 + 2 * 8
-_NPZ_OVERHEAD = 1 << 16
-
-
-def _load_npz(path: Path, expected_sha256: str | None = None, max_bytes: int = 1 << 30) -> dict[str, np.ndarray]:
-    data = read_bytes(path, max_bytes, "dataset file")
-    if expected_sha256 is not None:
-        got = sha256_bytes(data)
-        if got != expected_sha256:
-            raise CorruptStateError(
-                f"dataset file {path} is corrupt: sha256 {got[:12]}… != manifest {str(expected_sha256)[:12]}…"
-            )
-    return parse_npz(data, f"dataset file {path}")
-
-
 @dataclass
 class Manifest:
     kind: str
@@ -250,49 +234,13 @@ class Manifest:
             raise CorruptStateError(f"{path}: malformed dataset manifest ({type(e).__name__}: {e})") from e
 
 
-def _check_entry(c: Any, path: Path, what: str) -> dict[str, Any]:
-    """A manifest's file entry ``{file, sha256[, count]}`` with the right types (paths are checked on use)."""
-    ok = isinstance(c, dict) and isinstance(c.get("file"), str) and isinstance(c.get("sha256"), str)
-    if ok and what == "chunk":
-        ok = isinstance(c.get("count"), int) and not isinstance(c["count"], bool) and c["count"] >= 1
-    if not ok:
-        want = "{file: str, count: int >= 1, sha256: str}" if what == "chunk" else "{file: str, sha256: str}"
-        raise CorruptStateError(f"{path}: malformed {what} entry {c!r:.200}; expected {want}")
-    return dict(c)
-
-
 def chunk_cap(manifest: Manifest, n: int) -> int:
     """The most bytes an .npz of ``n`` samples of this dataset can take (images + labels + headers)."""
-    H, W = manifest.resolution
-    rgb, depth = modality_streams(manifest.modality)
-    return n * (H * W * (3 * rgb + 4 * depth) + _SAMPLE_BYTES) + _NPZ_OVERHEAD
+    return npz_cap(manifest.modality, manifest.resolution, n)
 
 
 def _check_samples(z: dict[str, np.ndarray], m: Manifest, n: int, first: int | None, what: str) -> None:
-    """Fields, shapes and dtypes of ``n`` samples (indices ``first ..`` when given) read from ``what``."""
-    H, W = m.resolution
-    want: dict[str, tuple[tuple[int, ...], str]] = {
-        "label": ((n, 4, 4), "f"),
-        "N": ((n, 4, 4), "f"),
-        "T_world_eef": ((n, 4, 4), "f"),
-        "index": ((n,), "i"),
-        "timestamp": ((n,), "f"),
-    }
-    rgb, depth = modality_streams(m.modality)
-    if rgb:
-        want["rgb"] = ((n, H, W, 3), "u")
-    if depth:
-        want["depth"] = ((n, H, W), "f")
-    for key, (shape, kind) in want.items():
-        a = z.get(key)
-        if a is None or a.shape != shape or a.dtype.kind != kind:
-            got = "missing" if a is None else f"{a.shape} {a.dtype}"
-            raise CorruptStateError(f"{what}: field {key!r} is {got}; expected shape {shape} of kind {kind!r}")
-    if first is not None and not np.array_equal(z["index"], np.arange(first, first + n)):
-        raise CorruptStateError(
-            f"{what}: holds samples {z['index'][:3].tolist()}…, expected {first}…{first + n - 1} (a chunk of "
-            "another dataset or out of order)"
-        )
+    check_samples(z, m.modality, m.resolution, n, first, what)
 
 
 def _read_manifest(root: Path) -> Manifest:
