@@ -20,7 +20,9 @@ short: :func:`bundle_complete` says so, and caches must not treat it as finished
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import math
 from pathlib import Path
 from typing import Any
 
@@ -86,3 +88,31 @@ def load_mask(path: Path, resolution: tuple[int, int]) -> NDArray[np.bool_] | No
         got = f"{m.shape} {m.dtype}" if isinstance(m, np.ndarray) else type(m).__name__
         raise CorruptStateError(f"{path}: mask is {got}; expected a {tuple(resolution)} bool array")
     return m
+
+
+def checked_settings(d: Any, config_cls: type, where: str) -> dict[str, Any]:
+    """The fields of the dataclass ``config_cls`` found in the JSON object ``d``, each of its
+    default's type (an int where a float is expected is accepted; floats must be finite); keys the
+    class does not have are ignored (older or newer bundles). Anything else: CorruptStateError."""
+    if not isinstance(d, dict):
+        raise CorruptStateError(f"{where} must be a JSON object; got {d!r:.100}")
+    defaults = config_cls()
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(config_cls):
+        if f.name not in d:
+            continue
+        v, default = d[f.name], getattr(defaults, f.name)
+        if isinstance(default, bool):
+            ok = isinstance(v, bool)
+        elif isinstance(default, float):
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        elif isinstance(default, int):
+            ok = isinstance(v, int) and not isinstance(v, bool)
+        elif isinstance(default, str):
+            ok = isinstance(v, str)
+        else:
+            ok = v is None or isinstance(v, type(default))
+        if not ok:
+            raise CorruptStateError(f"{where}: {f.name} is {v!r:.60}; expected a {type(default).__name__}")
+        out[f.name] = float(v) if isinstance(default, float) else v
+    return out

@@ -43,6 +43,7 @@ from skilladapt.bundle import (
     OBJECT_SEGMENTER,
     bundle_complete,
     bundle_member,
+    checked_settings,
     load_mask,
     read_bundle,
     save_mask,
@@ -462,13 +463,7 @@ def load_aligner(
     if not same:
         raise CorruptStateError(f"{model_dir}: the models disagree on the reference pose")
     if servo is None:
-        sd = b.get("servo", {})
-        if not isinstance(sd, dict):
-            raise CorruptStateError(f"{bpath}: servo must be a JSON object; got {sd!r:.100}")
-        try:
-            servo = ServoConfig(**{k: v for k, v in sd.items() if k in ServoConfig.__dataclass_fields__})
-        except TypeError as e:
-            raise CorruptStateError(f"{bpath}: malformed servo settings ({e})") from e
+        servo = ServoConfig(**checked_settings(b.get("servo", {}), ServoConfig, f"{bpath}: servo"))
     se3.check_rigid(f.R_world_eef, "R_world_eef")
     eef_ref = load_mask(model_dir / EEF_REFERENCE_MASK, seg.spec.resolution)
     obj_ref = load_mask(model_dir / OBJECT_REFERENCE_MASK, seg.spec.resolution)

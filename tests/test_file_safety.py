@@ -532,3 +532,15 @@ def test_checkpoints_hold_no_pickle_and_round_trip(tmp_path):
     tensors, meta = ck
     assert meta == {"step": 5, "big": 2**100} and torch.equal(tensors["gen"], state)
     assert load_checkpoint(tmp_path / "none") is None
+
+
+@pytest.mark.parametrize("servo", [{"gain": "0.6"}, {"gain": float("nan")}, {"converge_steps": 2.5}, [1], {"final": 3}])
+def test_malformed_servo_settings_in_a_bundle_are_typed_errors(tmp_path, servo):
+    root = tmp_path / "models"
+    _model_dir(root)
+    b = json.loads((root / pipeline.BUNDLE).read_text())
+    (root / pipeline.BUNDLE).write_text(json.dumps(b | {"servo": servo}))
+    with pytest.raises(CorruptStateError, match="servo"):
+        pipeline.load_aligner(root)
+    (root / pipeline.BUNDLE).write_text(json.dumps(b | {"servo": {"gain": 1, "unknown_key": "kept out"}}))
+    assert pipeline.load_aligner(root).config.gain == 1.0
