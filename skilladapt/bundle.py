@@ -116,3 +116,13 @@ def checked_settings(d: Any, config_cls: type, where: str) -> dict[str, Any]:
             raise CorruptStateError(f"{where}: {f.name} is {v!r:.60}; expected a {type(default).__name__}")
         out[f.name] = float(v) if isinstance(default, float) else v
     return out
+
+
+def optional_number(d: dict[str, Any], key: str, where: Path) -> float | None:
+    """``d[key]`` as a finite float, or None when absent or null; anything else: CorruptStateError."""
+    v = d.get(key)
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise CorruptStateError(f"{where}: {key} is {v!r:.60}; expected a finite number or null")
+    return float(v)

@@ -45,6 +45,7 @@ from skilladapt.bundle import (
     bundle_member,
     checked_settings,
     load_mask,
+    optional_number,
     read_bundle,
     save_mask,
 )
@@ -479,11 +480,11 @@ def load_aligner(
         f,
         g,
         servo,
-        reference_area_px=b.get("reference_area_px"),
+        reference_area_px=optional_number(b, "reference_area_px", bpath),
         eef_reference_mask=eef_ref,
         object_reference_mask=obj_ref,
         confidence_model=conf,
-        reference_depth_m=b.get("reference_depth_m"),
+        reference_depth_m=optional_number(b, "reference_depth_m", bpath),
     )
 
 

@@ -534,6 +534,17 @@ def test_checkpoints_hold_no_pickle_and_round_trip(tmp_path):
     assert load_checkpoint(tmp_path / "none") is None
 
 
+@pytest.mark.parametrize("key", ["reference_area_px", "reference_depth_m"])
+def test_reference_numbers_in_a_bundle_must_be_finite_numbers(tmp_path, key):
+    root = tmp_path / "models"
+    _model_dir(root)
+    b = json.loads((root / pipeline.BUNDLE).read_text())
+    for bad in ("12", float("inf"), [1.0], True):
+        (root / pipeline.BUNDLE).write_text(json.dumps(b | {key: bad}))
+        with pytest.raises(CorruptStateError, match=key):
+            pipeline.load_aligner(root)
+
+
 @pytest.mark.parametrize("servo", [{"gain": "0.6"}, {"gain": float("nan")}, {"converge_steps": 2.5}, [1], {"final": 3}])
 def test_malformed_servo_settings_in_a_bundle_are_typed_errors(tmp_path, servo):
     root = tmp_path / "models"
