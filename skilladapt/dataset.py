@@ -275,7 +275,7 @@ class DatasetWriter:
             match = _JOURNAL_NAME.fullmatch(p.name)
             if match is None:
                 raise CorruptStateError(f"{p}: not a journal file name (s_<8 digits>.npz)")
-            z = _load_npz(resolve_inside(self.journal_dir, p.name, cap, "journal file"), max_bytes=cap)
+            z = _load_npz(resolve_inside(self.root, f"{JOURNAL}/{p.name}", cap, "journal file"), max_bytes=cap)
             _check_samples(z, manifest, 1, int(match.group(1)), f"journal file {p}")
             self._journal.append(p)
             self._journal_indices.append(int(match.group(1)))

@@ -506,7 +506,10 @@ def calibrate_confidence(
     model_dir = Path(model_dir)
     bpath = model_dir / BUNDLE
     bundle = read_bundle(model_dir)
-    symmetry = Symmetry.from_json(bundle.get("symmetry"))
+    try:
+        symmetry = Symmetry.from_json(bundle.get("symmetry"))
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CorruptStateError(f"{bpath}: malformed symmetry ({type(e).__name__}: {e})") from e
     full = load_aligner(model_dir, fine=True)
     variants = {"f->g": full, "f": load_aligner(model_dir, fine=False)} if full.fine is not None else {"f": full}
     runs = {k: emulated_alignments(a, robot, camera, n=n, seed=seed, symmetry=symmetry) for k, a in variants.items()}

@@ -555,3 +555,12 @@ def test_malformed_servo_settings_in_a_bundle_are_typed_errors(tmp_path, servo):
         pipeline.load_aligner(root)
     (root / pipeline.BUNDLE).write_text(json.dumps(b | {"servo": {"gain": 1, "unknown_key": "kept out"}}))
     assert pipeline.load_aligner(root).config.gain == 1.0
+
+
+def test_a_journal_that_leads_outside_the_dataset_is_refused(tmp_path):
+    root, elsewhere = tmp_path / "ds", tmp_path / "elsewhere"
+    _partial_dataset(root)
+    shutil.move(root / "journal", elsewhere)
+    (root / "journal").symlink_to(elsewhere)
+    with pytest.raises(UnsafeFileError, match="outside"):
+        DatasetWriter.open(root)
