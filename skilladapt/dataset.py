@@ -43,7 +43,7 @@ from skilladapt import se3
 from skilladapt.dataset_files import check_entry as _check_entry
 from skilladapt.dataset_files import check_samples, npz_cap
 from skilladapt.dataset_files import load_npz as _load_npz
-from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError
+from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError, UnsafeFileError
 from skilladapt.io import (
     MAX_JSON_BYTES,
     atomic_write_bytes,
@@ -264,6 +264,8 @@ class DatasetWriter:
         self.root = Path(root)
         self.manifest = manifest
         self.journal_dir = self.root / JOURNAL
+        if self.journal_dir.is_symlink() or (self.journal_dir.exists() and not self.journal_dir.is_dir()):
+            raise UnsafeFileError(f"{self.journal_dir} is a symlink or not a directory; it leads outside {root}")
         self.journal_dir.mkdir(parents=True, exist_ok=True)
         self._recover()
         self._journal: list[Path] = []
