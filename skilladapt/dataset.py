@@ -265,7 +265,9 @@ class DatasetWriter:
         self.manifest = manifest
         self.journal_dir = self.root / JOURNAL
         if self.journal_dir.is_symlink() or (self.journal_dir.exists() and not self.journal_dir.is_dir()):
-            raise UnsafeFileError(f"{self.journal_dir} is a symlink or not a directory; it leads outside {root}")
+            raise UnsafeFileError(
+                f"{self.journal_dir} is a symlink or not a directory; expected a directory inside {root}"
+            )
         self.journal_dir.mkdir(parents=True, exist_ok=True)
         self._recover()
         self._journal: list[Path] = []
