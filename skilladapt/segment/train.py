@@ -9,8 +9,12 @@
      object collection (same seed and ranges: :func:`skilladapt.collect.sample_displacement`), so
      object sample ``i`` and EEF sample ``i`` show the gripper at the same pose, once with and once
      without the object. What changed between the two frames is the object, wherever it lies
-     (in front of the background or of the fingers). Measured on the sim (300 frames, IoU against
-     the true object mask): hammer 0.95, spoon 0.62, glass 0.62 (semi-transparent);
+     (in front of the background or of the fingers). "Changed" is judged against the two frames'
+     own noise (:func:`skilladapt.segment.flow.changed`: gain-matched RGB, depth thresholds that
+     grow with the estimated noise at each depth, silhouettes common to both frames ignored):
+     two captures by a real camera never agree bit for bit. Measured on the noisy sim rig
+     (``python -m skilladapt.sim.segmentation --compare``, IoU against the true object mask),
+     README / ``docs/results/segmentation_compare.json``;
    * **subtracted** (the paper's, for samples without a partner): motion masks (EEF + object) minus
      the EEF segmenter's prediction. A segmenter trained only on EEF images over one static
      background may learn "everything that is not the background" and then erases the object too:
@@ -309,12 +313,14 @@ def object_masks(
         imgs, eef_imgs = _stream_pairs(samples, eef_samples)
         near = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (15, 15))
         for i in np.flatnonzero(pairs >= 0):
-            d = changed(imgs[i], eef_imgs[pairs[i]])
+            # noise-aware: two captures of the same scene differ by the sensor's noise, not by zero
+            m = clean_mask(changed(imgs[i], eef_imgs[pairs[i]]), open_px=1, close_px=1)
             # a change far from anything that moves means the scene (light, background) changed
-            # between the two collections, not the object
+            # between the two collections, not the object; measured after cleaning, so the
+            # sensor's isolated outliers (noise tails, dropouts) are not taken for one
             nearby = cv2.dilate(moving[i].astype(np.uint8), near).astype(bool)
-            far_change.append(float((d & ~nearby).mean()))
-            out[i] = clean_mask(d, open_px=1, close_px=1)
+            far_change.append(float((m & ~nearby).mean()))
+            out[i] = m
     rest = np.flatnonzero(pairs < 0)
     if len(rest):
         if eef is None:

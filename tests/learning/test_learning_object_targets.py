@@ -100,3 +100,99 @@ def test_an_object_dataset_without_the_object_is_refused(tmp_path, tiny_config, 
         train_object_segmenter(
             empty, eef_seg, SegmenterConfig(size=48, widths=(8, 16), steps=5), progress=False, eef_dataset=eef_ds
         )
+
+
+# ---- noise-aware change detection: two captures of a real camera never agree bit for bit ------------
+
+
+def _noisy_depth_pair(seed: int = 0, res: int = 96, dx: int = 0, dy: int = 0):
+    """Two depth captures at one gripper pose (a far backdrop whose noise grows with range, a near
+    "gripper" in both, an "object" in the first only), with independent ToF-like noise and a few
+    dropouts; ``dx``, ``dy`` move the gripper (pixels). Returns (with object, without, true object mask)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:res, 0:res]
+    scene = 1.6 + 0.4 * xx / res  # a slanted backdrop, 1.6-2.0 m
+    gripper = (np.abs(xx - 30 - dx) < 8) & (yy < 50 + dy)
+    obj = (np.abs(yy - 55 - dy) < 5) & (xx > 20 + dx) & (xx < 80 + dx)
+    base = np.where(gripper, 0.55, scene)
+    with_obj = np.where(obj & ~gripper, 0.6, base)
+
+    def capture(z):
+        sigma = 0.001 + 0.0015 * z**2
+        out = np.round((z + rng.standard_normal(z.shape) * sigma) / 0.001) * 0.001
+        out[rng.random(z.shape) < 0.003] = 0.0  # isolated dropouts
+        return out.astype(np.float32)
+
+    return capture(with_obj), capture(base), obj & ~gripper
+
+
+def test_noise_is_estimated_from_the_data_and_the_depth_change_test_scales_with_it():
+    from skilladapt.segment.flow import DEPTH_LEVEL_EDGES, changed, clean_mask, noise_profile, robust_sigma
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(0, 2.0, 20000)
+    x[:6000] += rng.uniform(30, 200, 6000)  # 30 % gross outliers (moving things)
+    assert robust_sigma(x) == pytest.approx(2.0, rel=0.05)
+    z = rng.uniform(0.5, 2.5, 40000)
+    d = rng.standard_normal(z.size) * (0.001 + 0.0015 * z**2) * np.sqrt(2)
+    c, s = noise_profile(z, d, DEPTH_LEVEL_EDGES)
+    np.testing.assert_allclose(s, (0.001 + 0.0015 * c**2) * np.sqrt(2), rtol=0.12)
+    a, b, truth = _noisy_depth_pair()
+    aware = changed(a, b)
+    fixed = changed(a, b, noise_aware=False)
+    assert aware[~truth].mean() < 0.01  # the backdrop's noise is not change ...
+    assert fixed[~truth].mean() > 0.1  # ... as a fixed 1 cm threshold takes it to be at 2 m
+    assert aware[truth].mean() > 0.95
+    assert iou(clean_mask(aware, 1, 1), truth) > 0.9
+    assert iou(clean_mask(fixed, 1, 1), truth) < 0.5
+
+
+def test_rgb_change_test_absorbs_exposure_drift_and_sensor_noise():
+    from skilladapt.segment.flow import changed, clean_mask
+
+    rng = np.random.default_rng(2)
+    res = 96
+    yy, xx = np.mgrid[0:res, 0:res]
+    scene = np.stack([80 + 120 * xx / res, 60 + 150 * yy / res, np.full((res, res), 140.0)], -1)
+    obj = (np.abs(yy - 50) < 6) & (np.abs(xx - 48) < 30)
+    with_obj = scene.copy()
+    with_obj[obj] = (200, 90, 40)
+
+    def capture(img, gain):
+        s = img * gain
+        return np.clip(np.round(s + rng.standard_normal(s.shape) * np.sqrt(2.25 + 0.05 * s)), 0, 255).astype(np.uint8)
+
+    a = capture(with_obj, np.array([1.03, 1.02, 1.04]))  # brighter exposure and warmer balance ...
+    b = capture(scene, np.array([0.97, 0.98, 0.96]))  # ... than the partner's
+    aware = changed(a, b)
+    assert aware[~obj].mean() < 0.005
+    assert changed(a, b, noise_aware=False)[~obj].mean() > 0.01  # the fixed 18 DN takes drift for change
+    assert iou(clean_mask(aware, 1, 1), obj) > 0.9
+
+
+def test_noisy_pairs_give_clean_targets_and_a_changed_scene_is_still_refused():
+    """object_masks on independent-noise pairs: the targets are the object and the background
+    gate passes; a light change over part of the backdrop (in the object collection only) trips it."""
+    from skilladapt.segment.flow import dataset_masks
+
+    n, res = 10, 128
+    moves = np.random.default_rng(3).integers(0, 40, (n, 2))  # the robot moves between samples
+    pairs = [_noisy_depth_pair(seed=10 + i, res=res, dx=dx, dy=dy) for i, (dx, dy) in enumerate(moves)]
+
+    def samples(depth):
+        eye = np.repeat(np.eye(4)[None], n, 0)
+        return Samples(None, np.stack(depth), eye, eye.copy(), eye.copy(), np.arange(n), np.arange(n, dtype=float))
+
+    obj, eef = samples([p[0] for p in pairs]), samples([p[1] for p in pairs])
+    truth = np.stack([p[2] for p in pairs])
+    assert dataset_masks(obj.depth).shape == (n, res, res)
+    targets, info = object_masks(obj, None, SegmenterConfig(), eef)
+    assert info["paired_fraction"] == 1.0
+    assert np.mean([iou(targets[i], truth[i]) for i in range(n)]) > 0.85
+    assert info["pair_background_change"] < SegmenterConfig().max_pair_background_change
+    check_segmentation({"targets": info}, SegmenterConfig(), "noisy but fine")
+    moved = obj.depth.copy()
+    moved[:, 100:, :] += 0.05  # the backdrop's lower part 5 cm nearer in the object collection
+    _, info2 = object_masks(samples(list(moved)), None, SegmenterConfig(), eef)
+    with pytest.raises(SegmentationQualityError, match="light or the background changed"):
+        check_segmentation({"targets": info2}, SegmenterConfig(), "changed")
