@@ -510,6 +510,12 @@ class SimRobot:
             self.world.data.time += joint_move_time(q - q_from, r.joint_speed_rad_s, r.joint_accel_rad_s2, r.settle_s)
         return q
 
+    def place_joints(self, q: NDArray[np.float64]) -> None:
+        """Kinematically place the arm at the controller joint positions ``q`` (what its IK returns;
+        the servo holds ``q - δ``): no arrival error, no time. For the simulator's set-ups (a planned
+        start posture), not a motion of the arm."""
+        self.world.set_arm_qpos(np.asarray(q, float) - self.joint_offset_rad)
+
     def hold(self, duration_s: float) -> None:
         """Keep the current commands for ``duration_s`` of simulated time."""
         for _ in range(max(0, round(duration_s / self._dt))):

@@ -105,6 +105,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     world, robot = worker_cache().world(("accuracy", spec.subject), lambda: _world(spec.subject))
     S, D, M = sample_grasps(spec, world)
     world.reset()
+    robot.reseed(spec.rng_seed("robot"))  # this trial's arm errors, whatever ran before on the worker
     deploy_lighting(world, spec)
     world.set_grasp(S)
     robot.teleport_eef_to(world.T_world_ref)

@@ -237,7 +237,9 @@ def replay_on_robot(
     speed- and acceleration-limited transition (e.g. from the skill's start pose to the adapted
     one), planned within ``transition_margin`` of the guard's speed and acceleration limits (the arm
     tracks it with a little overshoot) and streamed through the guard. ``log``: a dict that receives
-    ``"commanded"``, ``"measured"`` (EEF poses) and ``"times"`` per control step, and
+    ``"commanded"``, ``"measured"`` (EEF poses: the true ones, ``true_eef_pose``, where the robot has
+    them: the simulator's record of the motion, not the encoders') and ``"times"`` per control step,
+    ``"measured_start"`` (the same pose before the first command), and
     ``"transition_steps"`` (how many of them were the transition).
     """
     world = robot.world
@@ -261,19 +263,21 @@ def replay_on_robot(
         lead = plan_transition(np.asarray(start_pose, float), poses[0], lim)
         plan_path = np.concatenate([lead, poses[1:]])
     q0, feasible = plan_start_posture(robot, plan_path)
-    world.set_arm_qpos(q0)
+    getattr(robot, "place_joints", world.set_arm_qpos)(q0)  # q0: the controller's joint coordinates (its IK)
     mon = task.monitor(world.model)
     rec = log if log is not None else {}
     for k in ("commanded", "measured", "times"):
         rec.setdefault(k, [])
     rec["transition_steps"] = 0
+    true_pose = getattr(robot, "true_eef_pose", robot.eef_pose)
+    rec["measured_start"] = true_pose()
 
     def send(T: F64) -> None:
         cmd = np.asarray(guard.filter(T).T_out) if guard is not None else T
         robot.servo_eef(cmd)
         mon.update(world.data)
         rec["commanded"].append(cmd)
-        rec["measured"].append(robot.eef_pose())
+        rec["measured"].append(true_pose())
         rec["times"].append(robot.now())
         if frames is not None and camera is not None and len(rec["commanded"]) % frame_every == 0:
             frames.append(camera.render_rgb())

@@ -73,7 +73,8 @@ def measure_task(task: Task, seeds: Sequence[int]) -> dict[str, Any]:
         res = replay_on_robot(runner.robot, task, demo.eef_poses(b["C"]), guard=guard, start_pose=T0, log=log)
         n = int(log["transition_steps"])  # type: ignore[call-overload]
         measured = np.asarray(log["measured"][: n + 1])  # the transition, and the first cycle of the skill
-        prof = measure_profile(np.concatenate([T0[None], measured]), runner.robot.control_dt)
+        start = np.asarray(log["measured_start"])  # the true start (T0 plus the arm's calibration error)
+        prof = measure_profile(np.concatenate([start[None], measured]), runner.robot.control_dt)
         lim = guard.limits
         return {
             "task": task.name,

@@ -164,14 +164,21 @@ def test_displaced_sim_robot_matches_the_emulated_grasp():
     from skilladapt.sim import SimRobot, build_world
     from skilladapt.sim.objects import get_object
 
+    from skilladapt.sim.scene import RobotRealism
+
     with build_world(obj=get_object("hammer")) as world:
-        robot = SimRobot(world)
+        robot = SimRobot(world, realism=RobotRealism.off())  # exact kinematics: the algebra alone
         S = world.T_eef_obj_current
         M = se3.from_xyz_rotvec([0.02, -0.005, 0.01, 0.1, -0.2, 0.05])
         bot = DisplacedRobot(robot, M)
         bot.teleport_eef_to(world.T_world_ref)
         np.testing.assert_allclose(bot.eef_pose(), world.T_world_ref, atol=1e-4)
         np.testing.assert_allclose(world.object_pose(), bot.eef_pose() @ M @ S, atol=1e-9)
+        # the default (uncalibrated) arm: the same up to its calibration error (~1 mm at this pose)
+        bot = DisplacedRobot(SimRobot(world), M)
+        bot.teleport_eef_to(world.T_world_ref)
+        off = se3.inverse(bot.eef_pose() @ M @ S) @ world.object_pose()
+        assert np.linalg.norm(off[:3, 3]) < 2e-3 and np.degrees(se3.geodesic_angle(off)) < 0.2
 
 
 def _read(path):

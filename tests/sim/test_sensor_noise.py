@@ -123,7 +123,7 @@ def test_two_collections_cameras_draw_independent_depth_noise(tmp_path):
     cfg = replace(cfg, collect=replace(cfg.collect, n_samples=6, n_eef_samples=6))
     eef_dir, obj_dir = ensure_datasets("hammer", "depth", preset="tiny", root=tmp_path, config=cfg, progress=False)
     eef, obj = Dataset.open(eef_dir).load(), Dataset.open(obj_dir).load()
-    assert np.allclose(eef.N, obj.N)  # the same poses, sample for sample
+    assert np.allclose(eef.N, obj.N, atol=1e-3)  # the same poses, sample for sample (to the arm's repeatability)
 
     model = ToFDepthModel()  # the camera's default depth model
     with build_world(SceneConfig(), obj=get_object("hammer"), T_eef_obj=reference_grasp("hammer")) as world:

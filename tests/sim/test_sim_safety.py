@@ -83,7 +83,8 @@ def test_first_command_transition_to_the_adapted_start_stays_within_the_limits(p
     assert res.success, res.info
     n = log["transition_steps"]
     assert n > 10
-    prof = measure_profile(np.concatenate([T0[None], np.asarray(log["measured"][:n + 1])]), runner.robot.control_dt)
+    start = log["measured_start"]  # the true pose (the calibration error: not T0 itself)
+    prof = measure_profile(np.concatenate([start[None], np.asarray(log["measured"][:n + 1])]), runner.robot.control_dt)
     assert _within(prof, guard.limits), prof
     # the first streamed command was the measured pose (within the guard's first-command tolerance)
     assert np.linalg.norm(log["commanded"][0][:3, 3] - T0[:3, 3]) < guard.limits.first_command_tol_m + 1e-3
@@ -109,14 +110,14 @@ def test_skill_adapted_mid_run_moves_smoothly_to_its_new_path(peg):
     _reset(runner, task, T_fix, D)
     q0, feasible = plan_start_posture(robot, path)
     assert feasible
-    w.set_arm_qpos(q0)
+    robot.place_joints(q0)  # q0: the controller's joint coordinates (its IK)
     mon = task.monitor(w.model)
     guard.start(robot.eef_pose())
-    measured = [robot.eef_pose()]
+    measured = [robot.true_eef_pose()]  # the motion itself (the encoders add their noise to eef_pose)
     for T in path[1:]:
         robot.servo_eef(guard.filter(T).T_out)
         mon.update(w.data)
-        measured.append(robot.eef_pose())
+        measured.append(robot.true_eef_pose())
     measured = np.asarray(measured)
     assert guard.stats.rejected == 0 and guard.stats.clamped == 0
     prof = measure_profile(measured[k - 5: k + n + 5], robot.control_dt)  # around the switch
