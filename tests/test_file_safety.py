@@ -562,5 +562,6 @@ def test_a_journal_that_leads_outside_the_dataset_is_refused(tmp_path):
     _partial_dataset(root)
     shutil.move(root / "journal", elsewhere)
     (root / "journal").symlink_to(elsewhere)
-    with pytest.raises(UnsafeFileError, match="outside"):
+    with pytest.raises(UnsafeFileError, match="symlink"):
         DatasetWriter.open(root)
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["s_00000003.npz", "s_00000004.npz"]  # untouched
