@@ -26,7 +26,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -249,7 +249,24 @@ def torch_threads_for_load() -> int:
 
 
 def models_ready(paths: ModelPaths) -> bool:
-    return (paths.models / pipeline.BUNDLE).exists()
+    """A finished model dir: a bundle, and nothing in it cut short by an opt-in training budget."""
+    b = paths.models / pipeline.BUNDLE
+    return b.exists() and pipeline.bundle_complete(pipeline.read_bundle(paths.models)) and _complete(paths.models)
+
+
+def _complete(folder: Path, names: Iterable[str] = ()) -> bool:
+    """Every file ``names`` is in ``folder`` and no model manifest there says an opt-in training
+    budget cut it short (``training.complete`` false): an incomplete model is never a cache hit."""
+    if not all((folder / n).exists() for n in names):
+        return False
+    for p in Path(folder).glob("*.json"):
+        try:
+            d = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(d, dict) and isinstance(d.get("training"), dict) and d["training"].get("complete") is False:
+            return False
+    return True
 
 
 def _run_paths(
@@ -351,7 +368,7 @@ def _ensure(
     def cached(key: str, fn: Callable[[], Any], where: Path) -> None:
         """Run ``fn`` timed; a step whose output is shared with other runs (``where``) records the
         time it took when it was made, so the timings are the pipeline's, reused or not."""
-        if key in timings:
+        if key in timings and _complete(where):
             return
         marker = where.with_name(where.name + ".seconds.json")
         if marker.exists():
@@ -376,10 +393,10 @@ def _ensure(
     def eef_segmenter() -> None:
         names = [f"{pipeline.EEF_SEGMENTER}{ext}" for ext in SEG_FILES]
         cache = paths.eef_segmenter
-        if all((cache / n).exists() for n in names):
+        if _complete(cache, names):
             return
         old = paths.segmenters  # made before the EEF segmenter had a cache of its own: same training
-        if all((old / n).exists() for n in names):
+        if _complete(old, names):
             _publish(cache, lambda tmp: [shutil.copy2(old / n, tmp / n) for n in names])
             return
         from skilladapt.dataset import Dataset
@@ -397,7 +414,7 @@ def _ensure(
         refused = cache.with_name(cache.name + ".refused.json")
         if refused.exists():  # the same data and settings were refused before: say so at once
             raise SegmentationQualityError(json.loads(refused.read_text())["error"] + f" (recorded in {refused})")
-        if not all((cache / n).exists() for n in names):
+        if not _complete(cache, names):
             eef = paths.eef_segmenter / pipeline.EEF_SEGMENTER
             try:
                 _publish(
