@@ -32,7 +32,8 @@ CAMERA_MEMBERS = ("resolution", "capture")
 class ProtocolRobot:
     """A :class:`skilladapt.protocols.Robot` that forwards only the protocol (and ``teleport_eef_to``)."""
 
-    __slots__ = ("_ProtocolRobot__robot",)
+    __slots__ = ("__robot",)
+    __robot: Robot
 
     def __init__(self, robot: Any) -> None:
         if isinstance(robot, ProtocolRobot):
@@ -75,7 +76,8 @@ class ProtocolRobot:
 class ProtocolCamera:
     """A :class:`skilladapt.protocols.Camera` that forwards only ``resolution`` and ``capture()``."""
 
-    __slots__ = ("_ProtocolCamera__camera",)
+    __slots__ = ("__camera",)
+    __camera: Camera
 
     def __init__(self, camera: Any) -> None:
         if isinstance(camera, ProtocolCamera):

@@ -406,7 +406,7 @@ class SimRobot:
 
     def reseed(self, seed: int | Sequence[int]) -> None:
         """Restart the generator of the encoder noise, the arrival errors and the slips from ``seed``."""
-        words = [int(seed)] if np.ndim(seed) == 0 else [int(x) for x in seed]  # type: ignore[union-attr]
+        words = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
         self._rng = np.random.default_rng([0x5A7E, *(w % (1 << 64) for w in words)])
         self._slip = GraspSlip(self.world, self.realism, self._rng) if self.realism.slip else None
 
