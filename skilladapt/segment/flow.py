@@ -15,7 +15,13 @@ so :func:`dataset_masks` does the latter:
 3. mask = the pixels that differ from the background; closing, opening, hole filling and a minimum
    component area clean it.
 
-:func:`flow` / :func:`flow_mask` (OpenCV DIS) stay available for pairs with small motion.
+:func:`flow` / :func:`flow_mask` (OpenCV DIS) stay available for pairs with small motion. They
+do not survive sensor noise over a textureless background: on the simulated rig's plain backdrop,
+ideal renders 5 mm apart give a flow mask of IoU 0.49 against the moving things, but with even
+0.5 DN of read noise DIS's dense refinement spreads the foreground's motion over the backdrop
+(its median flow there equals the foreground's) and the mask is empty (measured once on the
+hammer at the reference pose; ``python -m skilladapt.sim.segmentation --compare`` shows the
+consequence for object masks).
 
 **What counts as a change** (:func:`changed`) is decided against the noise of the two frames
 themselves, estimated from them (:func:`noise_profile`): two captures of a static scene by a real
