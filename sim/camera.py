@@ -86,8 +86,12 @@ class SimCamera:
         self.modality: Modality = modality
         self._res = (int(H), int(W))
         self.depth_model = depth_model
+        if isinstance(rgb_model, str) and rgb_model != "scene":
+            raise InvalidInputError(f"rgb_model must be an RGBSensorModel, None or 'scene'; got {rgb_model!r}")
         self.rgb_model: RGBSensorModel | None = world.config.rgb_noise if isinstance(rgb_model, str) else rgb_model
         entropy = int(seed) if isinstance(seed, (int, np.integer)) else [int(x) for x in seed]
+        if min(np.atleast_1d(entropy), default=0) < 0:
+            raise InvalidInputError(f"seed must be a non-negative int or a sequence of them; got {seed!r}")
         self.rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_DEPTH_STREAM,)))
         self.rgb_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_RGB_STREAM,)))
         self.camera_id = world.camera_id

@@ -79,7 +79,11 @@ def test_the_scene_switch_gives_the_ideal_render(tools):
         np.testing.assert_array_equal(cam.capture().rgb, cam.capture().rgb)
 
 
-def test_bad_sensor_arguments():
+def test_bad_sensor_arguments(box_world):
+    with pytest.raises(InvalidInputError, match="rgb_model"):
+        SimCamera(box_world, "rgb", rgb_model="noisy")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="seed"):
+        SimCamera(box_world, "rgb", seed=-1)
     with pytest.raises(InvalidInputError):
         RGBSensorModel(read_noise_dn=-1.0)
     with pytest.raises(InvalidInputError):
