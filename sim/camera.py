@@ -1,7 +1,7 @@
 """The fixed external camera as a :class:`skilladapt.protocols.Camera` (RGB, depth or RGB-D).
 
 Rendering is MuJoCo's offscreen OpenGL (EGL; software Mesa on our CPU machines). Shadows are on
-by default (``SceneConfig.shadows``; the key light casts them into a 1024² shadow map,
+by default (``SceneConfig.shadows``; the key light casts them into a 512² shadow map,
 :class:`skilladapt.sim.scene.LightingConfig`); their render cost is measured by
 ``python -m skilladapt.sim.bench``.
 

@@ -29,6 +29,13 @@ checks instead that the object does not penetrate the palm or fingers.
 Hooks for objects and tasks: :class:`ObjectModel` adds geoms to the object body;
 :class:`Task` adds fixtures to the world body before compile. Materials ``sa_matte``,
 ``sa_metal`` and ``sa_glass`` exist in every spec for geoms that want a standard look.
+
+Lighting (:class:`LightingConfig`, ``SceneConfig.lighting``): a key spot light (the shadow caster;
+shadows on by default, ``SceneConfig.shadows``), a fill light and the headlight's ambient, at the
+nominal lighting or at a seeded draw within declared ranges (intensity, direction, colour
+temperature, ambient), applied when the world is built; :func:`deployment_scene` gives a
+deployment trial a draw different from its collection's; :func:`apply_lighting` changes it at
+run time.
 """
 
 from __future__ import annotations
@@ -167,9 +174,17 @@ class LightingConfig:
     Set-up: a key spot light above the workspace on the camera's side (the only shadow caster by
     default), a weak fill light from behind the robot, and MuJoCo's headlight as the room's ambient
     light. ``shadow_map_size`` is MuJoCo's ``visual.quality.shadowsize`` (texels per side of the
-    shadow map; 1024 resolves ~3 mm at the held tool, about two image pixels at 256²);
-    ``shadow_lights`` 1 = the key casts shadows, 2 = key and fill. Shadows themselves are switched
-    by :attr:`SceneConfig.shadows`. Render cost: ``python -m skilladapt.sim.bench``.
+    shadow map: the key's cone spans about ±1.45 m at the tool, so 512 texels are ~6 mm there,
+    about three image pixels at 256², edges softened by the 2x2 shadow filtering; 256 is visibly
+    blocky); ``shadow_lights`` 1 = the key casts shadows, 2 = key and fill. Shadows themselves are
+    switched by :attr:`SceneConfig.shadows`. Why this set-up: with software rendering each caster
+    adds a depth pass and a second colour pass of the whole scene (the robot's meshes dominate),
+    so one caster costs ~2.5-3.5x a shadowless frame and two ~4-5x, and maps above 1024² add
+    steeply on top; one caster at 512² is the cheapest set-up whose edges are not blocky (1024²
+    costs another ~15-20 % per frame for edges a 256² image barely resolves: margin that
+    self-supervised collection needs to stay above 15 samples/s on two cores); the fill's shadows
+    would be faint anyway (it is 40 % of the key).
+    Render cost per set-up: ``python -m skilladapt.sim.bench``.
 
     Variation: ``draw`` None is the nominal lighting (:class:`LightDraw` ()); an integer is a seeded
     draw, uniform in the declared ranges: ``key_intensity_range`` (factor), ``key_tilt_max_deg``
@@ -186,7 +201,7 @@ class LightingConfig:
     colour_temperature_range_k: tuple[float, float] = (4000.0, 6500.0)
     ambient_range: tuple[float, float] = (0.8, 1.2)
     white_point_k: float = 5250.0
-    shadow_map_size: int = 1024
+    shadow_map_size: int = 512
     shadow_lights: int = 1
     draw: int | None = None
     change_at_deployment: bool = True
@@ -717,7 +732,8 @@ def light_values(config: SceneConfig, draw: LightDraw | None = None) -> dict[str
     ``config.lighting.resolve()``): key light position / direction (W) and colours, fill colour,
     headlight colours (linear RGB factors)."""
     lighting = config.lighting
-    return _light_values(draw or lighting.resolve(), lighting.white_point_k, float(config.T_world_ref[2, 3]))
+    draw = lighting.resolve() if draw is None else draw
+    return _light_values(draw, lighting.white_point_k, float(config.T_world_ref[2, 3]))
 
 
 def apply_lighting(world: SimWorld, draw: LightDraw) -> None:

@@ -47,12 +47,12 @@ def test_shadows_on_by_default_with_the_declared_set_up():
         m = world.model
         assert m.light_castshadow[_light(world, "key")] == 1
         assert m.light_castshadow[_light(world, "fill")] == 0
-        assert m.vis.quality.shadowsize == LightingConfig().shadow_map_size == 1024
+        assert m.vis.quality.shadowsize == LightingConfig().shadow_map_size == 512
     with build_world(SceneConfig(shadows=False)) as world:
         assert not world.model.light_castshadow.any()
-    two = SceneConfig(lighting=LightingConfig(shadow_lights=2, shadow_map_size=512))
+    two = SceneConfig(lighting=LightingConfig(shadow_lights=2, shadow_map_size=1024))
     with build_world(two) as world:
-        assert world.model.light_castshadow.all() and world.model.vis.quality.shadowsize == 512
+        assert world.model.light_castshadow.all() and world.model.vis.quality.shadowsize == 1024
 
 
 def test_the_held_object_casts_a_visible_shadow_on_the_table_below(tools):
@@ -67,7 +67,7 @@ def test_the_held_object_casts_a_visible_shadow_on_the_table_below(tools):
         empty, _ = _render(scene)
         held, _ = _render(scene, tools.BoxTool())
         darker[shadows] = int((((empty - held).sum(-1) > 30) & table).sum())
-    assert darker[True] > 60, darker  # measured: 282 px at 128², ~160 at 96²
+    assert darker[True] > 60, darker  # measured: 162 px at 96²
     assert darker[False] == 0, darker
 
 
@@ -84,7 +84,7 @@ def test_shadows_only_darken_and_the_fingers_shade_the_handle(box_world):
         box_world.model.light_castshadow[key] = 1
     obj = np.isin(cam.render_segmentation(), box_world.object_geoms)
     drop = (off - on).sum(-1)
-    assert (drop[obj] > 30).mean() > 0.04, (drop[obj] > 30).mean()  # measured: 10 % of the tool's pixels
+    assert (drop[obj] > 30).mean() > 0.04, (drop[obj] > 30).mean()  # measured: 11 % of the tool's pixels
     assert (drop < -6).mean() < 2e-3, (drop < -6).sum()  # a few edge pixels rasterise differently
 
 
@@ -172,12 +172,12 @@ def test_deployment_lighting_renders_differently_and_equal_draws_identically():
         img, _ = _render(dep)
         diffs.append(float(np.abs(img - base)[backdrop].mean()))
         np.testing.assert_array_equal(_render(dep)[0], img)
-    # measured (128² hammer scene): 12-28 grey levels on the backdrop
+    # measured: 13.9, 15.7, 20.8 grey levels on the backdrop
     assert min(diffs) > 3.0, diffs
     # two collection draws differ from each other just the same
     a, _ = _render(replace(collection, lighting=replace(collection.lighting, draw=1)))
     b, _ = _render(replace(collection, lighting=replace(collection.lighting, draw=2)))
-    assert np.abs(a - b)[backdrop].mean() > 1.0
+    assert np.abs(a - b)[backdrop].mean() > 3.0  # measured: 12.5
 
 
 def test_run_time_lighting_matches_a_built_draw_and_resets(fresh_box_world, tools):
@@ -216,8 +216,8 @@ def test_sim_bench_reports_the_shadow_costs_and_collection_rates(tmp_path):
         (s, n) for s in bench.SHADOW_MAP_SIZES for n in bench.SHADOW_LIGHTS
     }
     assert all(r["rgb_ms"] > 0 for r in table)
-    assert res["shadow_set_up"] == {"shadows": True, "shadow_map_size": 1024, "shadow_lights": 1}
-    assert res["rgb_ms"] == next(r["rgb_ms"] for r in table if (r["shadow_map_size"], r["shadow_lights"]) == (1024, 1))
+    assert res["shadow_set_up"] == {"shadows": True, "shadow_map_size": 512, "shadow_lights": 1}
+    assert res["rgb_ms"] == next(r["rgb_ms"] for r in table if (r["shadow_map_size"], r["shadow_lights"]) == (512, 1))
     for key in ("collect", "collect_no_shadows"):
         assert res[key]["samples"] == 3 and res[key]["samples_per_s"] > 0
     assert res["collection_samples_per_s"] > 0 and res["collection_no_shadows_samples_per_s"] > 0
