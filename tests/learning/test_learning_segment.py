@@ -10,14 +10,24 @@ from skilladapt.segment.flow import dataset_masks, flow_mask, iou, moving_mask
 from skilladapt.segment.train import Segmenter, SegmenterConfig, fit_unet
 
 
-def _frames(n, with_object=True, res=(96, 96), seed=0):
+def _frames(n, with_object=True, res=(96, 96), seed=0, noise_std=None, drift=0.0):
+    """``noise_std``: the synthetic camera's per-pixel noise (DN; default its own 2); ``drift``: a
+    per-capture exposure gain ±drift and white balance ±drift/2 per channel, as a camera's auto
+    exposure gives."""
     r, c = sr.make_rig(res, with_object=with_object)
+    if noise_std is not None:
+        c.scene.noise_std = float(noise_std)
+    rng = np.random.default_rng(seed + 100)
     imgs, labels = [], []
     for i in range(n):
         r.move_eef_to(
             sr.DEFAULT_R_WORLD_EEF @ sample_displacement(seed, i, DEFAULT_RANGES, DEFAULT_RANGES.scaled(0.25), 0.35)
         )
-        imgs.append(c.capture().rgb)
+        img = c.capture().rgb
+        if drift:
+            g = 1 + rng.uniform(-drift, drift) + rng.uniform(-drift / 2, drift / 2, 3)
+            img = np.clip(np.round(img * g), 0, 255).astype(np.uint8)
+        imgs.append(img)
         labels.append(c.last_labels)
     return np.array(imgs), np.array(labels)
 
@@ -27,6 +37,17 @@ def test_motion_masks_find_the_moving_things():
     masks = dataset_masks(imgs)
     ious = [iou(masks[i], labels[i] > 0) for i in range(len(imgs))]
     assert np.mean(ious) > 0.8, np.mean(ious)
+    assert np.min(ious) > 0.5
+
+
+def test_motion_masks_survive_a_noisier_camera_with_exposure_drift():
+    """σ = 8 DN per pixel and ±3 % exposure: the change test's thresholds follow the noise it
+    estimates from the frames (measured: IoU 0.80 against 0.50 with the noiseless rig's fixed
+    18-level threshold)."""
+    imgs, labels = _frames(60, noise_std=8.0, drift=0.03)
+    masks = dataset_masks(imgs)
+    ious = [iou(masks[i], labels[i] > 0) for i in range(len(imgs))]
+    assert np.mean(ious) > 0.72, np.mean(ious)
     assert np.min(ious) > 0.5
 
 
