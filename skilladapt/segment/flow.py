@@ -253,7 +253,7 @@ def frame_noise(image: NDArray[np.generic]) -> Profile:
 
 
 def _pair_sigma(
-    level: NDArray[np.float32], temporal: Profile, own_a: Profile, own_b: Profile, step: float
+    level: NDArray[np.floating], temporal: Profile, own_a: Profile, own_b: Profile, step: float
 ) -> NDArray[np.float32]:
     """σ of the difference of two frames at each pixel's level: the smaller of the temporal
     estimate (the pair's difference where it agrees: inflated where moving things dominate a
