@@ -135,16 +135,27 @@ def shadow_table(scene: SceneConfig, frames: int, rounds: int = 4) -> list[dict[
     ]
 
 
-def collect_rate(scene: SceneConfig, samples: int, seed: int = 0) -> dict[str, float]:
+def collect_rate(scene: SceneConfig, samples: int, seed: int = 0, obj=None, T_eef_obj=None) -> dict[str, float]:
     """Samples per second of :func:`skilladapt.collect.collect` (RGB, teleporting moves, the dataset
-    written to a temporary folder) on ``scene``, wall time including the reference frame, and the
-    process CPU milliseconds per sample (1000 / that bounds the rate one idle core would give)."""
+    written to a temporary folder) on ``scene``, wall time including the reference frame; the
+    process CPU milliseconds per sample; and the wall time between successive moves (one sample:
+    move, capture, write), median and 10th percentile (``p10_samples_per_s`` = 1 / the fastest
+    decile's time: on a machine shared with other jobs the fastest samples are the least contended
+    ones, an optimistic figure, not a measurement of an idle machine). ``obj`` (default: the bench
+    tool) is held at ``T_eef_obj``."""
     from skilladapt.collect import collect
 
-    with build_world(scene, obj=_Stick()) as world, tempfile.TemporaryDirectory() as tmp:
+    obj = _Stick() if obj is None else obj
+    with build_world(scene, obj=obj, T_eef_obj=T_eef_obj) as world, tempfile.TemporaryDirectory() as tmp:
         robot = SimRobot(world)
         camera = SimCamera(world, "rgb")
         camera.render_rgb()  # warm-up: GL context, shadow map
+        stamps: list[float] = []
+
+        def move(T: np.ndarray) -> None:
+            stamps.append(time.perf_counter())
+            robot.teleport_eef_to(T)
+
         t, c = time.perf_counter(), time.process_time()
         ds = collect(
             robot,
@@ -154,15 +165,21 @@ def collect_rate(scene: SceneConfig, samples: int, seed: int = 0) -> dict[str, f
             modality="rgb",
             R_world_eef=world.T_world_ref,
             seed=seed,
-            move=robot.teleport_eef_to,
+            move=move,
             progress=False,
         )
         dt, dc = time.perf_counter() - t, time.process_time() - c
+        # moves: the reference, one per sample (more when a draw is unreachable), the reference again
+        per_sample = np.diff(stamps[1:]) if len(stamps) > 2 else np.array([dt])
+        p10 = float(np.percentile(per_sample, 10))
         return {
             "samples": float(len(ds)),
             "seconds": dt,
             "samples_per_s": len(ds) / dt,
             "cpu_ms_per_sample": 1e3 * dc / len(ds),
+            "median_ms_per_sample": 1e3 * float(np.median(per_sample)),
+            "p10_ms_per_sample": 1e3 * p10,
+            "p10_samples_per_s": 1.0 / p10,
         }
 
 
@@ -317,12 +334,13 @@ def _print(res: dict) -> None:
         (
             f"skilladapt.collect, shadows {chosen}",
             f"{res['collect']['samples_per_s']:.1f} samples/s, {res['collect']['cpu_ms_per_sample']:.0f} CPU ms each "
-            "(target ≥ 15/s)",
+            f"(target ≥ 15/s; fastest decile {res['collect']['p10_samples_per_s']:.1f}/s)",
         ),
         (
             "skilladapt.collect, no shadows",
             f"{res['collect_no_shadows']['samples_per_s']:.1f} samples/s, "
-            f"{res['collect_no_shadows']['cpu_ms_per_sample']:.0f} CPU ms each",
+            f"{res['collect_no_shadows']['cpu_ms_per_sample']:.0f} CPU ms each "
+            f"(fastest decile {res['collect_no_shadows']['p10_samples_per_s']:.1f}/s)",
         ),
     ]
     width = max(len(k) for k, _ in rows)

@@ -181,9 +181,9 @@ class LightingConfig:
     adds a depth pass and a second colour pass of the whole scene (the robot's meshes dominate),
     so one caster costs ~2.5-3.5x a shadowless frame and two ~4-5x, and maps above 1024² add
     steeply on top; one caster at 512² is the cheapest set-up whose edges are not blocky (1024²
-    costs another ~15-20 % per frame for edges a 256² image barely resolves: margin that
-    self-supervised collection needs to stay above 15 samples/s on two cores); the fill's shadows
-    would be faint anyway (it is 40 % of the key).
+    cost another 15-50 % per frame in our runs, for edges a 256² image barely resolves: margin
+    that self-supervised collection needs to stay near 15 samples/s on two cores); the fill's
+    shadows would be faint anyway (it is 40 % of the key).
     Render cost per set-up: ``python -m skilladapt.sim.bench``.
 
     Variation: ``draw`` None is the nominal lighting (:class:`LightDraw` ()); an integer is a seeded
