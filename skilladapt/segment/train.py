@@ -13,8 +13,9 @@
      own noise (:func:`skilladapt.segment.flow.changed`: gain-matched RGB, depth thresholds that
      grow with the estimated noise at each depth, silhouettes common to both frames ignored):
      two captures by a real camera never agree bit for bit. Measured on the noisy sim rig
-     (``python -m skilladapt.sim.segmentation --compare``, IoU against the true object mask),
-     README / ``docs/results/segmentation_compare.json``;
+     (``python -m skilladapt.sim.segmentation --compare``, IoU against the true object mask,
+     60 pairs): hammer 0.95 RGB / 0.90 depth, glass 0.61 / 0.38 (semi-transparent; its depth
+     mostly sees through it) - ``docs/results/segmentation_compare.json``;
    * **subtracted** (the paper's, for samples without a partner): motion masks (EEF + object) minus
      the EEF segmenter's prediction. A segmenter trained only on EEF images over one static
      background may learn "everything that is not the background" and then erases the object too:
