@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from skilladapt import se3
 from skilladapt.adapter import GraspAdapter
 from skilladapt.correction import corrective_from_grasps
+from skilladapt.errors import LowConfidenceError, UnsafeCommandError
 from skilladapt.io import atomic_write_json
 from skilladapt.metrics import pose_errors
 from skilladapt.pipeline import load_aligner
@@ -55,7 +56,7 @@ from skilladapt.sim.tasks.replay import replay_on_robot
 
 F64 = NDArray[np.float64]
 #: the confidence below which the demo reports that a refusing adapter would not run the skill
-REFUSE_BELOW = 0.5
+REFUSE_BELOW = 0.5  # GraspAdapter's default min_confidence: the confidence model's calibrated thresholds
 
 
 def _task_view(world: SimWorld, T_world_fixture: F64, size: tuple[int, int] = (240, 320)) -> Any:
@@ -146,11 +147,27 @@ def run_demo(
         dm, dd = _grasp_change(S, D)
         print(f"[3] skill grasp set; the deployment grasp will differ from it by {dm:.0f} mm / {dd:.0f} deg")
 
-        adapter = GraspAdapter({object_name: aligner})
+        adapter = GraspAdapter({object_name: aligner}, min_confidence=REFUSE_BELOW)
+        refused: dict[str, str] = {}  # which alignment the adapter refused, and why
+
+        def aligned(which: str, run: Any) -> Any:
+            """The adapter's answer, or (refused) its most confident rejected alignment, recorded as is so the
+            demo can show what would have happened; the refusal is reported and labels the replay."""
+            n_before = len(adapter.rejected_alignments)
+            try:
+                return run()
+            except LowConfidenceError as exc:
+                refused[which] = str(exc)
+                best = max(adapter.rejected_alignments[n_before:], key=lambda a: a.confidence)
+                print(f"    the {which} alignment was REFUSED by the adapter: {exc}")
+                return best
+
         world.set_grasp(S)
         t0 = time.perf_counter()
         seen = protocol_rig(robot, camera)  # what the learned aligner receives: the protocols only
-        s_align = adapter.record_skill_grasp(task.name, object_name, *seen)
+        s_align = aligned("skill", lambda: adapter.record_skill_grasp(task.name, object_name, *seen))
+        if "skill" in refused:
+            adapter.set_skill_alignment(task.name, object_name, s_align.X_eef, confidence=s_align.confidence)
         t_skill = time.perf_counter() - t0
         demo = record_demo(task, T_fix, S)
 
@@ -158,9 +175,16 @@ def run_demo(
         task.place_fixture(world.model, world.data, T_fix)
         world.set_grasp(D)
         t0 = time.perf_counter()
-        d_align = adapter.deploy(object_name, *seen)
+        d_align = aligned("deployment", lambda: adapter.deploy(object_name, *seen))
+        if "deployment" in refused:
+            adapter.set_deployment_alignment(object_name, d_align.X_eef, confidence=d_align.confidence)
         t_deploy = time.perf_counter() - t0
         corr = adapter.correction(task.name)
+        try:
+            corr.check()  # confidence, age (robot time), trained range: what adapt() and every route check
+        except UnsafeCommandError as exc:
+            refused.setdefault("correction", str(exc))
+            print(f"    the corrective transform was REFUSED: {exc}")
         C_true = corrective_from_grasps(S, D)
         err = pose_errors(corr.C_eef, C_true)
         e = err.summary()
@@ -175,20 +199,21 @@ def run_demo(
             f"confidence {s_align.confidence:.2f} / {d_align.confidence:.2f}"
         )
         for which, a in (("skill", s_align), ("deployment", d_align)):
-            if a.confidence < REFUSE_BELOW:
+            if which in refused:
                 flags = ", ".join(a.info.get("flags", [])) or "-"
                 print(
                     f"    the {which} alignment is below confidence {REFUSE_BELOW} (signals beyond their "
-                    f"thresholds: {flags}): GraspAdapter(min_confidence={REFUSE_BELOW}) would refuse it; "
-                    "this demo runs the skill anyway, to show the outcome"
+                    f"thresholds: {flags}): the adapted skill is NOT run; the replay below shows what would "
+                    "have happened had it been, labelled as such"
                 )
+        adapted_label = "with_adaptation"  # with a refusal: a counterfactual, labelled in the output and summary
 
         outcomes: dict[str, bool] = {}
         frames: dict[str, list[NDArray[np.uint8]]] = {}
         render = _task_view(world, T_fix) if video else None
         for label, poses in (
             ("without_adaptation", demo.eef_poses()),
-            ("with_adaptation", demo.eef_poses(corr.C_eef)),
+            (adapted_label, demo.eef_poses(corr.C_eef)),
         ):
             world.reset()
             task.place_fixture(world.model, world.data, T_fix)
@@ -200,7 +225,10 @@ def run_demo(
             outcomes[label] = bool(res.success)
             frames[label] = fr
             outcome = "SUCCESS" if res.success else "failure"
-            print(f"[5] replay under the new grasp {label.replace('_', ' '):20s}: {outcome}")
+            what = label.replace("_", " ")
+            if label == adapted_label and refused:
+                what = "with adaptation (REFUSED; what would have happened, not a result)"
+            print(f"[5] replay under the new grasp {what:20s}: {outcome}")
     finally:
         world.close()
 
@@ -217,6 +245,7 @@ def run_demo(
             zip(("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"), map(float, err.per_dof[0]), strict=True)
         ),
         "outcomes": outcomes,
+        "refused": refused,  # non-empty: the adapted run is a counterfactual, not the method's result
         "confidence": {"skill": float(s_align.confidence), "deployment": float(d_align.confidence)},
         "alignment_info": {"skill": s_align.info, "deployment": d_align.info},
         "learning_times_s": learn_t,

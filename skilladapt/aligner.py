@@ -35,7 +35,18 @@ class Alignment:
 
 @runtime_checkable
 class Aligner(Protocol):
-    """Computes the alignment of the currently held grasp to the reference grasp."""
+    """Computes the alignment of the currently held grasp to the reference grasp.
+
+    Optional attributes the adapter and the motion-safety routes read when present:
+
+    ``correction_bounds`` (:class:`skilladapt.safety.CorrectionBounds`)
+        the range of corrective transforms ``C = S_X⁻¹ · D_X`` its models can produce from alignments
+        inside their trained range: a ``C`` outside it is refused before use (the learned
+        :class:`skilladapt.align.servo.VisualServoAligner` exposes it).
+    ``camera_reference`` (:class:`skilladapt.camera_check.CameraReference`)
+        the view its models were trained from: when present the adapter checks the camera has not
+        moved before every alignment.
+    """
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
         """Align the grasp the robot holds now. May move the robot; leaves it wherever it ends."""

@@ -475,7 +475,7 @@ def load_aligner(
         if not isinstance(d, dict):
             raise CorruptStateError(f"{cpath} is not a confidence model (not a JSON object)")
         conf = ConfidenceModel.from_json(d, str(cpath))
-    return VisualServoAligner(
+    aligner = VisualServoAligner(
         seg,
         f,
         g,
@@ -486,6 +486,13 @@ def load_aligner(
         confidence_model=conf,
         reference_depth_m=optional_number(b, "reference_depth_m", bpath),
     )
+    # a reference view stored with the models (CameraReference.save(model_dir / "camera_reference")):
+    # GraspAdapter then checks the camera has not moved before every alignment
+    if (model_dir / "camera_reference.json").is_file():
+        from skilladapt.camera_check import CameraReference
+
+        aligner.camera_reference = CameraReference.load(model_dir / "camera_reference")
+    return aligner
 
 
 def calibrate_confidence(

@@ -130,11 +130,27 @@ class VisualServoAligner:
         self.config = config or ServoConfig()
         self.R_world_eef = coarse.R_world_eef.copy()
         self.reference_area_px = reference_area_px
+        self.camera_reference: Any = None  # a CameraReference stored with the models (load_aligner)
         ws = coarse.ranges.scaled(self.config.workspace_scale)
         fm, fr = self.config.workspace_floor_m, self.config.workspace_floor_rad
         self.workspace = Ranges(
             tuple(max(v, fm) for v in ws.translation_m),  # type: ignore[arg-type]
             tuple(max(v, fr) for v in ws.rotation_rad),  # type: ignore[arg-type]
+        )
+
+    @property
+    def correction_bounds(self) -> Any:
+        """The range of corrective transforms ``C = S_X⁻¹ · D_X`` this aligner can produce
+        (:class:`skilladapt.safety.CorrectionBounds`): each of ``S_X`` and ``D_X`` is clipped to
+        ``clip_scale`` × the coarse model's trained range, so per axis ``|t_i(C)| <= 2·‖t_max‖`` and
+        ``|r_i(C)| <= 2·‖r_max‖`` (translation m, rotation-vector rad; a rotation moves a translation
+        between axes, so the bound is on the norm)."""
+        from skilladapt.safety import CorrectionBounds
+
+        r = self.coarse.ranges
+        s = 2.0 * self.config.clip_scale
+        return CorrectionBounds(
+            s * float(np.linalg.norm(r.translation_m)), s * float(np.linalg.norm(r.rotation_rad))
         )
 
     # ---------------------------------------------------------------------------------------

@@ -12,8 +12,13 @@ sent at all. It is numpy only, float64 throughout, and imports neither ``sim`` n
 * :mod:`~skilladapt.safety.validation` — :func:`validate_command`, :func:`validate_correction`,
   :func:`check_confidence`, :class:`CorrectionStamp`; one rigidity rule and tolerance, :mod:`skilladapt.se3`'s.
 * :mod:`~skilladapt.safety.rate` — the speed / acceleration / jerk limiter of one streamed command.
-* :mod:`~skilladapt.safety.guard` — :class:`CommandGuard` (thread-safe check-and-emit, latching halts),
-  :data:`DEFAULT_GUARD` and :func:`resolve_guard` (every route is guarded unless ``guard=None``).
+* :mod:`~skilladapt.safety.clock` — checks against the robot's clock and measured pose (stale
+  commands, cycle time, tracking error).
+* :mod:`~skilladapt.safety.guard` — :class:`CommandGuard` (thread-safe check-and-emit, latching halts).
+* :mod:`~skilladapt.safety.routes` — :data:`DEFAULT_GUARD` and :func:`resolve_guard` (every route is
+  guarded unless ``guard=None``, which warns once).
+* :mod:`~skilladapt.safety.actions` — :class:`~skilladapt.safety.actions.ActionGuard`, the dict-action
+  check of the LeRobot safety step.
 * :mod:`~skilladapt.safety.transitions` — :func:`plan_transition`, :func:`measure_profile`.
 * :mod:`~skilladapt.safety.fuzz` — ``python -m skilladapt.safety``: a fuzz benchmark per route.
 
@@ -46,6 +51,7 @@ from skilladapt.safety.errors import (
     JumpLimitExceededError,
     MissingActionKeyError,
     MissingCorrectionError,
+    NoFeasibleCommandError,
     NonFiniteCommandError,
     NonRigidCommandError,
     PolicyFailedError,
@@ -57,19 +63,12 @@ from skilladapt.safety.errors import (
     UnknownCommandLayoutError,
     UnknownFrameError,
     UntrustedCorrectionError,
+    WorkspaceUnreachableError,
     WorkspaceViolationError,
     error_code,
 )
 from skilladapt.safety.geometry import pose_distance
-from skilladapt.safety.guard import (
-    DEFAULT_GUARD,
-    CommandGuard,
-    GuardDisabledWarning,
-    GuardResult,
-    GuardStats,
-    logger,
-    resolve_guard,
-)
+from skilladapt.safety.guard import CommandGuard, GuardResult, GuardStats, logger
 from skilladapt.safety.limits import (
     MAX_CONTROL_DT,
     MIN_CONTROL_DT,
@@ -79,6 +78,7 @@ from skilladapt.safety.limits import (
     WorkspaceBox,
     check_control_dt,
 )
+from skilladapt.safety.routes import DEFAULT_GUARD, GuardDisabledWarning, resolve_guard
 from skilladapt.safety.transitions import measure_profile, plan_transition, transition_duration
 from skilladapt.safety.validation import (
     FRAMES,
@@ -127,6 +127,7 @@ __all__ = [
     "MissingActionKeyError",
     "MissingCorrectionError",
     "Mode",
+    "NoFeasibleCommandError",
     "NonFiniteCommandError",
     "NonRigidCommandError",
     "PolicyFailedError",
@@ -143,6 +144,7 @@ __all__ = [
     "UnsafeCommandError",
     "UntrustedCorrectionError",
     "WorkspaceBox",
+    "WorkspaceUnreachableError",
     "WorkspaceViolationError",
     "check_confidence",
     "check_control_dt",

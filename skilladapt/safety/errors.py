@@ -74,6 +74,12 @@ class JerkLimitExceededError(StepLimitExceededError):
     code = "jerk_limit"
 
 
+class NoFeasibleCommandError(StepLimitExceededError):
+    """No command meets every limit from the current motion, not even braking: the stream halts."""
+
+    code = "no_feasible_command"
+
+
 class JumpLimitExceededError(StepLimitExceededError):
     """The target is farther from the last emitted command than the jump limit (always rejected)."""
 
@@ -90,6 +96,12 @@ class WorkspaceViolationError(UnsafeCommandError):
     """The target leaves the workspace box, or moves outward while outside it (``reject`` mode)."""
 
     code = "workspace"
+
+
+class WorkspaceUnreachableError(NoFeasibleCommandError, WorkspaceViolationError):
+    """The motion cannot be kept inside the workspace box within the limits: the stream halts."""
+
+    code = "workspace_unreachable"
 
 
 class StaleCommandError(UnsafeCommandError):

@@ -52,10 +52,12 @@ EXPECTED: dict[str, tuple[type[Exception], ...]] = {
     "bad_last_row": (sf.NonRigidCommandError,), "bad_shape": (sf.CommandShapeError,),
     "bad_dtype": (sf.UnknownCommandLayoutError,), "unknown_layout": (sf.UnknownCommandLayoutError,),
     "bad_frame": (sf.UnknownFrameError,), "implausible_magnitude": (sf.ImplausibleCommandError,),
+    "rotvec_angle": (sf.ImplausibleCommandError,),
     "chunk_one_bad": (sf.NonFiniteCommandError, sf.NonRigidCommandError),
     "first_command_jump": (sf.FirstCommandJumpError,), "jump": (sf.JumpLimitExceededError,),
     "over_rate": (sf.StepLimitExceededError,), "outside_box": (sf.WorkspaceViolationError,),
-    "non_rigid_chunk": (sf.NonRigidCommandError,),
+    "non_rigid_chunk": (sf.NonRigidCommandError,), "stale": (sf.StaleCommandError,),
+    "fast_cycle": (sf.CycleTimeError,), "tracking": (sf.TrackingErrorExceededError,),
     "correction": _CORR,
 }
 for _layout in ("twist_eef", "twist_world", "xyz_rotvec"):
@@ -105,11 +107,18 @@ def _record(rep: RouteReport, category: str, run: Callable[[], object], sent_bef
         rep.by_error["other:" + type(exc).__name__] += 1
 
 
-def _mid_cases(rng: np.random.Generator, case: FuzzCase) -> FuzzCase:
-    """Mid-stream twins: a first-command jump becomes a jump, a jump, a rate or a box violation."""
+def _mid_cases(rng: np.random.Generator, case: FuzzCase, i: int) -> FuzzCase:
+    """Mid-stream twins: the ``i``-th first-command jump becomes, in turn, a jump, an over-limit rate, a
+    target outside the box, a stale command, a too-fast command, or a tracking error."""
     if case.category != "first_command_jump":
         return case
-    k = int(rng.integers(0, 3))
+    k = i % 6
+    if k == 3:  # no command for longer than the stale timeout (robot time)
+        return FuzzCase("stale", "timed", (float(rng.uniform(0.1001, 1e3)), 0.0))
+    if k == 4:  # commands faster than the configured cycle
+        return FuzzCase("fast_cycle", "timed", (float(rng.uniform(0.0, 0.00499)), 0.0))
+    if k == 5:  # the robot is not following: the measured pose far from the last target
+        return FuzzCase("tracking", "timed", (0.01, float(rng.uniform(0.0501, 1.0))))
     if k == 0:
         d = rng.normal(size=3)
         d *= rng.uniform(0.0501, 1.0) / np.linalg.norm(d)
@@ -119,9 +128,10 @@ def _mid_cases(rng: np.random.Generator, case: FuzzCase) -> FuzzCase:
         d *= rng.uniform(0.0041, 0.049) / np.linalg.norm(d)  # over 0.4 m/s at 10 ms (reject mode)
         return FuzzCase("over_rate", "filter_reject", se3.make(T_HOME[:3, :3], T_HOME[:3, 3] + d))
     T = T_HOME.copy()
-    T[2, 3] = BOX.lo[2] - rng.uniform(1e-6, 1e-3)  # below the box, reachable at the rate limits
+    z_lo = float(np.asarray(BOX.lo)[2])
+    T[2, 3] = z_lo - rng.uniform(1e-6, 1e-3)  # below the box, reachable at the rate limits
     T0 = T_HOME.copy()
-    T0[2, 3] = BOX.lo[2] + 1e-6
+    T0[2, 3] = z_lo + 1e-6
     return FuzzCase("outside_box", "box", (T0, T))
 
 
@@ -130,7 +140,7 @@ def run_guard_route(n: int = 12_000, seed: int = 0, mid_stream: bool = False) ->
     rep = RouteReport("guard_mid" if mid_stream else "guard_first")
     sent: list[F64] = []
     rng = np.random.default_rng(seed + 1000)
-    slow = dict(max_stream_linear_accel=math.inf, max_stream_angular_accel=math.inf,
+    slow: dict[str, Any] = dict(max_stream_linear_accel=math.inf, max_stream_angular_accel=math.inf,
                 max_stream_linear_jerk=math.inf, max_stream_angular_jerk=math.inf)
     lim = sf.SafetyLimits(halt_on_reject=False, **slow)  # stay armed: each case meets its check, not a halt
     guard = sf.CommandGuard(lim, emit=sent.append, name="fuzz")
@@ -139,6 +149,8 @@ def run_guard_route(n: int = 12_000, seed: int = 0, mid_stream: bool = False) ->
     bguard = sf.CommandGuard(sf.SafetyLimits(on_workspace_violation="reject", halt_on_reject=False, **slow),
                              workspace=BOX, emit=sent.append, name="fuzz-box")
     cguard = sf.CommandGuard(sf.SafetyLimits(), emit=sent.append, name="fuzz-correction")
+    t_robot = [0.0]
+    tguard = sf.CommandGuard(sf.SafetyLimits(**slow), emit=sent.append, clock=lambda: t_robot[0], name="fuzz-clock")
 
     def arm(g: sf.CommandGuard, T0: F64 = T_HOME) -> None:
         g.start(T0)
@@ -147,9 +159,11 @@ def run_guard_route(n: int = 12_000, seed: int = 0, mid_stream: bool = False) ->
                 g.filter(T0)
         sent.clear()
 
+    n_jumps = 0
     for case in fuzz_cases(n, seed):
-        if mid_stream:
-            case = _mid_cases(rng, case)
+        if mid_stream and case.category == "first_command_jump":
+            case = _mid_cases(rng, case, n_jumps)
+            n_jumps += 1
 
         def run(case: FuzzCase = case) -> object:
             if case.route == "validate":
@@ -161,9 +175,17 @@ def run_guard_route(n: int = 12_000, seed: int = 0, mid_stream: bool = False) ->
                 return cguard.filter(_near_home(np.random.default_rng(rep.total)))
             if case.route == "filter_reject":
                 return rguard.filter(case.value)
+            if case.route == "timed":
+                gap, off = case.value
+                t_robot[0] += gap
+                M = T_HOME.copy()
+                M[0, 3] += off
+                return tguard.filter(T_HOME, measured=M)
             if case.route == "box":
                 T0, T = case.value
                 bguard.start(T0)
+                bguard.filter(T0)
+                sent.clear()
                 return bguard.filter(T)
             if case.route == "chunk":
                 return guard.filter_chunk(case.value)
@@ -177,6 +199,11 @@ def run_guard_route(n: int = 12_000, seed: int = 0, mid_stream: bool = False) ->
             guard.start(T_HOME)
         if case.route == "filter_reject":
             arm(rguard)
+        if case.route == "timed":
+            tguard.start(T_HOME)
+            t_robot[0] += 0.01
+            tguard.filter(T_HOME)  # one command emitted: the next is mid-stream
+            t_robot[0] += 0.01 if case.category != "fast_cycle" else 0.0
         sent.clear()
         _record(rep, case.category, run, 0, sent)
     return rep
@@ -216,7 +243,8 @@ def run_policy_route(n: int = 10_000, seed: int = 0) -> RouteReport:
     rep = RouteReport("adapted_policy")
     rng = np.random.default_rng(seed)
     returned: list[Any] = []
-    gens = [g for k, g in GENERATORS.items() if k not in ("unknown_layout", "bad_frame", "vector", "correction")]
+    skip = ("unknown_layout", "bad_frame", "vector", "correction", "rotvec_angle")  # not a policy's pose output
+    gens = [g for k, g in GENERATORS.items() if k not in skip]
     for i in range(n):
         robot = _Robot(T_HOME)
         adapter = GraspAdapter({"hammer": FixedAligner(np.eye(4))}, clock=robot.now)
@@ -228,7 +256,11 @@ def run_policy_route(n: int = 10_000, seed: int = 0) -> RouteReport:
         if k == 0:  # a malformed command (a pose in the virtual frame, C = I)
             case = gens[int(rng.integers(0, len(gens)))](rng)
             value, category = case.value, case.category
-            shape = np.shape(value)
+            shape: tuple[int, ...]
+            try:
+                shape = tuple(np.shape(value))
+            except ValueError:  # ragged
+                shape = ()
             if category == "bad_shape" and len(shape) == 3 and shape[0] >= 1 and shape[1:] == (4, 4):
                 category = "non_rigid_chunk"
         adapter.set_skill_alignment("s", "hammer", np.eye(4))
@@ -254,7 +286,10 @@ def run_policy_route(n: int = 10_000, seed: int = 0) -> RouteReport:
         EXPECTED.setdefault("policy_raises", (sf.PolicyFailedError,))
         EXPECTED.setdefault("policy_command", (UnsafeCommandError,))
         n_before = len(returned)
-        _record(rep, category, lambda w=wrapped, r=robot: returned.append(w(r.eef_pose())), n_before, returned)
+        def call(w: Any = wrapped, r: _Robot = robot) -> None:
+            returned.append(w(r.eef_pose()))
+
+        _record(rep, category, call, n_before, returned)
     return rep
 
 
@@ -292,9 +327,9 @@ def run_replay_route(n: int = 10_000, seed: int = 0) -> RouteReport:
             rep.by_error["skills:" + type(exc).__name__] += 1
             continue
 
-        ex = Expect("hammer", "g1", FUZZ_BOUNDS, 0.5, max_age_s=5.0)
+        ex = Expect("hammer", "g1", FUZZ_BOUNDS, 0.5, max_age_s=5.0) if category == "correction" else None
 
-        def run(k: int = k, seq: TwistSequence = seq, C: Any = C, r: _Robot = robot, ex: Expect = ex) -> object:
+        def run(k: int = k, seq: TwistSequence = seq, C: Any = C, r: _Robot = robot, ex: Expect | None = ex) -> object:
             if k == 0:
                 return replay_twists(r, seq, C_eef=C, expect=ex)
             if k == 1:
@@ -337,7 +372,10 @@ def run_action_route(n: int = 10_000, seed: int = 0) -> RouteReport:
         else:
             act["ee.gripper_pos"] = float("nan")
         before = len(sent)
-        _record(rep, "action", lambda a=act, s=step: sent.append(s.action(a, obs)), before, sent)
+        def call(a: dict[str, Any] = act, s: ActionGuard = step) -> None:
+            sent.append(s.action(a, obs))
+
+        _record(rep, "action", call, before, sent)
     return rep
 
 
@@ -391,6 +429,32 @@ def run_concurrent(threads: int = 8, per_thread: int = 1250, seed: int = 0) -> d
     }
 
 
+def bench_filter(n: int = 5000, repeats: int = 3, clamped: bool = False) -> float:
+    """Median over ``repeats`` of the mean time (µs) of one :meth:`CommandGuard.filter` call at the
+    default limits inside a (never binding) workspace box: a stream of small steps, or (``clamped``)
+    a target running 6 mm ahead of the emitted one every call."""
+    box = sf.WorkspaceBox([-50.0, -50.0, -50.0], [50.0, 50.0, 50.0])
+    step = se3.from_xyz_rotvec([0.0003, 0.0, 0.0, 0.0, 0.0, 0.001])
+    ahead = se3.from_xyz_rotvec([0.006, 0.0, 0.0, 0.0, 0.0, 0.0])
+    times = []
+    for _ in range(repeats):
+        guard = sf.CommandGuard(sf.SafetyLimits(), workspace=box)
+        guard.start(T_HOME)
+        guard.filter(T_HOME)
+        targets = [T_HOME]
+        for _ in range(n):
+            targets.append(targets[-1] @ step)
+        t0 = time.perf_counter()
+        if clamped:
+            for _ in range(n):
+                guard.filter(guard._last @ ahead)  # type: ignore[operator]
+        else:
+            for T in targets[1:]:
+                guard.filter(T)
+        times.append((time.perf_counter() - t0) / n * 1e6)
+    return float(np.median(times))
+
+
 ROUTES: dict[str, Callable[[int, int], RouteReport]] = {
     "guard_first": lambda n, s: run_guard_route(n, s, mid_stream=False),
     "guard_mid": lambda n, s: run_guard_route(n, s, mid_stream=True),
@@ -407,6 +471,10 @@ def run_all(n: int = 10_000, seed: int = 0, threads: int = 8, per_thread: int = 
         rep = fn(n, seed)
         out["routes"][name] = {**rep.to_json(), "seconds": round(time.perf_counter() - t0, 2)}
     out["concurrent"] = run_concurrent(threads, per_thread, seed)
+    out["filter_us_per_call"] = {
+        "within_limits": round(bench_filter(), 1),
+        "clamped": round(bench_filter(clamped=True), 1),
+    }
     return out
 
 
@@ -430,6 +498,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"concurrent      {c['commands']} commands from {c['threads']} threads: emitted {c['emitted']}, steps over "
           f"the limit {c['steps_over_limit']}, emitted after halt() returned {c['emitted_after_halt']}")
     bad += c["steps_over_limit"] + (c["emitted_after_halt"] or 0)
+    t = res["filter_us_per_call"]
+    print(f"CommandGuard.filter: {t['within_limits']} µs/call within limits, {t['clamped']} µs/call when clamped "
+          "(default limits, workspace box on, DEBUG logging off)")
     if args.out:
         p = Path(args.out)
         p.parent.mkdir(parents=True, exist_ok=True)

@@ -173,6 +173,14 @@ def _gen_vector(rng: np.random.Generator) -> FuzzCase:
     return FuzzCase(f"vector_{layout}", "command", v, layout)
 
 
+def _gen_rotvec_angle(rng: np.random.Generator) -> FuzzCase:
+    """An ``xyz_rotvec`` target near home whose rotation vector is longer than 2π (finite, absurd)."""
+    v = se3.to_xyz_rotvec(_near_home(rng))
+    axis = v[3:] / np.linalg.norm(v[3:])
+    v[3:] = axis * (np.linalg.norm(v[3:]) + 2.0 * math.pi * float(rng.integers(1, 10000)))
+    return FuzzCase("rotvec_angle", "command", v, "xyz_rotvec")
+
+
 def _gen_huge(rng: np.random.Generator) -> FuzzCase:
     T = _near_home(rng)
     T[int(rng.integers(0, 3)), 3] = float(rng.choice([-1.0, 1.0])) * 10.0 ** rng.uniform(6.01, 307)
@@ -212,30 +220,32 @@ def _gen_correction(rng: np.random.Generator) -> FuzzCase:
     k = int(rng.integers(0, 10))
     stamp: Any
     if k == 0:
-        stamp = sf.CorrectionStamp(_poison(rng, C, float(rng.choice([np.nan, np.inf, -np.inf]))), "hammer", "g1", now)
+        C_bad = _poison(rng, C, float(rng.choice([np.nan, np.inf, -np.inf])))
+        stamp = sf.CorrectionStamp(C_bad, "hammer", "g1", now, 0.9)
     elif k == 1:
         Cb = C.copy()
         Cb[:3, int(rng.integers(0, 3))] *= 1.0 + _tol_over(rng)
-        stamp = sf.CorrectionStamp(Cb, "hammer", "g1", now)
+        stamp = sf.CorrectionStamp(Cb, "hammer", "g1", now, 0.9)
     elif k == 2:
         stamp = None
     elif k == 3:
         stamp = C  # a bare matrix: no object, grasp or time
     elif k == 4:
-        stamp = sf.CorrectionStamp(C, str(rng.choice(["peg", "spoon", "Hammer", ""])), "g1", now)
+        other = str(rng.choice(["peg", "spoon", "Hammer", ""]))
+        stamp = sf.CorrectionStamp(C, other, "g1", now, 0.9)
     elif k == 5:
-        stamp = sf.CorrectionStamp(C, "hammer", str(rng.choice(["g0", "g2", "G1", ""])), now)
+        stamp = sf.CorrectionStamp(C, "hammer", str(rng.choice(["g0", "g2", "G1", ""])), now, 0.9)
     elif k == 6:
-        stamp = sf.CorrectionStamp(C, "hammer", "g1", now - 5.0 - float(rng.uniform(1e-6, 1e6)))
+        stamp = sf.CorrectionStamp(C, "hammer", "g1", now - 5.0 - float(rng.uniform(1e-6, 1e6)), 0.9)
     elif k == 7:
-        stamp = sf.CorrectionStamp(C, "hammer", "g1", now + float(rng.uniform(0.0011, 1e3)))
+        stamp = sf.CorrectionStamp(C, "hammer", "g1", now + float(rng.uniform(0.0011, 1e3)), 0.9)
     elif k == 8:
         bad_conf: list[Any] = [math.nan, None, "0.9", -0.1, 1.5, math.inf, True]
         stamp = sf.CorrectionStamp(C, "hammer", "g1", now, bad_conf[int(rng.integers(0, len(bad_conf)))])
     else:
         x = rng.uniform(-0.05, 0.05, 6)
         x[int(rng.integers(0, 6))] = float(rng.choice([-1.0, 1.0])) * rng.uniform(0.3001, 1.0)
-        stamp = sf.CorrectionStamp(se3.from_xyz_rotvec(x), "hammer", "g1", now)
+        stamp = sf.CorrectionStamp(se3.from_xyz_rotvec(x), "hammer", "g1", now, 0.9)
     return FuzzCase("correction", "correction", stamp)
 
 
@@ -253,6 +263,7 @@ GENERATORS: dict[str, Callable[[np.random.Generator], FuzzCase]] = {
     "bad_frame": _gen_bad_frame,
     "vector": _gen_vector,
     "implausible_magnitude": _gen_huge,
+    "rotvec_angle": _gen_rotvec_angle,
     "chunk_one_bad": _gen_chunk,
     "first_command_jump": _gen_jump,
     "correction": _gen_correction,

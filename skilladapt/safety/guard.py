@@ -12,9 +12,7 @@ emitted step is checked against the one emitted before it, and nothing is emitte
 from __future__ import annotations
 
 import logging
-import math
 import threading
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -24,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from skilladapt import se3
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.safety.clock import check_cycle, check_stale, check_tracking, robot_time
 from skilladapt.safety.errors import (
     AccelerationLimitExceededError,
     CommandShapeError,
@@ -32,9 +31,11 @@ from skilladapt.safety.errors import (
     GuardHaltedError,
     JerkLimitExceededError,
     JumpLimitExceededError,
+    NoFeasibleCommandError,
     StaleCommandError,
     StepLimitExceededError,
     TrackingErrorExceededError,
+    WorkspaceUnreachableError,
     WorkspaceViolationError,
     error_code,
 )
@@ -98,19 +99,6 @@ class GuardStats:
     rejected: int = 0
     halts: int = 0
     rejected_by: dict[str, int] = field(default_factory=dict)
-
-
-def _robot_time(clock: Callable[[], float]) -> float:
-    try:
-        t = clock()
-        if isinstance(t, bool | str | bytes):
-            raise TypeError(f"a {type(t).__name__}")
-        t = float(t)
-    except (TypeError, ValueError) as exc:
-        raise CycleTimeError(f"the robot clock returned no number ({exc}); expected seconds") from None
-    if not math.isfinite(t):
-        raise CycleTimeError(f"the robot clock returned {t}; expected a finite time in seconds")
-    return t
 
 
 class CommandGuard:
@@ -239,7 +227,7 @@ class CommandGuard:
 
     def _arm(self, T: F64) -> None:
         self._state = StreamState.at_rest(T)
-        self._t_last = None if self.clock is None else _robot_time(self.clock)
+        self._t_last = None if self.clock is None else robot_time(self.clock)
         self._first = True
         self._halted = False
         self._halt_reason = ""
@@ -274,7 +262,7 @@ class CommandGuard:
         with self._lock:
             if self._halted or self.clock is None or self._t_last is None:
                 return not self._halted
-            now = _robot_time(self.clock)
+            now = robot_time(self.clock)
             if now - self._t_last > self.limits.stale_timeout_s:
                 self.halt(f"stale_command: no command for {now - self._t_last:.3f} s of robot time")
             return not self._halted
@@ -299,7 +287,7 @@ class CommandGuard:
                 if now is None:
                     if self.clock is None:
                         raise InvalidInputError("accept_correction needs now= (robot time) or a guard with a clock")
-                    now = _robot_time(self.clock)
+                    now = robot_time(self.clock)
                 C = validate_correction(
                     correction,
                     expected_object=expected_object,
@@ -335,33 +323,17 @@ class CommandGuard:
 
     def _check_timing(self, state: StreamState, measured: ArrayLike | None) -> float | None:
         """Stale-command timeout, cycle time (robot clock) and tracking error; returns robot time."""
-        lim = self.limits
         now = None
         if self.clock is not None:
-            now = _robot_time(self.clock)
+            now = robot_time(self.clock)
             if self._t_last is not None:
-                gap = now - self._t_last
-                if gap > lim.stale_timeout_s:
-                    raise StaleCommandError(
-                        f"no command for {gap:.4f} s of robot time; expected one within {lim.stale_timeout_s:g} s "
-                        "(the stream halted; re-arm it from the measured pose)"
-                    )
-                if not self._first and gap < lim.min_cycle_fraction * lim.control_dt:
-                    raise CycleTimeError(
-                        f"command {gap * 1e3:.3f} ms of robot time after the previous one; the limits are set for "
-                        f"a {lim.control_dt * 1e3:g} ms cycle (expected at least {lim.min_cycle_fraction:g} of it)"
-                    )
+                check_stale(self.limits, now - self._t_last)
+                if not self._first:
+                    check_cycle(self.limits, now - self._t_last)
         if measured is None and self.robot is not None and not self._first:
             measured = self.robot.eef_pose()
         if measured is not None:
-            M = validate_pose(measured, "measured T_world_eef")
-            dp, dth = pose_distance(state.T, M)
-            if dp > lim.max_tracking_error_m or dth > lim.max_tracking_error_rad:
-                raise TrackingErrorExceededError(
-                    f"the last target is {dp * 1e3:.2f} mm / {dth:.4f} rad from the measured EEF pose; expected "
-                    f"within {lim.max_tracking_error_m * 1e3:g} mm / {lim.max_tracking_error_rad:g} rad "
-                    "(the robot is not following)"
-                )
+            check_tracking(self.limits, state.T, validate_pose(measured, "measured T_world_eef"))
         return now
 
     def _decide(self, target: ArrayLike, state: StreamState, first: bool) -> tuple[GuardResult, StreamState]:
@@ -401,13 +373,11 @@ class CommandGuard:
             p_req = T[:3, 3] if box_ok or box is None else box.clamp(p0, T[:3, 3])
             res = limit_rate(state, p_req, T[:3, :3], lim, box, viability=clamp_rate)
             if res is None:
-                err = (StepLimitExceededError if box_ok else WorkspaceViolationError)(
+                raise (NoFeasibleCommandError if box_ok else WorkspaceUnreachableError)(
                     "no command meets every limit from the current motion (not even braking): "
                     + "; ".join([m for _, m in viol] + reasons)
                     + "; halting"
                 )
-                err.always_halt = True  # type: ignore[attr-defined]
-                raise err
             p, R, s = res
             T_out = se3.make(R, p)
             reasons = [f"{m}; clamped to {s:.4f} of the way from braking" for _, m in viol] + reasons
@@ -455,9 +425,7 @@ class CommandGuard:
             logger.info("[%s] cycle %d clamped: %s", self.name, res.cycle, " | ".join(res.reasons))
 
     def _always_halts(self, exc: UnsafeCommandError) -> bool:
-        return isinstance(exc, StaleCommandError | TrackingErrorExceededError | CycleTimeError) or bool(
-            getattr(exc, "always_halt", False)
-        )
+        return isinstance(exc, StaleCommandError | TrackingErrorExceededError | CycleTimeError | NoFeasibleCommandError)
 
     def filter(self, T_world_eef_target: ArrayLike, *, measured: ArrayLike | None = None) -> GuardResult:
         """Check one absolute EEF target; emit it (possibly reduced) or raise and emit nothing.
@@ -536,46 +504,3 @@ class CommandGuard:
                 self._reject(exc, halt=True)
                 raise
             return path[1:]
-
-
-# --------------------------------------------------------------------------------------------
-# safe by default: every route builds a guard unless the caller passes guard=None
-# --------------------------------------------------------------------------------------------
-
-
-class _DefaultGuard:
-    """Sentinel: "build the route's default guard" (the default of every route's ``guard=``)."""
-
-    def __repr__(self) -> str:
-        return "DEFAULT_GUARD"
-
-
-DEFAULT_GUARD: Any = _DefaultGuard()
-
-
-class GuardDisabledWarning(UserWarning):
-    """A route runs without a CommandGuard because the caller passed ``guard=None``."""
-
-
-_WARNED: set[str] = set()
-
-
-def resolve_guard(guard: Any, *, route: str, robot: Any = None, **kw: Any) -> CommandGuard | None:
-    """The guard a route uses: :data:`DEFAULT_GUARD` -> a new :class:`CommandGuard` (``robot=`` and
-    ``kw``); ``None`` -> no guard, with one :class:`GuardDisabledWarning` per route and process; a
-    :class:`CommandGuard` -> itself; anything else -> :class:`InvalidInputError`."""
-    if guard is DEFAULT_GUARD:
-        return CommandGuard(robot=robot, name=route, **kw)
-    if guard is None:
-        if route not in _WARNED:
-            _WARNED.add(route)
-            warnings.warn(
-                f"{route}: guard=None disables the motion-safety guard (no validation, speed, acceleration, jerk or "
-                "workspace limits on the commands sent); leave guard at its default to keep it",
-                GuardDisabledWarning,
-                stacklevel=3,
-            )
-        return None
-    if not isinstance(guard, CommandGuard):
-        raise InvalidInputError(f"guard must be a skilladapt.safety.CommandGuard or None; got {type(guard).__name__}")
-    return guard

@@ -28,6 +28,8 @@ MAX_CONTROL_DT = 1.0
 
 
 def _positive(name: str, value: Any, *, allow_inf: bool = False) -> float:
+    if isinstance(value, bool | str | bytes):
+        raise InvalidInputError(f"SafetyLimits.{name} must be a positive number; got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):

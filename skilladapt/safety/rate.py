@@ -48,8 +48,37 @@ def _norm(x: F64) -> float:
 
 
 def world_rotvec(R_from: F64, R_to: F64) -> F64:
-    """Rotation vector ``log(R_to R_fromᵀ)`` (world frame)."""
-    return se3.so3_log(R_to @ R_from.T)
+    """Rotation vector ``log(R_to R_fromᵀ)`` (world frame); plain floats away from π (every cycle's
+    case), :func:`skilladapt.se3.so3_log` near it."""
+    M = R_to @ R_from.T
+    m = M.tolist()
+    sx, sy, sz = m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]
+    s = 0.5 * math.sqrt(sx * sx + sy * sy + sz * sz)
+    c = 0.5 * (m[0][0] + m[1][1] + m[2][2] - 1.0)
+    theta = math.atan2(s, c)
+    if theta > math.pi - 1e-3:
+        return se3.so3_log(M)
+    k = 0.5 * (theta / math.sin(theta) if theta > 1e-8 else 1.0)
+    return np.array([k * sx, k * sy, k * sz])
+
+
+def rot_exp(w: F64) -> F64:
+    """``exp(ŵ)`` of one rotation vector (Rodrigues, Taylor coefficients below 1e-6 rad as in se3)."""
+    x, y, z = (float(v) for v in w)
+    th2 = x * x + y * y + z * z
+    th = math.sqrt(th2)
+    if th < 1e-6:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array(
+        [
+            [1.0 - b * (yy + zz), -a * z + b * xy, a * y + b * xz],
+            [a * z + b * xy, 1.0 - b * (xx + zz), -a * x + b * yz],
+            [-a * y + b * xz, a * x + b * yz, 1.0 - b * (xx + yy)],
+        ]
+    )
 
 
 @dataclass(frozen=True)
@@ -111,8 +140,33 @@ def violations(
     return out
 
 
+def feasible(r: Rates, lim: SafetyLimits, tool: bool, *, viability: bool, slack: float) -> bool:
+    """``not violations(...)``, without building the messages (the limiter's inner loop)."""
+    k = 1.0 + slack
+    groups = [
+        (r.v, r.a, r.j, lim.max_linear_speed, lim.max_stream_linear_accel, lim.max_stream_linear_jerk),
+        (r.w, r.al, r.jw, lim.max_angular_speed, lim.max_stream_angular_accel, lim.max_stream_angular_jerk),
+    ]
+    if tool:
+        groups.append(
+            (r.vt, r.at, r.jt, lim.max_linear_speed, lim.max_stream_linear_accel, lim.max_stream_linear_jerk)
+        )
+    for v, a, j, vb, ab, jb in groups:
+        nv, na = _norm(v), _norm(a)
+        if nv > vb * k or na > ab * k or _norm(j) > jb * k:
+            return False
+        if viability and math.isfinite(jb) and nv + na * na / (2.0 * jb) > vb * k:
+            return False
+    return True
+
+
 def in_box(box: WorkspaceBox | None, p_from: F64, p: F64) -> bool:
-    return box is None or box.allows(p_from, p)
+    """``box.allows(p_from, p)`` in plain floats (``None``: no box)."""
+    if box is None:
+        return True
+    lo, hi = box.lo.tolist(), box.hi.tolist()  # type: ignore[union-attr]
+    a, b = p_from.tolist(), p.tolist()
+    return all(min(lo[i], a[i]) <= b[i] <= max(hi[i], a[i]) for i in range(3))
 
 
 def brake(state: StreamState, lim: SafetyLimits, dt: float) -> tuple[F64, F64]:
@@ -121,13 +175,13 @@ def brake(state: StreamState, lim: SafetyLimits, dt: float) -> tuple[F64, F64]:
 
     def reduce(a: F64, J: float) -> F64:
         n = _norm(a)
-        step = J * dt
+        step = J * dt * (1.0 - 1e-10)  # just inside the jerk limit, never on it by rounding
         return _ZERO3.copy() if n <= step else a * (1.0 - step / n)
 
     v = state.v + reduce(state.a, lim.max_stream_linear_jerk) * dt
     w = state.w + reduce(state.al, lim.max_stream_angular_jerk) * dt
     p = state.T[:3, 3] + v * dt
-    R = se3.so3_exp(w * dt) @ state.T[:3, :3]
+    R = rot_exp(w * dt) @ state.T[:3, :3]
     return p, R
 
 
@@ -139,33 +193,52 @@ def limit_rate(
     box: WorkspaceBox | None,
     *,
     viability: bool,
-    iterations: int = 40,
+    iterations: int = 24,
 ) -> tuple[F64, F64, float] | None:
     """The feasible command nearest the requested one on the segment brake → requested, as
-    ``(p, R, s)`` (``s = 1``: unchanged), or ``None`` when not even the brake command is feasible."""
+    ``(p, R, s)`` (``s = 1``: unchanged), or ``None`` when not even the brake command is feasible.
+    (Feasibility along the segment is an interval for translation, convex constraints; the
+    bisection keeps its lower end feasible whatever the rotation does, so the result always is.)"""
     dt = lim.control_dt
     tool = None if lim.tool_point_eef is None else np.asarray(lim.tool_point_eef, dtype=np.float64)
     p0 = state.T[:3, 3]
+    R0 = state.T[:3, :3]
+    v0, a0 = state.v.tolist(), state.a.tolist()
+    V, A, J = lim.max_linear_speed, lim.max_stream_linear_accel, lim.max_stream_linear_jerk
+    viab = viability and math.isfinite(J)
+
+    def lin_ok(p: list[float], k: float) -> bool:  # the EEF origin, in plain floats (the cheap test first)
+        v = [(p[i] - p0l[i]) / dt for i in range(3)]
+        a = [(v[i] - v0[i]) / dt for i in range(3)]
+        j = [(a[i] - a0[i]) / dt for i in range(3)]
+        nv = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        nj = math.sqrt(j[0] * j[0] + j[1] * j[1] + j[2] * j[2])
+        if nv > V * k or na > A * k or nj > J * k:
+            return False
+        return not (viab and nv + na * na / (2.0 * J) > V * k)
+
+    p0l = p0.tolist()
 
     def ok(p: F64, R: F64, slack: float = 0.0) -> bool:
-        if not in_box(box, p0, p):
+        if not lin_ok(p.tolist(), 1.0 + slack) or not in_box(box, p0, p):
             return False
-        if tool is not None and not in_box(box, p0 + state.T[:3, :3] @ tool, p + R @ tool):
+        if tool is not None and not in_box(box, p0 + R0 @ tool, p + R @ tool):
             return False
-        r = rates_of(state, p, R, dt, tool)
-        return not violations(r, lim, tool is not None, viability=viability, slack=slack)
+        return feasible(rates_of(state, p, R, dt, tool), lim, tool is not None, viability=viability, slack=slack)
 
     if ok(p_req, R_req, _EPS):
         return p_req, R_req, 1.0
     p_b, R_b = brake(state, lim, dt)
-    if not ok(p_b, R_b, _EPS):
+    if not ok(p_b, R_b, 1e-9):
         return None
     rv = world_rotvec(R_b, R_req)
+    dp = p_req - p_b
     lo, hi = 0.0, 1.0
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        if ok(p_b + mid * (p_req - p_b), se3.so3_exp(mid * rv) @ R_b):
+        if ok(p_b + mid * dp, rot_exp(mid * rv) @ R_b):
             lo = mid
         else:
             hi = mid
-    return p_b + lo * (p_req - p_b), se3.so3_exp(lo * rv) @ R_b, lo
+    return p_b + lo * dp, rot_exp(lo * rv) @ R_b, lo

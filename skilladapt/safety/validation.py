@@ -77,7 +77,7 @@ def _layout(layout: object) -> CommandLayout:
 def _untorch(x: object) -> object:
     """A torch tensor (found by duck typing: torch is not a dependency) as a detached CPU numpy array."""
     if type(x).__module__.startswith("torch") and hasattr(x, "detach") and hasattr(x, "cpu"):
-        t = x.detach().cpu()  # type: ignore[attr-defined]
+        t = x.detach().cpu()
         if getattr(t, "is_complex", lambda: False)():
             return t.numpy()
         if getattr(t, "is_floating_point", lambda: False)():

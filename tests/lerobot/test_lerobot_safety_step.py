@@ -10,11 +10,13 @@ from lerobot.processor import ProcessorStepRegistry, RobotProcessorPipeline
 from lerobot.processor.converters import robot_action_observation_to_transition, transition_to_robot_action
 
 from skilladapt import se3
+from skilladapt.errors import InvalidInputError
 from skilladapt.integrations.lerobot import EE_POSE_KEYS, EEFActionCorrectionStep, EEFSafetyStep
 from skilladapt.safety import (
     CommandGuard,
     FirstCommandJumpError,
     GuardHaltedError,
+    MissingActionKeyError,
     NonFiniteCommandError,
     SafetyLimits,
     WorkspaceBox,
@@ -87,3 +89,17 @@ def test_after_the_correction_step_the_adapted_start_is_refused_as_a_jump():
     )
     with pytest.raises(FirstCommandJumpError, match="plan_transition"):
         pipe((_d(T0), _d(T0)))
+
+
+def test_a_missing_key_latches_and_a_default_step_needs_the_cycle_time():
+    guard = CommandGuard(SafetyLimits(control_dt=0.01))
+    pipe = _pipe(EEFSafetyStep(guard=guard))
+    pipe((_d(T0), _d(T0)))
+    bad = _d(T0)
+    del bad["ee.z"]
+    with pytest.raises(MissingActionKeyError):
+        pipe((bad, _d(T0)))
+    assert guard.halted
+    with pytest.raises(InvalidInputError, match="cycle time"):
+        EEFSafetyStep()
+    assert EEFSafetyStep(control_dt=0.001).guard.limits.step_m == pytest.approx(0.0004)

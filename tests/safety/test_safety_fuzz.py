@@ -34,9 +34,16 @@ def test_seeded_fuzz_catches_everything_with_its_own_check_and_emits_nothing(mid
 
 
 def test_threads_sharing_a_guard_never_emit_an_over_limit_step_or_after_halt() -> None:
-    res = run_concurrent(threads=8, per_thread=250)
-    assert res["emitted"] > 100
+    """8 threads x 2,000 commands (each last_emitted + 3.99 mm, racing), one thread halting half-way:
+    every emitted step within the speed, acceleration and jerk limits, nothing after halt() returned.
+    (tests/safety/test_safety_mutation.py shows the same run without the lock does emit over-limit steps.)"""
+    res = run_concurrent(threads=8, per_thread=2000)
+    lim = sf.SafetyLimits()
+    assert res["commands"] == 16_000 and res["emitted"] > 1000
     assert res["steps_over_limit"] == 0 and res["emitted_after_halt"] == 0
+    assert res["peak_linear_speed"] <= lim.max_linear_speed * (1 + 1e-9)
+    assert res["peak_linear_accel"] <= lim.max_stream_linear_accel * (1 + 1e-9)
+    assert res["peak_linear_jerk"] <= lim.max_stream_linear_jerk * (1 + 1e-9)
 
 
 def test_fuzz_is_reproducible() -> None:
