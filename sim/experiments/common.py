@@ -79,7 +79,9 @@ def align_pair(
     t_wall = time.perf_counter()
     try:
         aligner = build_aligner(spec.method, world, camera, ctx, seed=int(spec.rng_seed("aligner")[-1]))
-        adapter = GraspAdapter({world.obj.name: aligner})
+        # every alignment is measured (its confidence recorded beside its error), none refused: the refusal
+        # rule (GraspAdapter's default min_confidence) is studied on its own by skilladapt.sim.confidence
+        adapter = GraspAdapter({world.obj.name: aligner}, min_confidence=0.0)
         if spec.method in LEARNED:  # the learned method receives the Robot / Camera protocols only
             robot, camera = protocol_rig(robot, camera)
         t0 = robot.now()
