@@ -67,7 +67,7 @@ def test_sim_models_adapt_through_the_grasp_adapter(tiny_sim_models):
     D = R @ se3.from_xyz_rotvec([-0.01, 0.0, 0.0, 0.0, -0.1, 0.0])
     with build_world(SceneConfig(), obj=get_object("hammer"), T_eef_obj=R) as world:
         robot, camera = SimRobot(world), SimCamera(world, "rgb")
-        adapter = GraspAdapter({"hammer": aligner})
+        adapter = GraspAdapter({"hammer": aligner}, min_confidence=0.0)  # a tiny model: measured here, not trusted
         world.set_grasp(S)
         s = adapter.record_skill_grasp("hammer_nail", "hammer", robot, camera)
         world.set_grasp(D)
