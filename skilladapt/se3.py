@@ -107,6 +107,40 @@ def rigidity_residual_one(T: NDArray[np.float64]) -> float:
     return max(worst, abs(det - 1.0), abs(last[0]), abs(last[1]), abs(last[2]), abs(last[3] - 1.0))
 
 
+def so3_exp_one(rotvec: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`so3_exp` of one rotation vector ``(3,)``, in plain Python floats (Rodrigues, with the
+    same Taylor branch below ``1e-6`` rad): the motion-safety guard's per-cycle fast path."""
+    x, y, z = (float(v) for v in rotvec)
+    th2 = x * x + y * y + z * z
+    th = math.sqrt(th2)
+    if th < _SMALL:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array(
+        [
+            [1.0 - b * (yy + zz), -a * z + b * xy, a * y + b * xz],
+            [a * z + b * xy, 1.0 - b * (xx + zz), -a * x + b * yz],
+            [-a * y + b * xz, a * x + b * yz, 1.0 - b * (xx + yy)],
+        ]
+    )
+
+
+def so3_log_one(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`so3_log` of one rotation ``(3, 3)``: plain floats (``atan2`` of the skew part and the
+    trace) away from π, :func:`so3_log` itself within 1e-3 rad of π where the axis is ill-conditioned."""
+    m = R.tolist()
+    sx, sy, sz = m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]
+    s = 0.5 * math.sqrt(sx * sx + sy * sy + sz * sz)
+    c = 0.5 * (m[0][0] + m[1][1] + m[2][2] - 1.0)
+    theta = math.atan2(s, c)
+    if theta > math.pi - 1e-3:
+        return so3_log(R)
+    k = 0.5 * (theta / math.sin(theta) if theta > 1e-8 else 1.0)
+    return np.array([k * sx, k * sy, k * sz])
+
+
 def is_rigid(T: ArrayLike, atol: float = RIGID_ATOL) -> NDArray[np.bool_]:
     """True where ``T`` is a finite rigid transform within ``atol``."""
     return rigidity_residual(T) <= atol

@@ -48,37 +48,8 @@ def _norm(x: F64) -> float:
 
 
 def world_rotvec(R_from: F64, R_to: F64) -> F64:
-    """Rotation vector ``log(R_to R_fromᵀ)`` (world frame); plain floats away from π (every cycle's
-    case), :func:`skilladapt.se3.so3_log` near it."""
-    M = R_to @ R_from.T
-    m = M.tolist()
-    sx, sy, sz = m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]
-    s = 0.5 * math.sqrt(sx * sx + sy * sy + sz * sz)
-    c = 0.5 * (m[0][0] + m[1][1] + m[2][2] - 1.0)
-    theta = math.atan2(s, c)
-    if theta > math.pi - 1e-3:
-        return se3.so3_log(M)
-    k = 0.5 * (theta / math.sin(theta) if theta > 1e-8 else 1.0)
-    return np.array([k * sx, k * sy, k * sz])
-
-
-def rot_exp(w: F64) -> F64:
-    """``exp(ŵ)`` of one rotation vector (Rodrigues, Taylor coefficients below 1e-6 rad as in se3)."""
-    x, y, z = (float(v) for v in w)
-    th2 = x * x + y * y + z * z
-    th = math.sqrt(th2)
-    if th < 1e-6:
-        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-    else:
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
-    return np.array(
-        [
-            [1.0 - b * (yy + zz), -a * z + b * xy, a * y + b * xz],
-            [a * z + b * xy, 1.0 - b * (xx + zz), -a * x + b * yz],
-            [-a * y + b * xz, a * x + b * yz, 1.0 - b * (xx + yy)],
-        ]
-    )
+    """Rotation vector ``log(R_to R_fromᵀ)`` (world frame)."""
+    return se3.so3_log_one(R_to @ R_from.T)
 
 
 @dataclass(frozen=True)
@@ -181,7 +152,7 @@ def brake(state: StreamState, lim: SafetyLimits, dt: float) -> tuple[F64, F64]:
     v = state.v + reduce(state.a, lim.max_stream_linear_jerk) * dt
     w = state.w + reduce(state.al, lim.max_stream_angular_jerk) * dt
     p = state.T[:3, 3] + v * dt
-    R = rot_exp(w * dt) @ state.T[:3, :3]
+    R = se3.so3_exp_one(w * dt) @ state.T[:3, :3]
     return p, R
 
 
@@ -237,8 +208,8 @@ def limit_rate(
     lo, hi = 0.0, 1.0
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        if ok(p_b + mid * dp, rot_exp(mid * rv) @ R_b):
+        if ok(p_b + mid * dp, se3.so3_exp_one(mid * rv) @ R_b):
             lo = mid
         else:
             hi = mid
-    return p_b + lo * dp, rot_exp(lo * rv) @ R_b, lo
+    return p_b + lo * dp, se3.so3_exp_one(lo * rv) @ R_b, lo

@@ -248,3 +248,14 @@ def test_messages_say_what_was_wrong_and_what_was_expected() -> None:
         sf.validate_command(T, "pose")
     msg = str(info.value)
     assert "+inf" in msg and "(1, 3)" in msg and "expected finite" in msg
+
+
+def test_the_fast_single_rotation_functions_agree_with_se3s_batched_ones() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        w = rng.normal(size=3) * 10 ** rng.uniform(-9, 0.5)
+        np.testing.assert_allclose(se3.so3_exp_one(w), se3.so3_exp(w), atol=1e-12)
+        R = se3.random_rotation(rng)
+        np.testing.assert_allclose(se3.so3_log_one(R), se3.so3_log(R), atol=1e-9)
+    near_pi = se3.so3_exp(np.array([math.pi - 1e-4, 0.0, 0.0]))
+    np.testing.assert_allclose(se3.so3_log_one(near_pi), se3.so3_log(near_pi), atol=1e-12)
