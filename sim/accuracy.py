@@ -125,7 +125,7 @@ def run(
     from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot
-    from skilladapt.sim.scene import SceneConfig, build_world
+    from skilladapt.sim.scene import SceneConfig, build_world, deployment_scene
 
     scene = scene or SceneConfig()
 
@@ -141,7 +141,8 @@ def run(
     servo_f_only = replace(full.config)
     f_only.config = servo_f_only
     R_grasp = reference_grasp(object_name)
-    world = build_world(scene, obj=get_object(object_name), T_eef_obj=R_grasp)
+    # deployment under another lighting than the collection's (the scene's own when it says not to change)
+    world = build_world(deployment_scene(scene, seed), obj=get_object(object_name), T_eef_obj=R_grasp)
     K = max(1, min(skill_grasps, pairs))
     per_skill = int(np.ceil(pairs / K))
     est: dict[str, list[F64]] = {v: [] for v in variants}

@@ -146,7 +146,7 @@ def align(args: argparse.Namespace) -> int:
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.proxies import protocol_rig
     from skilladapt.sim.robot import SimRobot
-    from skilladapt.sim.scene import build_world
+    from skilladapt.sim.scene import build_world, deployment_scene
 
     scene = _rig(args)
     paths = ModelPaths(args.artifacts, args.object, args.modality, args.preset, scene=scene)
@@ -161,7 +161,8 @@ def align(args: argparse.Namespace) -> int:
     if args.servo_budget is not None:
         aligner.config = replace(aligner.config, time_budget_s=float(args.servo_budget))
     R_grasp = reference_grasp(args.object)
-    world = build_world(scene, obj=get_object(args.object), T_eef_obj=R_grasp)
+    # deployment under another lighting than the collection's
+    world = build_world(deployment_scene(scene, args.seed), obj=get_object(args.object), T_eef_obj=R_grasp)
     try:
         D = _grasp(world, args, R_grasp)
         world.set_grasp(D)

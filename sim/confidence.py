@@ -58,7 +58,7 @@ from skilladapt.sim.learning import (
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.oracle import Oracle
 from skilladapt.sim.robot import SimRobot
-from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+from skilladapt.sim.scene import SceneConfig, SimWorld, build_world, deployment_scene
 from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
@@ -213,7 +213,8 @@ def run(
     t0 = time.perf_counter()
 
     def world_with(obj: str, grasp: F64) -> SimWorld:
-        return build_world(SceneConfig(), obj=get_object(obj), T_eef_obj=grasp)
+        # deployment under another lighting than the collection's
+        return build_world(deployment_scene(SceneConfig(), seed), obj=get_object(obj), T_eef_obj=grasp)
 
     # emulated, regrasp, occluded, moved camera: the object itself
     world = world_with(object_name, R_grasp)

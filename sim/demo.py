@@ -49,7 +49,7 @@ from skilladapt.sim.learning import (
 )
 from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
-from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+from skilladapt.sim.scene import SceneConfig, SimWorld, build_world, deployment_scene
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import get_task
 from skilladapt.sim.tasks.replay import replay_on_robot
@@ -133,7 +133,9 @@ def run_demo(
     rng = np.random.default_rng(seed)
     T_fix = task.sample_fixture_pose(rng)
     R_grasp = reference_grasp(object_name)
-    world = build_world(SceneConfig(control_dt=task.dt), task.obj, task, task_layout=T_fix, T_eef_obj=R_grasp)
+    # deployment under another lighting than the collection's
+    scene = deployment_scene(SceneConfig(control_dt=task.dt), seed)
+    world = build_world(scene, task.obj, task, task_layout=T_fix, T_eef_obj=R_grasp)
     try:
         robot = SimRobot(world)
         camera = SimCamera(world, modality, seed=stream_seed("demo", object_name, modality, seed))
