@@ -251,7 +251,7 @@ def run(resolution: tuple[int, int] = (256, 256), samples: int = 60, frames: int
     for _ in range(n_steps // 10):
         world.step(10)
     out["physics_steps_per_s"] = n_steps / (time.perf_counter() - t)
-    out["physics_realtime_factor"] = out["physics_steps_per_s"] * world.model.opt.timestep  # type: ignore[operator]
+    out["physics_realtime_factor"] = out["physics_steps_per_s"] * world.model.opt.timestep
     out.update(time_ik(world, n=100, seed=seed))
 
     # the coarse range of the paper (±30 cm / ±60° per axis): how many displacements are reachable
@@ -355,7 +355,9 @@ def _print(res: dict) -> None:
     print("shadow lights  " + "  ".join(f"{s:>17}" for s in sizes))
     for n in sorted({r["shadow_lights"] for r in res["shadow_table"] if r["shadows"]}):
         rows_n = {r["shadow_map_size"]: r for r in res["shadow_table"] if r["shadow_lights"] == n}
-        cells = [f"{r['rgb_ms']:5.1f}/{r['rgb_min_ms']:5.1f}/{r['rgb_cpu_ms']:5.1f}" for r in map(rows_n.get, sizes)]
+        cells = [
+            f"{r['rgb_ms']:5.1f}/{r['rgb_min_ms']:5.1f}/{r['rgb_cpu_ms']:5.1f}" for r in (rows_n[s] for s in sizes)
+        ]
         print(f"{n:>13}  " + "  ".join(f"{c:>17}" for c in cells))
     env = res["environment"]
     print(f"\n{env['cpu_count']} CPUs, load {env['load_average_1_5_15']}, MUJOCO_GL={env['mujoco_gl']}, {env['date']}")
