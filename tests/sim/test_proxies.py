@@ -109,7 +109,7 @@ def test_the_tiny_pipeline_runs_end_to_end_through_the_walls(tmp_path, monkeypat
     D = R @ se3.from_xyz_rotvec([-0.01, 0.0, 0.0, 0.0, -0.1, 0.0])
     with build_world(SceneConfig(), obj=get_object("hammer"), T_eef_obj=R) as world:
         robot, camera = protocol_rig(SimRobot(world), SimCamera(world, "rgb"))
-        adapter = GraspAdapter({"hammer": aligner})
+        adapter = GraspAdapter({"hammer": aligner}, min_confidence=0.0)  # the walls are tested, not a tiny model
         world.set_grasp(S)
         adapter.record_skill_grasp("hammer_nail", "hammer", robot, camera)
         world.set_grasp(D)
