@@ -49,6 +49,8 @@ F64 = NDArray[np.float64]
 DEFAULT_ROOT = Path("artifacts/models")
 MODALITIES = ("rgb", "depth", "rgbd")
 SEG_FILES = (".json", ".safetensors")
+#: beside the models: the scene and object they were trained on (rig_description)
+RIG_FILE = "rig.json"
 
 
 def reference_grasp(object_name: str) -> F64:
@@ -132,6 +134,14 @@ def scene_fingerprint(scene: SceneConfig) -> str:
 def object_fingerprint(object_name: str) -> str:
     """Short hash of an object's description (parts, colours, surface, grasp width, symmetry)."""
     return _fingerprint(get_object(object_name))
+
+
+def rig_description(scene: SceneConfig, object_name: str | None) -> dict[str, Any]:
+    """What a dataset records of the rig that collected it: the scene (camera, lighting, robot,
+    backdrop) and the object, and a ``fingerprint`` of both (a resume under another is refused)."""
+    fp = {"scene": scene_fingerprint(scene), "object": None if object_name is None else object_fingerprint(object_name)}
+    scene_json = json.loads(json.dumps(asdict(scene), default=str))
+    return {"fingerprint": fp, "scene": scene_json, "object": object_name}
 
 
 def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str | None = None) -> str:
@@ -351,7 +361,12 @@ def _ensure(
             robot, camera = protocol_rig(
                 SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
             )
-            common = {"config": cfg.collect, "R_world_eef": world.T_world_ref, "move": robot.teleport_eef_to}
+            common = {
+                "config": cfg.collect,
+                "R_world_eef": world.T_world_ref,
+                "move": robot.teleport_eef_to,
+                "rig": rig_description(scene, held),  # in the manifest; a resume under another rig is refused
+            }
             if held is None:
                 pipeline.collect_eef(robot, camera, paths.eef_data, progress=progress, **common)
             else:
@@ -445,6 +460,7 @@ def _ensure(
     timings["torch_threads"] = float(__import__("torch").get_num_threads())
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
+    atomic_write_json(paths.models / RIG_FILE, rig_description(scene, object_name))  # the rig the models know
     _finish(paths, object_name, modality, scene, cfg)
     return paths.models
 

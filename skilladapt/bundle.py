@@ -40,6 +40,7 @@ FINE = "g"
 EEF_REFERENCE_MASK = "eef_reference_mask.npy"  # the EEF segmenter's mask on the reference frame
 OBJECT_REFERENCE_MASK = "object_reference_mask.npy"  # the object segmenter's mask on the reference frame
 CONFIDENCE = "confidence.json"  # the calibrated confidence model (calibrate_confidence)
+CAMERA_REFERENCE = "camera_reference"  # .png + .json: the camera's view at collection (camera_check)
 
 
 def bundle_complete(bundle: dict[str, Any]) -> bool:

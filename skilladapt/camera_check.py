@@ -60,7 +60,13 @@ class CameraReference:
     """A stored reference view and the thresholds that say "moved".
 
     ``max_shift_px`` / ``max_rotation_deg`` / ``max_scale_change``: what a fixed camera may show
-    (sensor noise, vibration); beyond any of them :meth:`check` reports ``moved``. ``ignore``: an
+    (sensor noise, vibration, another lighting, another grasp in the gripper); beyond any of them
+    :meth:`check` reports ``moved``. Measured on the simulated rig (hammer and spoon, 10 deployments
+    each on the ``tune`` seeds, deployment lighting and another grasp than the reference view's):
+    the fixed camera showed at most 0.61 px, 0.17° and a scale change of 0.0084; a camera aimed
+    1.5 cm higher 7.6-8.4 px, one on the robot's other side 2-75 px with 3-8 % of matches
+    consistent. The scale estimate is the noisiest of the three (the similarity fit leans on the
+    robot and the object, whose appearance changes with the grasp), hence 0.015. ``ignore``: an
     optional callable ``frame -> bool mask`` of moving things (robot, object) excluded from matching;
     the default masks nothing and relies on RANSAC to reject the moving pixels.
     """
@@ -71,7 +77,7 @@ class CameraReference:
         *,
         max_shift_px: float = 1.0,
         max_rotation_deg: float = 0.3,
-        max_scale_change: float = 0.005,
+        max_scale_change: float = 0.015,
         min_matches: int = 25,
     ) -> None:
         if gray.ndim != 2 or gray.dtype != np.uint8:
@@ -83,8 +89,13 @@ class CameraReference:
         self.min_matches = int(min_matches)
 
     @classmethod
+    def from_frame(cls, frame: Frame, **kw: float) -> CameraReference:
+        """The reference view of one frame (its RGB as grey levels; depth scaled when it has no RGB)."""
+        return cls(_gray(frame), **kw)  # type: ignore[arg-type]
+
+    @classmethod
     def capture(cls, camera: Camera, **kw: float) -> CameraReference:
-        return cls(_gray(camera.capture()), **kw)  # type: ignore[arg-type]
+        return cls.from_frame(camera.capture(), **kw)
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: Path) -> Path:

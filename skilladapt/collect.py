@@ -31,8 +31,9 @@ there it is that modelled robot time, not the compute time the collection took.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +54,11 @@ DEFAULT_RANGES = Ranges(
 DEFAULT_FINE_SCALE = 0.25
 DEFAULT_FINE_FRACTION = 0.35
 MAX_ATTEMPTS = 20
+
+
+def _rig_id(rig: Mapping[str, Any] | None) -> Any:
+    """What identifies a rig description (its ``"fingerprint"``, else the whole description)."""
+    return None if rig is None else rig.get("fingerprint", dict(rig))
 
 
 def sample_displacement(
@@ -83,12 +89,15 @@ def collect(
     move: MoveFn | None = None,
     resume: bool = True,
     progress: bool = True,
+    rig: Mapping[str, Any] | None = None,
 ) -> Dataset:
     """Run Algorithm 1's collection loop into ``root`` and return the finished dataset.
 
     ``R_world_eef``: the reference pose (default: where the EEF is now). ``move``: how to send the
     EEF to a pose (default ``robot.move_eef_to``; a simulator may pass a faster kinematic move).
     With ``resume`` an existing partial dataset in ``root`` is continued (its settings must match).
+    ``rig``: a JSON-able description of the rig (camera, scene, object), stored in the manifest's
+    ``extra["rig"]``; a resume whose rig has another ``"fingerprint"`` is refused.
     A pose the robot refuses (:class:`UnreachablePoseError`) is replaced by a fresh draw. The
     manifest's ``extra["robot_time_s"]`` is the robot time the collection took (module docstring).
     """
@@ -116,6 +125,7 @@ def collect(
                 ("seed", m.seed == seed),
                 ("R_world_eef", R_world_eef is None or np.allclose(R, R_world_eef, atol=1e-9)),
                 ("resolution", tuple(m.resolution) == tuple(camera.resolution)),
+                ("rig", _rig_id(m.extra.get("rig")) == _rig_id(rig)),
             )
             if not ok
         ]
@@ -136,7 +146,7 @@ def collect(
             seed=seed,
             target_count=n_samples,
             chunk_size=chunk_size,
-            extra={"fine_fraction": fine_fraction, "fine_scale": fine_scale},
+            extra={"fine_fraction": fine_fraction, "fine_scale": fine_scale, "rig": None if rig is None else dict(rig)},
         )
     fine_fraction = float(writer.manifest.extra.get("fine_fraction", fine_fraction))
     fine_ranges = writer.manifest.fine_ranges

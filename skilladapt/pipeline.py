@@ -34,6 +34,7 @@ from skilladapt.align.servo import ServoConfig, VisualServoAligner
 from skilladapt.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
 from skilladapt.bundle import (
     BUNDLE,
+    CAMERA_REFERENCE,
     COARSE,
     CONFIDENCE,
     EEF_REFERENCE_MASK,
@@ -194,6 +195,7 @@ def _collect(
     R_world_eef: F64 | None,
     move: MoveFn | None,
     progress: bool,
+    rig: dict[str, Any] | None = None,
 ) -> Dataset:
     return collect(
         robot,
@@ -211,6 +213,7 @@ def _collect(
         chunk_size=c.chunk_size,
         move=move,
         progress=progress,
+        rig=rig,
     )
 
 
@@ -224,8 +227,12 @@ def collect_object(
     R_world_eef: F64 | None = None,
     move: MoveFn | None = None,
     progress: bool = True,
+    rig: dict[str, Any] | None = None,
 ) -> Dataset:
-    """Algorithm 1's collection with the object held at its reference grasp (resumes a partial one)."""
+    """Algorithm 1's collection with the object held at its reference grasp (resumes a partial one).
+
+    ``rig``: a JSON-able description of what collects (camera, scene, object; ``"fingerprint"``
+    identifies it), written into the dataset's manifest; resuming under another rig is refused."""
     c = config or CollectConfig()
     return _collect(
         robot,
@@ -239,6 +246,7 @@ def collect_object(
         R_world_eef=R_world_eef,
         move=move,
         progress=progress,
+        rig=rig,
     )
 
 
@@ -251,9 +259,11 @@ def collect_eef(
     R_world_eef: F64 | None = None,
     move: MoveFn | None = None,
     progress: bool = True,
+    rig: dict[str, Any] | None = None,
 ) -> Dataset:
     """The once-per-robot collection with nothing in the gripper (EEF segmenter data, and the
-    partner of each object sample: the same displacement sequence as :func:`collect_object`)."""
+    partner of each object sample: the same displacement sequence as :func:`collect_object`);
+    ``rig`` as for :func:`collect_object`."""
     c = config or CollectConfig()
     return _collect(
         robot,
@@ -267,6 +277,7 @@ def collect_eef(
         R_world_eef=R_world_eef,
         move=move,
         progress=progress,
+        rig=rig,
     )
 
 
@@ -402,6 +413,12 @@ def train_alignment(
             "complete": complete,
         },
     )
+    if ref_frame.rgb is not None:
+        # the camera's view at collection, stored with the models: GraspAdapter checks the live camera
+        # against it before every alignment (CameraMovedError when it moved; load_aligner loads it)
+        from skilladapt.camera_check import CameraReference
+
+        CameraReference.from_frame(ref_frame).save(model_dir / CAMERA_REFERENCE)
     if not complete:
         log.warning("%s: a training budget cut a model short; the bundle says complete=false", model_dir)
     return out
@@ -488,10 +505,10 @@ def load_aligner(
     )
     # a reference view stored with the models (CameraReference.save(model_dir / "camera_reference")):
     # GraspAdapter then checks the camera has not moved before every alignment
-    if (model_dir / "camera_reference.json").is_file():
+    if (model_dir / f"{CAMERA_REFERENCE}.json").is_file():
         from skilladapt.camera_check import CameraReference
 
-        aligner.camera_reference = CameraReference.load(model_dir / "camera_reference")
+        aligner.camera_reference = CameraReference.load(model_dir / CAMERA_REFERENCE)
     return aligner
 
 

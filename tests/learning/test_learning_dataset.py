@@ -68,6 +68,18 @@ def test_resume_with_other_settings_is_refused(tmp_path):
         _collect(root, 8, seed=3)
 
 
+def test_the_rig_is_recorded_and_a_resume_under_another_rig_is_refused(tmp_path):
+    root = tmp_path / "d"
+    rig = {"fingerprint": {"scene": "aaaa", "object": "bbbb"}, "scene": {"camera": {"pos": [0.4, -0.5, 0.9]}}}
+    with pytest.raises(KeyboardInterrupt):
+        _collect(root, 12, interrupt_after=4, rig=rig)
+    assert Dataset.open(root).manifest.extra["rig"] == rig
+    moved = {**rig, "fingerprint": {"scene": "cccc", "object": "bbbb"}}
+    with pytest.raises(InvalidInputError, match="rig"):
+        _collect(root, 12, rig=moved)
+    assert len(_collect(root, 12, rig=rig)[0]) == 12  # the same rig resumes
+
+
 def test_corrupt_chunk_is_reported_by_name(tmp_path):
     ds, _, _ = _collect(tmp_path / "d", 10)
     chunk = ds.root / ds.manifest.chunks[0]["file"]

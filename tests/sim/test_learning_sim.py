@@ -35,8 +35,14 @@ def test_pipeline_writes_every_artifact_and_its_timings(tiny_sim_models):
         "confidence.json",
         "segmentation_eval.json",
         "timings.json",
+        "camera_reference.json",
+        "camera_reference.png",
+        "rig.json",
     ):
         assert (model_dir / name).exists(), name
+    from skilladapt.pipeline import load_aligner
+
+    assert load_aligner(model_dir).camera_reference is not None  # the adapter checks the camera with it
     t = json.loads((model_dir / "timings.json").read_text())
     for k in ("collect_eef_s", "collect_object_s", "segmenters_s", "alignment_s", "calibrate_s", "total_s"):
         assert t[k] > 0, k
