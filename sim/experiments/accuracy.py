@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from skilladapt import se3
 from skilladapt.metrics import DOF_NAMES, PoseErrors, pose_errors, symmetric_pose_errors
-from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp
+from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp, trial_scene
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 
@@ -72,13 +72,13 @@ def make_specs(
     return specs
 
 
-def _world(obj_name: str) -> _Bundle:
+def _world(obj_name: str, scene: Any) -> _Bundle:
     from skilladapt.sim.learning import reference_grasp
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot
-    from skilladapt.sim.scene import SceneConfig, build_world
+    from skilladapt.sim.scene import build_world
 
-    world = build_world(SceneConfig(), obj=get_object(obj_name), T_eef_obj=reference_grasp(obj_name))
+    world = build_world(scene, obj=get_object(obj_name), T_eef_obj=reference_grasp(obj_name))
     return _Bundle((world, SimRobot(world)))
 
 
@@ -102,7 +102,8 @@ def sample_grasps(spec: TrialSpec, world: Any) -> tuple[F64, F64, F64]:
 
 def run_trial(spec: TrialSpec) -> dict[str, Any]:
     """One accuracy trial (runs in a worker process)."""
-    world, robot = worker_cache().world(("accuracy", spec.subject), lambda: _world(spec.subject))
+    scene = trial_scene(spec)
+    world, robot = worker_cache().world(("accuracy", spec.subject, scene), lambda: _world(spec.subject, scene))
     S, D, M = sample_grasps(spec, world)
     world.reset()
     robot.reseed(spec.rng_seed("robot"))  # this trial's arm errors, whatever ran before on the worker

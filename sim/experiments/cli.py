@@ -25,10 +25,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from skilladapt.errors import SegmentationQualityError, SkillAdaptError
 from skilladapt.io import atomic_write_bytes, atomic_write_json
 from skilladapt.sim import splits
+from skilladapt.sim.descriptions import SUFFIXES, load_scene, resolve_object
 from skilladapt.sim.experiments import accuracy as acc
 from skilladapt.sim.experiments import tasks as tk
 from skilladapt.sim.experiments.methods import BASELINES, LEARNED, METHODS, check_methods, make_provider, method_label
 from skilladapt.sim.experiments.runner import ResultStore, run_trials
+from skilladapt.sim.learning import scene_fingerprint
 
 EXPERIMENTS = ("accuracy", "peg", "tasks")
 DEFAULT_TRIALS = {"accuracy": 20, "peg": 20, "tasks": 20}
@@ -96,6 +98,13 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         "--preset", default=None, help="model preset of the learned methods (default 'default'; --quick: 'tiny')"
     )
     p.add_argument("--models-root", type=Path, default=None, help="model cache root for skilladapt.sim.learning")
+    p.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="a scene file (.toml / .json: camera, lighting, backdrop) to collect, train and score under "
+        "(default: the default rig; rows are labelled @scene-<fingerprint>)",
+    )
     p.add_argument(
         "--provider",
         default=None,
@@ -171,19 +180,28 @@ def _run(args: argparse.Namespace) -> int:
     methods = check_methods(args.methods)
     n = args.trials if args.trials is not None else (QUICK_TRIALS if args.quick else DEFAULT_TRIALS)[exp]
     preset = args.preset or ("tiny" if args.quick else "default")
+    scene = load_scene(args.scene) if args.scene is not None else None
     labels = _labels(methods, preset, args.oracle_masks)
+    if scene is not None:  # another rig: other models, other trials (the label keys the cache)
+        labels = {m: f"{lab}@scene-{scene_fingerprint(scene)}" for m, lab in labels.items()}
     run_seed = splits.run_seed_of(args)
     needs_models = any(m in LEARNED for m in methods) or (
         any(m in BASELINES for m in methods) and not args.oracle_masks
     )
     provider = (
-        (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root))
+        (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root, scene))
         if needs_models
         else None
     )
-    options = {"provider": provider, "mask_source": "oracle" if args.oracle_masks else "learned"}
+    tool_files = [o for o in getattr(args, "objects", ()) if str(o).lower().endswith(SUFFIXES)]
+    options = {
+        "provider": provider,
+        "mask_source": "oracle" if args.oracle_masks else "learned",
+        "scene": scene,
+        "tool_files": tool_files,
+    }
     if exp == "accuracy":
-        subjects = list(args.objects)
+        subjects = [resolve_object(o) for o in args.objects]
         specs = acc.make_specs(
             subjects,
             methods,
@@ -339,6 +357,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         a += ["--preset", args.preset]
     if args.provider:
         a += ["--provider", args.provider]
+    if args.scene is not None:
+        a += ["--scene", str(args.scene)]
     a += ["--workers", str(args.workers), "--out", str(args.out)]
     return a
 

@@ -120,3 +120,14 @@ def deploy_lighting(world: Any, spec: TrialSpec) -> None:
     from skilladapt.sim.scene import apply_lighting, deployment_scene
 
     apply_lighting(world, deployment_scene(world.config, spec.lighting_seed()).lighting.resolve())
+
+
+def trial_scene(spec: TrialSpec) -> Any:
+    """The scene a trial's models were collected in (``--scene``; default the default rig), with the
+    user's tool files of the run registered in this worker (``--objects path/to/tool.toml``)."""
+    from skilladapt.sim.descriptions import resolve_object
+    from skilladapt.sim.scene import SceneConfig
+
+    for path in spec.options.get("tool_files", ()):
+        resolve_object(path)
+    return spec.options.get("scene") or SceneConfig()

@@ -118,9 +118,15 @@ class ApparentOracleAligner:
 
 
 def learned_provider(
-    object_name: str, modality: str, *, preset: str = "default", root: str | Path | None = None
+    object_name: str,
+    modality: str,
+    *,
+    preset: str = "default",
+    root: str | Path | None = None,
+    scene: Any = None,
 ) -> tuple[Aligner, SegmentFn]:
-    """The learned aligner and object segmenter from :mod:`skilladapt.sim.learning` (trains and caches)."""
+    """The learned aligner and object segmenter from :mod:`skilladapt.sim.learning` (trains and caches),
+    trained on ``scene`` (a :class:`~skilladapt.sim.scene.SceneConfig`; default the default rig)."""
     try:
         from skilladapt.sim import learning  # type: ignore[attr-defined]
     except ImportError as exc:
@@ -131,15 +137,17 @@ def learned_provider(
         ) from exc
     from skilladapt.pipeline import load_aligner
 
-    kw: dict[str, Any] = {"preset": preset}
+    kw: dict[str, Any] = {"preset": preset, "scene": scene}
     if root is not None:
         kw["root"] = Path(root)
     model_dir = learning.ensure_models(object_name, modality, **kw)
     return load_aligner(model_dir), learning.object_segmenter(model_dir)
 
 
-def make_provider(preset: str = "default", root: str | Path | None = None) -> ModelProvider:
-    return functools.partial(learned_provider, preset=preset, root=None if root is None else str(root))
+def make_provider(preset: str = "default", root: str | Path | None = None, scene: Any = None) -> ModelProvider:
+    return functools.partial(
+        learned_provider, preset=preset, root=None if root is None else str(root), scene=scene
+    )
 
 
 # --------------------------------------------------------------------------------------------

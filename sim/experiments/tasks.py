@@ -25,7 +25,7 @@ import numpy as np
 
 from skilladapt import se3
 from skilladapt.metrics import pose_errors
-from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp
+from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp, trial_scene
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 
 PEG_TASKS = ("peg_2mm", "peg_4mm", "peg_8mm", "peg_12mm")
@@ -58,14 +58,16 @@ class _Bundle(tuple):
         self[0].close()
 
 
-def _world(task_name: str) -> _Bundle:
+def _world(task_name: str, scene: Any) -> _Bundle:
+    from dataclasses import replace
+
     from skilladapt.sim.robot import SimRobot
-    from skilladapt.sim.scene import SceneConfig, build_world
+    from skilladapt.sim.scene import build_world
     from skilladapt.sim.tasks import get_task
 
     task = get_task(task_name)
     world = build_world(
-        SceneConfig(control_dt=task.dt),
+        replace(scene, control_dt=task.dt),
         task.obj,
         task,
         task_layout=task.nominal_T_world_fixture,
@@ -101,7 +103,8 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     from skilladapt.sim.tasks.replay import replay_on_robot
 
     task = get_task(spec.subject)
-    world, robot = worker_cache().world(("task", spec.subject), lambda: _world(spec.subject))
+    scene = trial_scene(spec)
+    world, robot = worker_cache().world(("task", spec.subject, scene), lambda: _world(spec.subject, scene))
     (k,) = spec.index
     T_fix = task.sample_fixture_pose(np.random.default_rng(spec.base_seed("fixture", k)))
     S = np.asarray(task.skill_grasp, float)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -163,7 +164,6 @@ def test_displaced_sim_robot_matches_the_emulated_grasp():
     """In the simulator: with the lie M the object's true pose equals reported EEF · M · S."""
     from skilladapt.sim import SimRobot, build_world
     from skilladapt.sim.objects import get_object
-
     from skilladapt.sim.scene import RobotRealism
 
     with build_world(obj=get_object("hammer")) as world:
@@ -327,3 +327,20 @@ def test_trials_deploy_under_other_lighting_than_the_collection():
         assert not (np.allclose(before[0], after[0]) and np.allclose(before[1], after[1]))
         deploy_lighting(world, b)
         np.testing.assert_array_equal(world.model.light_diffuse, after[0])
+
+
+def test_bench_scores_a_users_tool_under_a_users_scene_in_worker_processes(tmp_path, capsys):
+    """--objects tool.toml and --scene scene.toml reach the spawned workers; rows say which rig they are."""
+    from skilladapt.sim.experiments.cli import main
+
+    rigs = Path(__file__).resolve().parents[2] / "examples" / "rigs"
+    argv = ["accuracy", "--methods", "none", "oracle", "--objects", str(rigs / "mallet.toml"), "--protocols",
+            "regrasp", "--trials", "2", "--scene", str(rigs / "camera_left.toml"), "--out", str(tmp_path),
+            "--no-progress", "--no-plot", "--workers", "2"]
+    assert main(argv) == 0
+    summ = json.loads((tmp_path / "accuracy" / "summary.json").read_text())["summary"]["regrasp"]["mallet"]
+    labels = sorted(summ)
+    assert len(labels) == 2 and all("@scene-" in lab for lab in labels)
+    oracle = next(v for k, v in summ.items() if k.startswith("oracle"))
+    assert oracle["translation_norm_mm_mean"] < 1e-6
+    capsys.readouterr()
