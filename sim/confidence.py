@@ -52,11 +52,12 @@ from skilladapt.sim.learning import (
     ModelPaths,
     ensure_models,
     models_ready,
-    object_symmetry,
     reference_grasp,
+    true_object_symmetry,
 )
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.oracle import Oracle
+from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world, deployment_scene
 from skilladapt.symmetry import Symmetry
@@ -160,7 +161,7 @@ def _align(
     X_ref: F64 | None = None,
 ) -> dict[str, Any]:
     try:
-        a = aligner.align(robot, camera)
+        a = aligner.align(*protocol_rig(robot, camera))  # the aligner gets the Robot / Camera protocols only
     except SkillAdaptError as e:
         return _row(None, None, None, f"{type(e).__name__}: {e}")
     r = _row(a.X_eef, X_true, dict(a.info), symmetry=symmetry, X_ref=X_ref)
@@ -204,7 +205,7 @@ def run(
 ) -> dict[str, Any]:
     model_dir = ensure_models(object_name, modality, preset=preset, root=root)
     aligner = load_aligner(model_dir)
-    sym = object_symmetry(object_name)  # as the models were trained: errors judged up to it
+    sym = true_object_symmetry(object_name)  # scoring: errors judged up to the true symmetry
     others = [o for o in (unseen if unseen is not None else DEFAULT_UNSEEN) if o != object_name]
     if unseen is None:
         others = others[:2]
