@@ -1,6 +1,6 @@
 """LeRobot (0.4.x) integration: rewrite a policy's end-effector actions for a novel grasp.
 
-Given the corrective transform ``C_eef`` (DESIGN.md §2, :mod:`skilladapt.correction`), a LeRobot
+Given the corrective transform ``C_eef`` (docs/design.md §2, :mod:`skilladapt.correction`), a LeRobot
 policy trained under the skill grasp keeps moving the tool along the skill's path:
 
 * the policy is shown the **virtual EEF** ``T_world_eef · C⁻¹`` (where the EEF would be, for the

@@ -1,4 +1,4 @@
-"""A time-of-flight depth camera model applied to MuJoCo's ideal depth (DESIGN.md §4).
+"""A time-of-flight depth camera model applied to MuJoCo's ideal depth (docs/design.md §4).
 
 What real ToF cameras (Kinect v2 / Azure Kinect / L515 class) get wrong, and what this model
 reproduces, seeded:

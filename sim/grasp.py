@@ -1,5 +1,5 @@
 """Grasps: set the rigid ``T_eef_obj`` at run time, close the fingers on the object, validate it,
-and sample deployment grasps around a skill grasp (DESIGN.md §4).
+and sample deployment grasps around a skill grasp (docs/design.md §4).
 
 A grasp is valid when
 

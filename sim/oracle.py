@@ -1,4 +1,4 @@
-"""Ground truth, for evaluation only (DESIGN.md §3, §5). The method never uses this module.
+"""Ground truth, for evaluation only (docs/design.md §3, §5). The method never uses this module.
 
 :class:`Oracle` knows the true object and EEF poses, the true corrective transform between two
 grasps, perfect segmentation masks, the camera's intrinsics and extrinsics (what the ICP-style

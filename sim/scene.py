@@ -1,4 +1,4 @@
-"""The MuJoCo scene: Sawyer + Rethink gripper, a table, one fixed external camera (DESIGN.md §4).
+"""The MuJoCo scene: Sawyer + Rethink gripper, a table, one fixed external camera (docs/design.md §4).
 
 Everything is composed in code with :class:`mujoco.MjSpec` from robosuite's MJCF assets
 (:mod:`skilladapt.sim.assets`); :func:`build_world` returns a :class:`SimWorld` holding the

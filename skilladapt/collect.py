@@ -1,4 +1,4 @@
-"""Self-supervised data collection (paper Algorithm 1, DESIGN.md §2).
+"""Self-supervised data collection (paper Algorithm 1, docs/design.md §2).
 
 From the reference pose ``R_world_eef`` the EEF moves by random EEF-frame displacements ``N``; at
 ``R_world_eef · N`` the camera captures a frame, stored with the label ``N⁻¹`` (the displacement
@@ -7,7 +7,7 @@ run once per robot with nothing in the gripper (``kind="eef"``), gives the EEF s
 
 Default ranges (:data:`DEFAULT_RANGES`, EEF frame: x along the handle, y finger closing, z
 approach). Deployment grasps differ from each other by up to ~10 cm / ~90° on the axes the fingers
-do not constrain (DESIGN.md §4); with the reference grasp between them, each is within ±5 cm / ±45°
+do not constrain (docs/design.md §4); with the reference grasp between them, each is within ±5 cm / ±45°
 of it. We sample translation ±6 cm along x (slide along the handle, with a margin), ±4 cm along z
 (deeper or shallower in the fingers), ±1.5 cm along y (the fingers centre the object; a little
 slack); rotation ±45° about x (roll about the handle) and about y (pivot in the finger plane), ±10°

@@ -1,4 +1,4 @@
-"""The corrective transform and how it rewrites end-effector commands (DESIGN.md §2).
+"""The corrective transform and how it rewrites end-effector commands (docs/design.md §2).
 
 Frames: W world, E end-effector, O grasped object. ``S_eef_obj`` is the skill grasp,
 ``D_eef_obj`` the deployment grasp. An aligner returns, for the grasp currently held, the EEF

@@ -1,4 +1,4 @@
-"""On-disk dataset of self-supervised samples ``(frame, label)`` (paper Algorithm 1, DESIGN.md §6).
+"""On-disk dataset of self-supervised samples ``(frame, label)`` (paper Algorithm 1, docs/design.md §6).
 
 Layout of a dataset directory::
 

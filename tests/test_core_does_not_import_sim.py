@@ -1,4 +1,4 @@
-"""The core SDK (skilladapt/) must not import the simulator (DESIGN.md §3: the method never sees
+"""The core SDK (skilladapt/) must not import the simulator (docs/design.md §3: the method never sees
 ground truth). Scans every module's imports, including imports inside functions."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The paper's three experiments in simulation, against baselines (DESIGN.md §5; paper §V, appendix II).
+"""The paper's three experiments in simulation, against baselines (docs/design.md §5; paper §V, appendix II).
 
 * ``accuracy`` (:mod:`.accuracy`) — corrective-transform error per object, 4 skill × 5 deployment
   grasps, two protocols: the paper's (EEF displaced by ``M``, the kinematics "lie", true ``C = M⁻¹``)

@@ -1,6 +1,6 @@
 """A wrapped closed-loop policy that emits one NaN action is stopped before the robot receives it.
 
-The wrapper here is the minimal version of what the adapter does (DESIGN.md §2, closed-loop
+The wrapper here is the minimal version of what the adapter does (docs/design.md §2, closed-loop
 policies): show the policy the virtual EEF ``T · C⁻¹``, validate the action it returns, map it back
 to the real EEF with ``· C`` and send it through the guard, whose output is the robot.
 """
