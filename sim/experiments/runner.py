@@ -211,6 +211,11 @@ def worker_cache() -> WorkerCache:
     return _CACHE
 
 
+#: torch intra-op threads of a trial, in a worker process or in-process alike: a thread count
+#: changes the order of floating-point reductions, and so the records
+TRIAL_THREADS = 1
+
+
 def _init_worker(threads: int) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ["OMP_NUM_THREADS"] = str(threads)
@@ -266,16 +271,22 @@ def run_trials(
         if not todo:
             pass
         elif workers <= 1:
-            _init_worker(threads=max(1, os.cpu_count() or 1))
-            for s in todo:
-                store.append(_execute(fn, s))
-                bar.update(1)
+            import torch
+
+            threads = torch.get_num_threads()
+            _init_worker(threads=TRIAL_THREADS)  # as in a worker process: the same records either way
+            try:
+                for s in todo:
+                    store.append(_execute(fn, s))
+                    bar.update(1)
+            finally:
+                torch.set_num_threads(threads)
         else:
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no inherited GL or torch state
             with ProcessPoolExecutor(
-                max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(1,)
+                max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(TRIAL_THREADS,)
             ) as pool:
                 pending = set()
                 it = iter(todo)

@@ -344,3 +344,43 @@ def test_bench_scores_a_users_tool_under_a_users_scene_in_worker_processes(tmp_p
     oracle = next(v for k, v in summ.items() if k.startswith("oracle"))
     assert oracle["translation_norm_mm_mean"] < 1e-6
     capsys.readouterr()
+
+
+def _without_wall_times(rec):
+    return {k: v for k, v in rec.items() if "wall" not in k}
+
+
+@pytest.mark.slow
+def test_same_seed_same_records_whatever_the_worker_count(tmp_path, capsys):
+    """Same seed, same code, same machine: the same records, in-process or in two workers (wall-clock
+    timings aside)."""
+    from skilladapt.sim.experiments.cli import main
+
+    base = ["accuracy", "--methods", "oracle", "none", "icp", "--objects", "hammer", "--protocols", "regrasp",
+            "--trials", "3", "--oracle-masks", "--no-progress", "--no-plot", "--split", "tune", "--seed", "5"]
+    runs = []
+    for workers in ("1", "2"):
+        out = tmp_path / workers
+        assert main([*base, "--out", str(out), "--workers", workers]) == 0
+        runs.append({r["key"]: _without_wall_times(r) for r in _read(out / "accuracy" / "trials.jsonl")})
+    assert runs[0].keys() == runs[1].keys() and len(runs[0]) == 9
+    for key, rec in runs[0].items():
+        _assert_same(rec, runs[1][key], key)
+    capsys.readouterr()
+
+
+def _assert_same(a, b, where):
+    """Equal records: every string, integer, flag and shape exactly, every float to 1e-9 (numpy's and
+    Open3D's reductions may differ in the last bit with memory alignment: measured up to 3e-15 in C)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _assert_same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_same(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, bool):
+        assert isinstance(b, (float, int)) and np.isclose(a, b, rtol=1e-9, atol=1e-9, equal_nan=True), where
+    else:
+        assert a == b, where
