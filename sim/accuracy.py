@@ -152,7 +152,7 @@ def run(
     failures: dict[str, int] = {v: 0 for v in variants}
     wall0 = time.perf_counter()
     try:
-        robot = SimRobot(world)
+        robot = SimRobot(world, noise_seed=stream_seed("robot", "accuracy", object_name, modality, seed))
         bot = DisplacedRobot(robot)
         camera = SimCamera(world, modality, seed=stream_seed("accuracy", object_name, modality, seed))
         seen = protocol_rig(bot, camera)  # what the learned aligner receives: the protocols only

@@ -20,6 +20,7 @@ that two collections, two trials, or a collection and a deployment never share n
 from __future__ import annotations
 
 import hashlib
+import numbers
 from collections.abc import Sequence
 from typing import Literal
 
@@ -47,7 +48,14 @@ def stream_seed(*purpose: object) -> int:
     hash, the same in every process, unlike Python's ``hash``)."""
     if not purpose:
         raise InvalidInputError("stream_seed needs at least one part naming what the stream is for")
-    text = "\x1f".join(p if isinstance(p, str) else repr(p) for p in purpose)
+    def word(p: object) -> str:  # an int is an int, whether Python's or numpy's
+        if isinstance(p, str):
+            return p
+        if isinstance(p, numbers.Integral) and not isinstance(p, bool):
+            return str(int(p))
+        return repr(p)
+
+    text = "\x1f".join(word(p) for p in purpose)
     return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "little")
 
 

@@ -168,7 +168,10 @@ def align(args: argparse.Namespace) -> int:
         world.set_grasp(D)
         seed = stream_seed("align", args.object, args.modality, args.seed)
         # the learned aligner receives the Robot / Camera protocols only (skilladapt.sim.proxies)
-        robot, camera = protocol_rig(SimRobot(world), SimCamera(world, args.modality, seed=seed))
+        robot, camera = protocol_rig(
+            SimRobot(world, noise_seed=stream_seed("robot", "align", args.object, args.seed)),
+            SimCamera(world, args.modality, seed=seed),
+        )
         t0 = robot.now()
         try:
             a = aligner.align(robot, camera)

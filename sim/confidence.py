@@ -220,7 +220,7 @@ def run(
     # emulated, regrasp, occluded, moved camera: the object itself
     world = world_with(object_name, R_grasp)
     try:
-        robot = SimRobot(world)
+        robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence", object_name, modality, seed))
         camera = SimCamera(world, modality, seed=stream_seed("confidence", object_name, modality, seed))
         bot = DisplacedRobot(robot)
         rng = np.random.default_rng(seed)
@@ -262,7 +262,7 @@ def run(
     for other in others:
         world = world_with(other, reference_grasp(other))
         try:
-            robot = SimRobot(world)
+            robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence unseen", other, modality, seed))
             camera = SimCamera(world, modality, seed=stream_seed("confidence unseen", other, modality, seed))
             bot = DisplacedRobot(robot)
             rows[f"unseen:{other}"] = _displaced(aligner, bot, camera, rng, max(3, n // 2), None, known=False)
@@ -275,7 +275,7 @@ def run(
         wrong = load_aligner(ModelPaths(Path(root), object_name, other_mod, preset).models)
         world = world_with(object_name, R_grasp)
         try:
-            robot = SimRobot(world)
+            robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence wrong", other_mod, modality, seed))
             camera = SimCamera(world, modality, seed=stream_seed("confidence wrong", other_mod, modality, seed))
             rows[f"wrong modality ({other_mod} models)"] = [_align(wrong, robot, camera, np.eye(4)) for _ in range(2)]
         finally:

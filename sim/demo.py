@@ -137,7 +137,7 @@ def run_demo(
     scene = deployment_scene(SceneConfig(control_dt=task.dt), seed)
     world = build_world(scene, task.obj, task, task_layout=T_fix, T_eef_obj=R_grasp)
     try:
-        robot = SimRobot(world)
+        robot = SimRobot(world, noise_seed=stream_seed("robot", "demo", object_name, modality, seed))
         camera = SimCamera(world, modality, seed=stream_seed("demo", object_name, modality, seed))
         # the skill grasp near the reference grasp; the deployment grasp anywhere within 80 % of the
         # range the coarse model was trained on (along the handle, E x; about the closing axis, E y),

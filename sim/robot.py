@@ -352,9 +352,9 @@ class SimRobot:
       2 rad/s², and 0.3 s settle). That is the robot time reported for a collection; moves and servo
       cycles take their simulated time as before.
 
-    The random draws (noise, repeatability, slip) come from one generator seeded by ``noise_seed``
+    The random draws (noise, repeatability, slip) come from three generators seeded by ``noise_seed``
     (default ``world.config.seed``); two robots with different seeds (the empty-gripper and the
-    object collections) draw different errors; :meth:`reseed` restarts it (one trial, one stream).
+    object collections) draw different errors; :meth:`reseed` restarts them (one trial, one seed).
     """
 
     def __init__(
@@ -405,10 +405,14 @@ class SimRobot:
         self.reseed(world.config.seed if noise_seed is None else noise_seed)
 
     def reseed(self, seed: int | Sequence[int]) -> None:
-        """Restart the generator of the encoder noise, the arrival errors and the slips from ``seed``."""
+        """Restart the generators of the encoder noise, the arrival errors and the slips from ``seed``:
+        one stream each, so that reading the encoders once more (a guard's tracking check, a log)
+        never changes where the arm arrives or how the object slips."""
         words = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
-        self._rng = np.random.default_rng([0x5A7E, *(w % (1 << 64) for w in words)])
-        self._slip = GraspSlip(self.world, self.realism, self._rng) if self.realism.slip else None
+        root = np.random.SeedSequence([0x5A7E, *(w % (1 << 64) for w in words)])
+        enc, arrival, slip = (np.random.default_rng(s) for s in root.spawn(3))
+        self._rng, self._arrival_rng = enc, arrival
+        self._slip = GraspSlip(self.world, self.realism, slip) if self.realism.slip else None
 
     # ---- Robot protocol ------------------------------------------------------------------------
 
@@ -533,7 +537,7 @@ class SimRobot:
         n = len(self.world.arm_qpos_adr)
         if not self.realism.repeatability:
             return np.zeros(n)
-        return self._rng.normal(0.0, np.radians(self.realism.repeatability_std_deg), n)
+        return self._arrival_rng.normal(0.0, np.radians(self.realism.repeatability_std_deg), n)
 
     def _pose_error(self, T_goal: F64) -> tuple[float, float]:
         T = self.eef_pose()

@@ -106,7 +106,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     world, robot = worker_cache().world(("accuracy", spec.subject, scene), lambda: _world(spec.subject, scene))
     S, D, M = sample_grasps(spec, world)
     world.reset()
-    robot.reseed(spec.rng_seed("robot"))  # this trial's arm errors, whatever ran before on the worker
+    robot.reseed(spec.base_seed("robot", *spec.index))  # this trial's arm errors, the same for every method
     deploy_lighting(world, spec)
     world.set_grasp(S)
     robot.teleport_eef_to(world.T_world_ref)

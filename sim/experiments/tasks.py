@@ -114,7 +114,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
 
     # align the skill grasp, regrasp, align the deployment grasp (in the air, at the reference pose)
     world.reset()
-    robot.reseed(spec.rng_seed("robot"))  # this trial's arm errors, whatever ran before on the worker
+    robot.reseed(spec.base_seed("robot", *spec.index))  # this trial's arm errors, the same for every method
     deploy_lighting(world, spec)
     task.place_fixture(world.model, world.data, T_fix)
     world.set_grasp(S)

@@ -83,8 +83,16 @@ class RobotRunner:
         return hand_clearance(w, self.task, eef_poses, with_tool=with_tool)
 
     def run(self, T_world_fixture: np.ndarray, grasp: np.ndarray, eef_poses: np.ndarray) -> TaskResult:
+        """One replay. The arm's errors (encoders, arrivals, slip) are seeded from the run's own inputs,
+        so a run's outcome never depends on the runs before it on this robot."""
+        import hashlib
+
         w, task = self.world, self.task
         w.reset()
+        digest = hashlib.blake2b(digest_size=8)
+        for a in (T_world_fixture, grasp, eef_poses):
+            digest.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+        self.robot.reseed([0xE7A1, int.from_bytes(digest.digest(), "little")])
         task.place_fixture(w.model, w.data, T_world_fixture)
         w.set_grasp(grasp)
         return replay_on_robot(self.robot, task, eef_poses)

@@ -123,6 +123,12 @@ class TrackingErrorExceededError(UnsafeCommandError):
     code = "tracking_error"
 
 
+class MeasurementFailedError(UnsafeCommandError):
+    """The robot's pose or clock could not be read (the driver raised): nothing is sent, the stream halts."""
+
+    code = "measurement_failed"
+
+
 class StaleCorrectionError(UnsafeCommandError):
     """A corrective transform that is too old (or stamped in the future)."""
 

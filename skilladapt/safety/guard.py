@@ -31,6 +31,7 @@ from skilladapt.safety.errors import (
     GuardHaltedError,
     JerkLimitExceededError,
     JumpLimitExceededError,
+    MeasurementFailedError,
     NoFeasibleCommandError,
     StaleCommandError,
     StepLimitExceededError,
@@ -293,7 +294,10 @@ class CommandGuard:
                     expected_object=expected_object,
                     expected_grasp_id=expected_grasp_id,
                     now=now,
-                    max_age_s=self.limits.max_correction_age_s if max_age_s is None else max_age_s,
+                    # a caller may ask for a fresher correction, never for an older one than the limits allow
+                    max_age_s=self.limits.max_correction_age_s
+                    if max_age_s is None
+                    else min(float(max_age_s), self.limits.max_correction_age_s),
                     bounds=bounds,
                     min_confidence=min_confidence,
                 )
@@ -322,7 +326,17 @@ class CommandGuard:
         return self._state
 
     def _check_timing(self, state: StreamState, measured: ArrayLike | None) -> float | None:
-        """Stale-command timeout, cycle time (robot clock) and tracking error; returns robot time."""
+        """Stale-command timeout, cycle time (robot clock) and tracking error; returns robot time. A
+        robot or clock that raises is a :class:`MeasurementFailedError` (it halts the stream)."""
+        try:
+            return self._timing(state, measured)
+        except UnsafeCommandError:
+            raise
+        except Exception as exc:
+            what = f"{type(exc).__name__}: {exc}"
+            raise MeasurementFailedError(f"reading the robot's pose or clock failed: {what}") from exc
+
+    def _timing(self, state: StreamState, measured: ArrayLike | None) -> float | None:
         now = None
         if self.clock is not None:
             now = robot_time(self.clock)
@@ -330,8 +344,9 @@ class CommandGuard:
                 check_stale(self.limits, now - self._t_last)
                 if not self._first:
                     check_cycle(self.limits, now - self._t_last)
-        if measured is None and self.robot is not None and not self._first:
-            measured = self.robot.eef_pose()
+        if self.robot is not None and not self._first:
+            # the guard's own robot is the measurement: a caller-supplied pose is checked as well, never instead
+            check_tracking(self.limits, state.T, validate_pose(self.robot.eef_pose(), "measured T_world_eef"))
         if measured is not None:
             check_tracking(self.limits, state.T, validate_pose(measured, "measured T_world_eef"))
         return now
@@ -425,7 +440,8 @@ class CommandGuard:
             logger.info("[%s] cycle %d clamped: %s", self.name, res.cycle, " | ".join(res.reasons))
 
     def _always_halts(self, exc: UnsafeCommandError) -> bool:
-        return isinstance(exc, StaleCommandError | TrackingErrorExceededError | CycleTimeError | NoFeasibleCommandError)
+        halting = (StaleCommandError, TrackingErrorExceededError, CycleTimeError, NoFeasibleCommandError)
+        return isinstance(exc, (*halting, MeasurementFailedError))
 
     def filter(self, T_world_eef_target: ArrayLike, *, measured: ArrayLike | None = None) -> GuardResult:
         """Check one absolute EEF target; emit it (possibly reduced) or raise and emit nothing.

@@ -426,3 +426,53 @@ def test_output_is_independent_of_caller_buffers() -> None:
     res = g.filter(T)
     T[0, 3] = 99.0  # the caller reuses its buffer
     assert res.T_out[0, 3] == HOME[0, 3] and g.last_emitted is not None and g.last_emitted[0, 3] == HOME[0, 3]
+
+
+def test_review_fixes_measured_pose_age_and_a_failing_driver():
+    """A caller's `measured` never replaces the guard's robot; a correction age cannot be widened past the
+    limits; a robot that raises while being read halts the stream with a typed error."""
+    import numpy as np
+    import pytest
+
+    from skilladapt import safety as sf
+
+    class Robot:
+        control_dt = 0.01
+
+        def __init__(self):
+            self.t = 0.0
+            self.T = np.eye(4)
+            self.fail = False
+
+        def now(self):
+            return self.t
+
+        def eef_pose(self):
+            if self.fail:
+                raise RuntimeError("driver lost")
+            return self.T.copy()
+
+    robot = Robot()
+    g = sf.CommandGuard(sf.SafetyLimits(), robot=robot)
+    g.start(robot.eef_pose())
+    robot.t += 0.01
+    g.filter(robot.eef_pose())  # the first command: where the robot is
+    # the robot is stuck at the identity while the targets advance: passing each target as `measured`
+    # must not hide the tracking error
+    with pytest.raises(sf.TrackingErrorExceededError):
+        for _ in range(200):
+            robot.t += 0.01
+            T = g.last_emitted.copy()
+            T[0, 3] += 0.0039
+            g.filter(T, measured=T)
+    assert g.halted
+    robot2 = Robot()
+    g2 = sf.CommandGuard(sf.SafetyLimits(), robot=robot2)
+    g2.start(robot2.eef_pose())
+    robot2.t += 0.01
+    g2.filter(robot2.eef_pose())
+    robot2.t += 0.01
+    robot2.fail = True
+    with pytest.raises(sf.MeasurementFailedError):
+        g2.filter(np.eye(4))
+    assert g2.halted
