@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -61,16 +62,32 @@ def discard_legacy(path: Path) -> bool:
     return True
 
 
+def _previous(tpath: Path) -> Path:
+    """Where the tensors of the checkpoint before are kept while a new one is written."""
+    return tpath.with_name(tpath.name + ".prev")
+
+
+def remove_checkpoint(stem: Path) -> None:
+    """Delete every file of the checkpoint ``stem`` (the tensors kept from the one before included)."""
+    tpath, mpath = checkpoint_files(stem)
+    for f in (tpath, mpath, _previous(tpath)):
+        f.unlink(missing_ok=True)
+
+
 def save_checkpoint(stem: Path, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> Path:
     """Write the checkpoint ``stem`` (tensors first, then the JSON naming their sha256); returns the JSON path.
 
-    ``meta`` must be JSON as it is (ints, floats, strings, bools, None, lists, dicts)."""
+    The previous tensors stay beside them (``.prev``) until the new JSON is written, so an
+    interruption between the two writes leaves the previous checkpoint loadable, never a JSON whose
+    tensors are gone. ``meta`` must be JSON as it is (ints, floats, strings, bools, None, lists, dicts)."""
     tpath, mpath = checkpoint_files(stem)
     try:
         text = json.dumps(meta)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"checkpoint metadata must be plain JSON: {e}") from e
     data = st_save({k: v.detach().to("cpu").contiguous() for k, v in tensors.items()})
+    if tpath.is_file() and not tpath.is_symlink():
+        os.replace(tpath, _previous(tpath))
     atomic_write_bytes(tpath, data)
     atomic_write_json(
         mpath,
@@ -81,6 +98,7 @@ def save_checkpoint(stem: Path, tensors: dict[str, torch.Tensor], meta: dict[str
             "meta": json.loads(text),
         },
     )
+    _previous(tpath).unlink(missing_ok=True)
     return mpath
 
 
@@ -99,7 +117,14 @@ def load_checkpoint(stem: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]
     wfile = resolve_inside(mpath.parent, entry.get("file"), MAX_MODEL_BYTES, "checkpoint tensors")
     data = read_bytes(wfile, MAX_MODEL_BYTES, "checkpoint tensors")
     if sha256_bytes(data) != entry["sha256"]:
-        raise CorruptStateError(f"checkpoint tensors {wfile} are corrupt: sha256 does not match {mpath.name}")
+        prev = _previous(wfile)  # interrupted between the tensors and the JSON: the JSON names the previous ones
+        if prev.is_file() and not prev.is_symlink():
+            older = read_bytes(prev, MAX_MODEL_BYTES, "checkpoint tensors")
+            if sha256_bytes(older) == entry["sha256"]:
+                log.warning("%s: resuming from the checkpoint before (the last save was interrupted)", mpath)
+                data, wfile = older, prev
+        if sha256_bytes(data) != entry["sha256"]:
+            raise CorruptStateError(f"checkpoint tensors {wfile} are corrupt: sha256 does not match {mpath.name}")
     try:
         tensors = st_load(data)
     except (SafetensorError, ValueError, RuntimeError) as e:

@@ -36,6 +36,8 @@ from skilladapt.errors import CorruptStateError, UnsafeFileError
 MAX_JSON_BYTES = 64 << 20
 MAX_MODEL_BYTES = 2 << 30
 MAX_ARRAY_BYTES = 4 << 30
+#: how much larger than its archive a compressed .npz may unpack (images and poses compress < 10x)
+MAX_NPZ_EXPANSION = 64
 TMP_SUFFIX = ".tmp"
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 #: what numpy and zipfile raise on a truncated or garbled .npz
@@ -199,9 +201,23 @@ def npz_bytes(arrays: dict[str, Any]) -> bytes:
     return buf.getvalue()
 
 
-def parse_npz(data: bytes, what: str) -> dict[str, np.ndarray]:
+def parse_npz(data: bytes, what: str, max_bytes: int | None = None) -> dict[str, np.ndarray]:
     """Every array of the .npz held in ``data``, read without pickle; a truncated or garbled one
-    is a :class:`~skilladapt.errors.CorruptStateError` naming ``what``."""
+    is a :class:`~skilladapt.errors.CorruptStateError` naming ``what``. The arrays may unpack to at
+    most ``max_bytes`` (default: what the archive itself holds, as :func:`npz_bytes` writes it, or
+    :data:`MAX_NPZ_EXPANSION` times that for a compressed one, within :data:`MAX_ARRAY_BYTES`), so a
+    small archive cannot expand without bound (a zip bomb)."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            members = zf.infolist()
+            unpacked = sum(m.file_size for m in members)
+            stored = all(m.compress_type == zipfile.ZIP_STORED for m in members)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError) as e:
+        raise CorruptStateError(f"{what} cannot be read: {type(e).__name__}: {e}") from e
+    cap = max_bytes if max_bytes is not None else (len(data) if stored else MAX_NPZ_EXPANSION * len(data))
+    cap = min(cap, MAX_ARRAY_BYTES)
+    if unpacked > cap:
+        raise UnsafeFileError(f"{what} would unpack to {unpacked} bytes; at most {cap} are accepted")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             if not isinstance(z, np.lib.npyio.NpzFile):

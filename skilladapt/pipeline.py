@@ -50,7 +50,7 @@ from skilladapt.bundle import (
     read_bundle,
     save_mask,
 )
-from skilladapt.checkpoint import checkpoint_files
+from skilladapt.checkpoint import remove_checkpoint
 from skilladapt.collect import DEFAULT_FINE_FRACTION, DEFAULT_FINE_SCALE, DEFAULT_RANGES, MoveFn, collect
 from skilladapt.confidence import ConfidenceModel
 from skilladapt.dataset import Dataset, Ranges
@@ -389,8 +389,7 @@ def train_alignment(
         model.stats["dataset"] = str(ds.root)
         out[role] = model.save(model_dir / fname)
         if model.stats["complete"]:
-            for f in checkpoint_files(ck):
-                f.unlink(missing_ok=True)
+            remove_checkpoint(ck)
         complete = complete and bool(model.stats["complete"])
         keys = ("val", "val_identity", "img_per_s", "epochs", "seconds", "complete")
         out[f"{role}_stats"] = {k: model.stats[k] for k in keys}

@@ -565,3 +565,43 @@ def test_a_journal_that_leads_outside_the_dataset_is_refused(tmp_path):
     with pytest.raises(UnsafeFileError, match="symlink"):
         DatasetWriter.open(root)
     assert sorted(p.name for p in elsewhere.iterdir()) == ["s_00000003.npz", "s_00000004.npz"]  # untouched
+
+
+def test_a_checkpoint_save_interrupted_between_tensors_and_json_keeps_the_one_before(tmp_path, monkeypatch):
+    import torch
+
+    import skilladapt.checkpoint as ckpt
+
+    stem = tmp_path / "f.ckpt"
+    save_checkpoint(stem, {"w": torch.ones(3)}, {"epoch": 1})
+
+    def crash(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ckpt, "atomic_write_json", crash)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(stem, {"w": torch.full((3,), 2.0)}, {"epoch": 2})
+    monkeypatch.undo()
+    tensors, meta = load_checkpoint(stem)
+    assert meta == {"epoch": 1} and torch.equal(tensors["w"], torch.ones(3))
+    save_checkpoint(stem, {"w": torch.full((3,), 3.0)}, {"epoch": 3})  # the next save completes and tidies up
+    assert load_checkpoint(stem)[1] == {"epoch": 3}
+    assert not (tmp_path / "f.ckpt.safetensors.prev").exists()
+
+
+def test_a_compressed_npz_that_would_unpack_without_bound_is_refused():
+    """A zip bomb: 64 MB of zeros in a ~64 kB archive is refused before anything is unpacked."""
+    import io as _io
+
+    import numpy as np
+
+    from skilladapt.errors import UnsafeFileError
+    from skilladapt.io import parse_npz
+
+    buf = _io.BytesIO()
+    np.savez_compressed(buf, a=np.zeros(64 << 20, np.uint8))
+    with pytest.raises(UnsafeFileError, match="unpack"):
+        parse_npz(buf.getvalue(), "a skill")
+    small = _io.BytesIO()
+    np.savez_compressed(small, a=np.arange(1000.0))
+    np.testing.assert_array_equal(parse_npz(small.getvalue(), "a skill")["a"], np.arange(1000.0))
