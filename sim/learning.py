@@ -49,6 +49,9 @@ F64 = NDArray[np.float64]
 DEFAULT_ROOT = Path("artifacts/models")
 MODALITIES = ("rgb", "depth", "rgbd")
 SEG_FILES = (".json", ".safetensors")
+#: bump when the simulated collection itself changes (so cached datasets made by older code are not reused):
+#: 2 = the honest rig's paired collections replay one joint sequence (2026-12-16)
+DATA_VERSION = 2
 #: beside the models: the scene and object they were trained on (rig_description)
 RIG_FILE = "rig.json"
 
@@ -178,7 +181,7 @@ class ModelPaths:
         return self.config if self.config is not None else pipeline.preset(self.preset)
 
     def _collect_hash(self, *, with_object: bool = True) -> str:
-        rig = {"scene": scene_fingerprint(self.scene or SceneConfig())}
+        rig: dict[str, Any] = {"scene": scene_fingerprint(self.scene or SceneConfig()), "version": DATA_VERSION}
         if with_object:
             rig["object"] = object_fingerprint(self.object_name)
         return config_hash(asdict(self._cfg().collect) | {"modality": self.modality, "rig": rig}, self.modality)

@@ -248,14 +248,20 @@ class IKSolver:
         return best
 
 
+#: a teleport's IK starts from the last teleport's command when the arm is within this of it (rad)
+TELEPORT_WARM_START_TOL_RAD = 1e-3
+
+
 def _restart_rng(seed: int, kind: str, T: F64, q0: F64) -> np.random.Generator:
-    """The generator of one solve's random restart postures: a function of the solve's own inputs
-    (the solver's ``seed``, which search, the target's and the warm start's exact float64 bytes), so no
-    state carries over from one solve to the next."""
+    """The generator of one solve's random restart postures: a function of the solver's ``seed``,
+    which search and the target's exact float64 bytes, so no state carries over from one solve to the
+    next. Not of the warm start ``q0``: two arms asked for the same target from warm starts a
+    rounding error (or an arrival error) apart must not restart from different postures, or the
+    redundant arm's IK lands on different elbow postures (two paired collections did, at 1e-15 apart)."""
+    del q0  # the restarts are where the arm might be, whatever it starts from
     h = hashlib.blake2b(digest_size=16)
     h.update(kind.encode())
     h.update(np.ascontiguousarray(T, dtype=np.float64).tobytes())
-    h.update(np.ascontiguousarray(q0, dtype=np.float64).tobytes())
     words = np.frombuffer(h.digest(), dtype=np.uint32).tolist()
     return np.random.default_rng([int(seed) & 0xFFFFFFFF, *words])
 
@@ -402,6 +408,7 @@ class SimRobot:
         #: the joint zero offsets δ (rad) of this arm's encoders: q_enc = q_true + δ (+ noise)
         self.joint_offset_rad = joint_offsets(self.realism, len(world.arm_qpos_adr))
         self._slip: GraspSlip | None = None
+        self._teleport_q: F64 | None = None  # the last teleport's commanded joints (controller coordinates)
         self.reseed(world.config.seed if noise_seed is None else noise_seed)
 
     def reseed(self, seed: int | Sequence[int]) -> None:
@@ -507,8 +514,17 @@ class SimRobot:
         :class:`UnreachablePoseError`."""
         T = se3.check_rigid(T_world_eef, "T_world_eef")
         q_from = self.world.arm_qpos + self.joint_offset_rad
+        last = self._teleport_q
+        if last is not None and float(np.max(np.abs(last - q_from))) < TELEPORT_WARM_START_TOL_RAD:
+            # the controller starts IK from its own last command while the arm is still there (the
+            # arrival error is ~1e-4 rad): the joint sequence then depends on the targets alone, as when
+            # a real arm replays one, so two collections of one displacement sequence pair up posture
+            # for posture (a warm start off by the arrival error can take the redundant arm's IK
+            # to another elbow posture)
+            q_from = last
         q = self.ik.solve_or_raise(T, q_from)
         self.world.set_arm_qpos(q - self.joint_offset_rad + self._arrival_error())
+        self._teleport_q = q
         if self.realism.robot_time:
             r = self.realism
             self.world.data.time += joint_move_time(q - q_from, r.joint_speed_rad_s, r.joint_accel_rad_s2, r.settle_s)

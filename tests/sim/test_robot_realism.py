@@ -309,3 +309,27 @@ def test_the_symmetric_error_grows_with_the_declared_axis_error():
     assert e0[0] < 1e-6 and e0[1] < 1e-6  # the true axis: the canonical labels lose nothing
     assert 0.5 < e3[1] < 6.0 and 0.2 < e3[0] < 2.0, e3
     assert 2.5 < e10[1] / e3[1] < 4.0 and 2.5 < e10[0] / e3[0] < 4.0, (e3, e10)  # about linear in the tilt
+
+
+def test_paired_collections_visit_the_same_joint_sequence_despite_their_own_errors():
+    """The empty-gripper and the object collection replay one displacement sequence on arms that draw
+    different encoder / arrival errors: their IK must still pick the same posture for every sample
+    (the redundant arm once landed on another elbow posture, from warm starts 1e-15 apart)."""
+    from skilladapt.collect import DEFAULT_RANGES, sample_displacement
+    from skilladapt.sim.learning import reference_grasp
+    from skilladapt.sim.objects import get_object
+    from skilladapt.sim.robot import SimRobot
+    from skilladapt.sim.scene import SceneConfig, build_world
+
+    with build_world(SceneConfig()) as w1, build_world(
+        SceneConfig(), obj=get_object("hammer"), T_eef_obj=reference_grasp("hammer")
+    ) as w2:
+        r1, r2 = SimRobot(w1, noise_seed=1), SimRobot(w2, noise_seed=2)
+        R = w1.T_world_ref
+        r1.teleport_eef_to(R)
+        r2.teleport_eef_to(R)
+        worst = 0.0
+        for i in range(80):
+            N = sample_displacement(0, i, DEFAULT_RANGES, DEFAULT_RANGES.scaled(0.25), 0.35)
+            worst = max(worst, float(np.abs(r1.teleport_eef_to(R @ N) - r2.teleport_eef_to(R @ N)).max()))
+        assert worst < 1e-9, worst
