@@ -64,6 +64,9 @@ K_SIGMA = 4.5
 #: floors of the noise-aware thresholds (frames without noise, quantisation): DN, metres
 MIN_RGB_CHANGE_DN = 6.0
 MIN_DEPTH_CHANGE_M = 0.003
+#: the smallest depth jump across a 3x3 neighbourhood taken for a silhouette (where flying pixels
+#: and dropouts differ from capture to capture), metres
+DEPTH_EDGE_JUMP_M = 0.02
 #: differences never taken for noise when estimating it (so a level where moving things are the
 #: majority does not read as noisy): DN, and a fraction of the depth (a ToF or stereo camera's
 #: depth noise is well under 1 % of the range)
@@ -229,7 +232,10 @@ def changed(
     thr = np.maximum(k_sigma * sigma, MIN_DEPTH_CHANGE_M)
     # a depth edge in both frames (the same silhouette: the robot's, a static object's) returns
     # flying pixels and dropouts that differ from capture to capture: not a change
-    unreliable = depth_edges(af, thr) & depth_edges(bf, thr)
+    # (a jump of at least DEPTH_EDGE_JUMP_M: a surface slanted to the camera spans more than the
+    # noise threshold across 3 pixels, and is no silhouette)
+    edge = np.maximum(thr, np.float32(DEPTH_EDGE_JUMP_M))
+    unreliable = depth_edges(af, edge) & depth_edges(bf, edge)
     return np.asarray(((va != vb) | (both & (diff > thr))) & ~unreliable)
 
 
