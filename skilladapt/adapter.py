@@ -201,7 +201,8 @@ class GraspAdapter:
     ``camera_reference``: a :class:`skilladapt.camera_check.CameraReference` captured when the
     models were trained (default: the aligner's own ``camera_reference`` when its model carries a
     reference view); every alignment first checks the camera has not moved since, and raises
-    :class:`skilladapt.camera_check.CameraMovedError` if it has.
+    :class:`skilladapt.camera_check.CameraMovedError` if it has. ``camera_check=False`` turns that
+    check off (a benchmark that scores the alignment alone; the check is scored apart).
     ``clock``: robot time for the corrections' ``created_at`` and age (default: ``robot.now`` of the
     robot last given to :meth:`deploy` / :meth:`record_skill_grasp`, else ``time.monotonic``).
     ``max_correction_age_s``: corrections older than this (robot time) are refused by :meth:`adapt`
@@ -215,6 +216,7 @@ class GraspAdapter:
         min_confidence: float = DEFAULT_MIN_CONFIDENCE,
         realign_attempts: int = 0,
         camera_reference: Any | None = None,
+        camera_check: bool = True,
         clock: Callable[[], float] | None = None,
         max_correction_age_s: float = DEFAULT_MAX_CORRECTION_AGE_S,
     ) -> None:
@@ -237,6 +239,7 @@ class GraspAdapter:
         self._grasp_counter: dict[str, int] = {}
         self.min_confidence = float(min_confidence)
         self.camera_reference = camera_reference
+        self.camera_check = bool(camera_check)
         self._clock = clock
         self.rejected_alignments: list[Alignment] = []
         for name, aligner in (aligners or {}).items():
@@ -293,7 +296,7 @@ class GraspAdapter:
     def _run_aligner(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
         self.robot = robot
         reference = self.camera_reference or getattr(self.aligner(obj), "camera_reference", None)
-        if reference is not None:
+        if reference is not None and self.camera_check:
             R = getattr(self.aligner(obj), "R_world_eef", None)
             if R is not None:  # view the scene as the reference view did: the robot at the reference pose
                 robot.move_eef_to(np.asarray(R, dtype=np.float64))

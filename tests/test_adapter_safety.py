@@ -166,3 +166,18 @@ def test_guarded_dome_replay_reaches_the_adapted_start_smoothly():
 
 def test_guard_errors_are_unsafe_command_errors():
     assert issubclass(StaleCorrectionError, UnsafeCommandError)
+
+
+def test_camera_check_false_skips_the_models_reference_view():
+    """camera_check=False: an aligner's stored reference view is not checked (benchmarks score it apart)."""
+
+    class Refusing:
+        def check(self, camera):
+            raise AssertionError("the camera check ran")
+
+    adapter, aligner, robot = _adapter()
+    aligner.camera_reference = Refusing()
+    off = GraspAdapter({"hammer": aligner}, camera_check=False)
+    off.record_skill_grasp("nail", "hammer", robot, BlankCamera())
+    with pytest.raises(AssertionError, match="camera check ran"):
+        GraspAdapter({"hammer": aligner}).record_skill_grasp("nail", "hammer", robot, BlankCamera())

@@ -81,7 +81,9 @@ def align_pair(
         aligner = build_aligner(spec.method, world, camera, ctx, seed=int(spec.rng_seed("aligner")[-1]))
         # every alignment is measured (its confidence recorded beside its error), none refused: the refusal
         # rule (GraspAdapter's default min_confidence) is studied on its own by skilladapt.sim.confidence
-        adapter = GraspAdapter({world.obj.name: aligner}, min_confidence=0.0)
+        # every alignment is measured: no confidence gate, no camera check (the emulated protocol moves
+        # the arm away from the reference view on purpose; the check is scored apart: sim.rig_check)
+        adapter = GraspAdapter({world.obj.name: aligner}, min_confidence=0.0, camera_check=False)
         if spec.method in LEARNED:  # the learned method receives the Robot / Camera protocols only
             robot, camera = protocol_rig(robot, camera)
         t0 = robot.now()
