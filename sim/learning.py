@@ -299,7 +299,7 @@ def _run_paths(
 
 
 def ensure_models(
-    object_name: str,
+    object_name: str | Any,
     modality: str = "rgb",
     *,
     preset: str = "default",
@@ -308,7 +308,13 @@ def ensure_models(
     config: pipeline.PipelineConfig | None = None,
     progress: bool = True,
 ) -> Path:
-    """Collect, segment and train what ``object_name`` needs (skipping what is done); returns the model dir."""
+    """Collect, segment and train what ``object_name`` needs (skipping what is done); returns the model dir.
+
+    ``object_name``: a known object's name, a tool file (``.toml`` / ``.json``) or an
+    :class:`~skilladapt.sim.objects.ObjectModel` (registered under its name)."""
+    from skilladapt.sim.descriptions import resolve_object
+
+    object_name = resolve_object(object_name)
     scene = scene or SceneConfig()
     cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     if models_ready(paths):
@@ -326,7 +332,7 @@ def ensure_models(
 
 
 def ensure_datasets(
-    object_name: str,
+    object_name: str | Any,
     modality: str = "rgb",
     *,
     preset: str = "default",
@@ -337,6 +343,9 @@ def ensure_datasets(
 ) -> tuple[Path, Path]:
     """Algorithm 1 alone: the empty-gripper and the object collections ``ensure_models`` trains
     from (cached and resumable the same way); returns ``(eef_dataset_dir, object_dataset_dir)``."""
+    from skilladapt.sim.descriptions import resolve_object
+
+    object_name = resolve_object(object_name)
     scene = scene or SceneConfig()
     cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     _ensure(paths, object_name, modality, cfg, scene, progress, collect_only=True)

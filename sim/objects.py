@@ -694,8 +694,35 @@ def register_object(obj: ObjectModel, *, replace: bool = False) -> None:
     _REGISTERED[obj.name] = obj
 
 
+#: entry-point group through which an installed package provides tools: each entry point names a
+#: callable returning an ObjectModel or an iterable of them (loaded at the first unknown name)
+ENTRY_POINT_GROUP = "skilladapt.objects"
+_ENTRY_POINTS_LOADED = False
+
+
+def _load_entry_points() -> None:
+    """Register the tools of every installed package's ``skilladapt.objects`` entry points (once)."""
+    global _ENTRY_POINTS_LOADED
+    if _ENTRY_POINTS_LOADED:
+        return
+    _ENTRY_POINTS_LOADED = True
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            provided = ep.load()()
+        except Exception as exc:  # a broken plug-in must say which one it is
+            where = f"the {ENTRY_POINT_GROUP} entry point {ep.name!r} ({ep.value})"
+            raise InvalidInputError(f"{where} failed: {exc}") from exc
+        for obj in [provided] if isinstance(provided, ObjectModel) else list(provided):
+            register_object(obj, replace=True)
+
+
 def get_object(name: str) -> ObjectModel:
-    """The object called ``name`` (built in or registered); :class:`UnknownObjectError` lists the known names."""
+    """The object called ``name`` (built in, registered, or from an installed package's
+    ``skilladapt.objects`` entry point); :class:`UnknownObjectError` lists the known names."""
+    if isinstance(name, str) and name not in OBJECTS and name not in _REGISTERED:
+        _load_entry_points()
     try:
         return OBJECTS[name] if name in OBJECTS else _REGISTERED[name]
     except (KeyError, TypeError):

@@ -175,7 +175,7 @@ def test_camera_check_false_skips_the_models_reference_view():
         def check(self, camera):
             raise AssertionError("the camera check ran")
 
-    adapter, aligner, robot = _adapter()
+    _, aligner, robot = _adapter()
     aligner.camera_reference = Refusing()
     off = GraspAdapter({"hammer": aligner}, camera_check=False)
     off.record_skill_grasp("nail", "hammer", robot, BlankCamera())

@@ -113,3 +113,32 @@ def test_registration_rules() -> None:
         register_object(other)
     with pytest.raises(UnknownObjectError, match="mallet"):
         get_object("no_such_tool")
+
+
+def test_installed_packages_provide_tools_through_an_entry_point(monkeypatch) -> None:
+    """A package's `skilladapt.objects` entry point makes its tools known by name."""
+    from importlib import metadata
+
+    from skilladapt.sim import objects
+
+    class EP:
+        name, value = "acme", "acme_tools:tools"
+
+        def load(self):
+            return lambda: [descriptions.load_object(RIGS / "mallet.toml", register=False)]
+
+    def entry_points(group):
+        return [EP()] if group == objects.ENTRY_POINT_GROUP else []
+
+    monkeypatch.setattr(metadata, "entry_points", entry_points)
+    monkeypatch.setattr(objects, "_ENTRY_POINTS_LOADED", False)
+    monkeypatch.setattr(objects, "_REGISTERED", {})
+    assert get_object("mallet").name == "mallet"
+
+
+def test_an_object_model_value_goes_through_the_name_keyed_front_doors() -> None:
+    obj = descriptions.load_object(RIGS / "mallet.toml", register=False)
+    assert descriptions.resolve_object(obj) == "mallet" and get_object("mallet") is obj
+    from skilladapt.sim.learning import ModelPaths
+
+    assert ModelPaths(Path("/tmp/x"), descriptions.resolve_object(obj), "rgb", "tiny").data.parent.name == "mallet"
