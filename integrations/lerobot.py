@@ -1,6 +1,6 @@
 """LeRobot (0.4.x) integration: rewrite a policy's end-effector actions for a novel grasp.
 
-Given the corrective transform ``C_eef`` (docs/design.md §2, :mod:`skilladapt.correction`), a LeRobot
+Given the corrective transform ``C_eef`` (docs/design.md §2, :mod:`skilladapt.geometry.correction`), a LeRobot
 policy trained under the skill grasp keeps moving the tool along the skill's path:
 
 * the policy is shown the **virtual EEF** ``T_world_eef · C⁻¹`` (where the EEF would be, for the
@@ -31,11 +31,11 @@ Action kinds (``mode``), each a 6-vector ``[x, y, z, wx, wy, wz]`` (translation,
 ``"twist_eef"``
     An EEF-frame (body) twist ``(v, w)`` -> ``Ad_{C⁻¹} ξ``.
 ``"twist_world"``
-    A twist in the world frame at the EEF origin -> :func:`skilladapt.correction.adapt_world_twist`
+    A twist in the world frame at the EEF origin -> :func:`skilladapt.geometry.correction.adapt_world_twist`
     (needs the measured real EEF pose).
 
 The correction source is a fixed 4x4 ``C_eef`` or a zero-argument callable returning the current
-``C_eef`` or a :class:`skilladapt.adapter.Correction` (``lambda: adapter.correction("pour")``);
+``C_eef`` or a :class:`skilladapt.adaptation.adapter.Correction` (``lambda: adapter.correction("pour")``);
 ``None`` — or a callable returning ``None`` — raises :class:`~skilladapt.errors.NoSkillGraspError`
 when the step runs (so does ``GraspAdapter.correction`` before both grasps are recorded). A fixed
 ``C`` is saved with the pipeline (``state_dict``); a callable is not (pass it again through
@@ -67,9 +67,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
-from skilladapt.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
 from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError, ShapeError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
 
 try:
     import torch
@@ -127,7 +127,7 @@ EEFPoseSource = Callable[[Any], ArrayLike]
 
 
 # --------------------------------------------------------------------------------------------
-# pure numpy mapping (the algebra is skilladapt.correction's; this only applies it to 6-vectors)
+# pure numpy mapping (the algebra is skilladapt.geometry.correction's; this only applies it to 6-vectors)
 # --------------------------------------------------------------------------------------------
 
 
@@ -143,7 +143,7 @@ def resolve_correction(source: CorrectionSource) -> F64:
             "correction=<4x4 C_eef or a zero-argument callable returning it> to the skilladapt LeRobot step"
         )
     C = source() if callable(source) else source
-    if hasattr(C, "C_eef"):  # a skilladapt.adapter.Correction: checked (confidence, age, range) before use
+    if hasattr(C, "C_eef"):  # a skilladapt.adaptation.adapter.Correction: checked (confidence, age, range) before use
         check = getattr(C, "check", None)
         if callable(check):
             check()
@@ -162,7 +162,7 @@ def resolve_correction(source: CorrectionSource) -> F64:
     return se3.check_rigid(C, "C_eef (corrective transform)")
 
 
-#: Names of :data:`skilladapt.adapter.COMMAND_KINDS` accepted as aliases.
+#: Names of :data:`skilladapt.adaptation.adapter.COMMAND_KINDS` accepted as aliases.
 _MODE_ALIASES = {"pose": "absolute", "xyz_rotvec": "absolute"}
 
 

@@ -1,6 +1,6 @@
 """Decorators for policies whose observations and actions are dictionaries.
 
-:meth:`skilladapt.adapter.GraspAdapter.wrap_policy` wraps ``policy(T_world_eef, ...)``. Most
+:meth:`skilladapt.adaptation.adapter.GraspAdapter.wrap_policy` wraps ``policy(T_world_eef, ...)``. Most
 real policies instead take an observation dict and return an action dict or array; this module
 maps the EEF pose inside the observation to the virtual EEF and the EEF part of the action back::
 
@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from skilladapt import se3
-from skilladapt.adapter import COMMAND_KINDS, AdaptedPolicy, CommandKind, GraspAdapter
+from skilladapt.adaptation.adapter import COMMAND_KINDS, AdaptedPolicy, CommandKind, GraspAdapter
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.safety import DEFAULT_GUARD, MissingActionKeyError
 
 Policy = Callable[[Mapping[str, Any]], Any]
@@ -52,8 +52,8 @@ def grasp_adapted(
     ``pose_key``: where the measured EEF pose is in the observation; ``pose_layout``: ``"matrix"``
     (4x4) or ``"xyz_rotvec"`` (6-vector). ``action_key``: the EEF command inside an action dict
     (``None``: the policy returns the command itself). ``command``: the command's kind (see
-    :data:`skilladapt.adapter.COMMAND_KINDS`); chunks with a leading dimension are mapped whole.
-    ``guard``: as :class:`skilladapt.adapter.AdaptedPolicy` (a guard by default; ``None`` disables it, with
+    :data:`skilladapt.adaptation.adapter.COMMAND_KINDS`); chunks with a leading dimension are mapped whole.
+    ``guard``: as :class:`skilladapt.adaptation.adapter.AdaptedPolicy` (a guard by default; ``None`` disables it, with
     a warning). A missing observation or action key is a refusal: it raises and latches the guard.
     """
     if pose_layout not in ("matrix", "xyz_rotvec"):

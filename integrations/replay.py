@@ -11,9 +11,9 @@ Every replay is resampled from the skill's own ``dt`` to the robot's cycle time 
 [:data:`MIN_SKILL_DT`, :data:`MAX_SKILL_DT`] s or twists beyond :data:`skilladapt.safety.MAX_ABS_VALUE`
 are typed errors.
 
-Pass ``C_eef`` (an adapter :class:`~skilladapt.adapter.Correction`, a
+Pass ``C_eef`` (an adapter :class:`~skilladapt.adaptation.adapter.Correction`, a
 :class:`~skilladapt.safety.CorrectionStamp`, or a bare 4x4) to replay the skill adapted to the grasp
-held now; it is checked before use: a Correction by :meth:`~skilladapt.adapter.Correction.check`
+held now; it is checked before use: a Correction by :meth:`~skilladapt.adaptation.adapter.Correction.check`
 (confidence, age in robot time, trained range), a stamp by
 :func:`~skilladapt.safety.validate_correction` (its age against ``robot.now()``), a bare matrix for
 rigidity (it carries no age, object or grasp: pass a Correction or a stamp for those checks).
@@ -35,8 +35,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.protocols import Robot
 from skilladapt.safety import (
     DEFAULT_GUARD,
@@ -52,7 +53,6 @@ from skilladapt.safety import (
     validate_correction,
     validate_pose,
 )
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence
 
 F64 = NDArray[np.float64]
 StepCallback = Callable[[int, F64], None]

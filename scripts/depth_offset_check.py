@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from skilladapt.align.model import AlignArch, AlignNet
+from skilladapt.learning.align.model import AlignArch, AlignNet
 
 SIDE = 32
 

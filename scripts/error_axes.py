@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 
 BINS = ((0.0, 25.0), (25.0, 45.0), (45.0, 65.0), (65.0, 91.0))
 

@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 from skilladapt.sim.learning import reference_grasp
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.robot import SimRobot

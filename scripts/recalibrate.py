@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-from skilladapt.pipeline import CONFIDENCE
+from skilladapt.learning.pipeline import CONFIDENCE
 from skilladapt.sim.learning import DEFAULT_ROOT, ModelPaths, ensure_models, models_ready
 from skilladapt.sim.objects import OBJECTS
 

@@ -13,7 +13,7 @@ models, then for ``K`` skill grasps × ``pairs / K`` deployment grasps (paper: 4
    * ``regrasp``: a true new grasp ``D`` in the gripper (``world.set_grasp(D)``; the fingers hide
      other parts of the tool); true ``C = S · D⁻¹``.
 
-3. ``C = S_X⁻¹ · D_X`` is compared with the truth (:func:`skilladapt.correction.corrective_from_grasps`).
+3. ``C = S_X⁻¹ · D_X`` is compared with the truth (:func:`skilladapt.geometry.correction.corrective_from_grasps`).
 
 Variants: ``none`` (C = I), ``single-shot f`` (one prediction of f at the reference pose),
 ``f-only servo`` (the VisualServoAligner with f alone), ``f->g servo`` (the full aligner, eq. 9).
@@ -21,7 +21,7 @@ Also reported: each alignment's own error against the true ``X = R · G⁻¹`` (
 servo's robot time, and the inference rate (segmenter + network per frame, and with capture).
 Grasps are sampled like the experiment runner's accuracy experiment (±3 cm slide, ±25°, ±6 mm
 depth around the reference grasp; ``M`` in ±(30, 10, 20) mm, ±(20, 20, 6)°): inside the range the
-models are trained on (:data:`skilladapt.collect.DEFAULT_RANGES`).
+models are trained on (:data:`skilladapt.learning.collect.DEFAULT_RANGES`).
 """
 
 from __future__ import annotations
@@ -36,13 +36,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.align.servo import ServoConfig, VisualServoAligner
-from skilladapt.correction import corrective_from_grasps, corrective_transform
 from skilladapt.errors import InvalidInputError, SkillAdaptError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps, corrective_transform
+from skilladapt.geometry.metrics import PoseErrors, format_summary_table, pose_errors
 from skilladapt.io import atomic_write_json
-from skilladapt.metrics import PoseErrors, format_summary_table, pose_errors
-from skilladapt.pipeline import load_aligner
+from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
+from skilladapt.learning.pipeline import load_aligner
 from skilladapt.sim import splits
 from skilladapt.sim.descriptions import load_scene, resolve_object
 from skilladapt.sim.experiments.methods import DisplacedRobot
@@ -264,7 +264,7 @@ def run(
 
 def errors_from_records(summary: dict[str, Any], variant: str, symmetric: bool = False) -> PoseErrors | None:
     """C errors of one variant from a saved summary's records (symmetry-aware for a symmetric object)."""
-    from skilladapt.metrics import symmetric_pose_errors
+    from skilladapt.geometry.metrics import symmetric_pose_errors
     from skilladapt.sim.objects import get_object
 
     recs = [r for r in summary["records"] if "C" in r.get(variant, {})]
@@ -292,7 +292,7 @@ def deployed_variant(summary: dict[str, Any]) -> str:
 def table_of(files: list[Path], variant: str = "deployed") -> str:
     """Markdown table of saved accuracy summaries: per-DoF mean ± std, averages, norms, failures.
     ``variant``: one of :data:`VARIANTS`, or ``deployed`` (each model's own choice, column "models")."""
-    from skilladapt.metrics import DOF_NAMES
+    from skilladapt.geometry.metrics import DOF_NAMES
     from skilladapt.sim.objects import get_object
 
     head = (

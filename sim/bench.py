@@ -7,7 +7,7 @@ with and without shadows and a table of it per shadow-map size (MuJoCo's
 segmentation render time; the time-of-flight depth frame per surface kind; physics steps per
 second; IK solve time; and self-supervised collection samples per second, with and without shadows
 (target ≥ 15/s): a plain loop (random EEF displacement around the reference pose by
-:meth:`SimRobot.teleport_eef_to` plus one camera capture) and :func:`skilladapt.collect.collect`
+:meth:`SimRobot.teleport_eef_to` plus one camera capture) and :func:`skilladapt.learning.collect.collect`
 itself (the same plus writing the dataset). Render times are :meth:`SimCamera.render_rgb`, the
 renderer's output before the RGB sensor model, median over the frames after one warm-up.
 Writes the results to ``docs/results/sim_bench.json`` (relative to the working directory) unless
@@ -31,8 +31,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
-from skilladapt import se3
 from skilladapt.errors import UnreachablePoseError
+from skilladapt.geometry import se3
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.robot import SimRobot, time_ik
 from skilladapt.sim.scene import CameraConfig, SceneConfig, build_world
@@ -136,14 +136,14 @@ def shadow_table(scene: SceneConfig, frames: int, rounds: int = 4) -> list[dict[
 
 
 def collect_rate(scene: SceneConfig, samples: int, seed: int = 0, obj=None, T_eef_obj=None) -> dict[str, float]:
-    """Samples per second of :func:`skilladapt.collect.collect` (RGB, teleporting moves, the dataset
+    """Samples per second of :func:`skilladapt.learning.collect.collect` (RGB, teleporting moves, the dataset
     written to a temporary folder) on ``scene``, wall time including the reference frame; the
     process CPU milliseconds per sample; and the wall time between successive moves (one sample:
     move, capture, write), median and 10th percentile (``p10_samples_per_s`` = 1 / the fastest
     decile's time: on a machine shared with other jobs the fastest samples are the least contended
     ones, an optimistic figure, not a measurement of an idle machine). ``obj`` (default: the bench
     tool) is held at ``T_eef_obj``."""
-    from skilladapt.collect import collect
+    from skilladapt.learning.collect import collect
 
     obj = _Stick() if obj is None else obj
     with build_world(scene, obj=obj, T_eef_obj=T_eef_obj) as world, tempfile.TemporaryDirectory() as tmp:
@@ -266,7 +266,7 @@ def run(resolution: tuple[int, int] = (256, 256), samples: int = 60, frames: int
     out["coarse_range_ik_ms"] = 1e3 * (time.perf_counter() - ik_t) / 50
     world.close()
 
-    # self-supervised collection, with and without shadows: the plain loop and skilladapt.collect
+    # self-supervised collection, with and without shadows: the plain loop and skilladapt.learning.collect
     for key, scene in (("", cfg), ("_no_shadows", replace(cfg, shadows=False))):
         with build_world(scene, obj=_Stick()) as w:
             rate, cpu_ms, skipped = _loop_rate(w, samples, seed)
@@ -332,12 +332,12 @@ def _print(res: dict) -> None:
             f"{res['collection_no_shadows_cpu_ms_per_sample']:.0f} CPU ms each",
         ),
         (
-            f"skilladapt.collect, shadows {chosen}",
+            f"skilladapt.learning.collect, shadows {chosen}",
             f"{res['collect']['samples_per_s']:.1f} samples/s, {res['collect']['cpu_ms_per_sample']:.0f} CPU ms each "
             f"(target ≥ 15/s; fastest decile {res['collect']['p10_samples_per_s']:.1f}/s)",
         ),
         (
-            "skilladapt.collect, no shadows",
+            "skilladapt.learning.collect, no shadows",
             f"{res['collect_no_shadows']['samples_per_s']:.1f} samples/s, "
             f"{res['collect_no_shadows']['cpu_ms_per_sample']:.0f} CPU ms each "
             f"(fastest decile {res['collect_no_shadows']['p10_samples_per_s']:.1f}/s)",

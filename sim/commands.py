@@ -9,7 +9,7 @@
   visual-servoing aligner and prints ``X`` with its confidence; since this is a simulation it also
   prints the error against the true ``X`` (evaluation only: the aligner never sees it).
 
-The same steps on a real rig are the functions these commands call: ``skilladapt.pipeline``'s
+The same steps on a real rig are the functions these commands call: ``skilladapt.learning.pipeline``'s
 ``collect_eef``, ``collect_object``, ``train_segmenters``, ``train_alignment``,
 ``calibrate_confidence`` and ``load_aligner`` with your Robot and Camera.
 """
@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from skilladapt import se3
 from skilladapt.errors import SkillAdaptError
-from skilladapt.metrics import transform_error
-from skilladapt.pipeline import PRESETS
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import transform_error
+from skilladapt.learning.pipeline import PRESETS
 from skilladapt.sim.learning import DEFAULT_ROOT, MODALITIES, reference_grasp
 
 
@@ -80,7 +80,7 @@ def _rig(args: argparse.Namespace) -> Any:
 
 
 def collect(args: argparse.Namespace) -> int:
-    from skilladapt.dataset import Dataset
+    from skilladapt.learning.dataset import Dataset
     from skilladapt.sim.learning import ensure_datasets
 
     scene = _rig(args)
@@ -140,7 +140,7 @@ def _grasp(world: Any, args: argparse.Namespace, R_grasp: np.ndarray) -> np.ndar
 def align(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from skilladapt.pipeline import load_aligner
+    from skilladapt.learning.pipeline import load_aligner
     from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.learning import ModelPaths, models_ready
     from skilladapt.sim.objects import get_object

@@ -9,7 +9,7 @@ records each one's error against the truth and its confidence signals:
 * ``unseen:<object>``: another object in the gripper (every answer is wrong by definition);
 * ``occluded``: a static patch covering ``--occlusion`` of the object's reference-view box;
 * ``moved camera``: the camera bumped by 1.5 cm / 2° after collection — refused by the camera
-  check (:mod:`skilladapt.camera_check`) before aligning, and, to see what confidence alone does,
+  check (:mod:`skilladapt.adaptation.camera_check`) before aligning, and, to see what confidence alone does,
   also aligned without that check;
 * ``wrong modality``: the models of another modality given this camera's frames (refused).
 
@@ -34,15 +34,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.align.servo import VisualServoAligner
-from skilladapt.camera_check import CameraReference
-from skilladapt.confidence import SIGNALS, ConfidenceModel, flag_rates, is_bad
-from skilladapt.emulate import DisplacedRobot
+from skilladapt.adaptation.camera_check import CameraReference
 from skilladapt.errors import SkillAdaptError
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import transform_error
+from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.io import atomic_write_json
-from skilladapt.metrics import transform_error
-from skilladapt.pipeline import load_aligner
+from skilladapt.learning.align.servo import VisualServoAligner
+from skilladapt.learning.confidence import SIGNALS, ConfidenceModel, flag_rates, is_bad
+from skilladapt.learning.emulate import DisplacedRobot
+from skilladapt.learning.pipeline import load_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim import splits
 from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
@@ -60,7 +61,6 @@ from skilladapt.sim.oracle import Oracle
 from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world, deployment_scene
-from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 #: the moved-camera alignments behind the camera check (refused when it sees the camera moved)

@@ -30,13 +30,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.adapter import GraspAdapter
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.adaptation.adapter import GraspAdapter
 from skilladapt.errors import LowConfidenceError, UnsafeCommandError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
+from skilladapt.geometry.metrics import pose_errors
 from skilladapt.io import atomic_write_json
-from skilladapt.metrics import pose_errors
-from skilladapt.pipeline import load_aligner
+from skilladapt.learning.pipeline import load_aligner
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.grasp import GraspSampler
 from skilladapt.sim.learning import (

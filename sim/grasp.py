@@ -39,8 +39,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim.scene import ObjectModel, RobotRealism, SimWorld
 
 F64 = NDArray[np.float64]

@@ -1,6 +1,6 @@
 """The self-supervised learning pipeline run on the simulated rig (paper Algorithm 1 and appendix I).
 
-The method itself (``skilladapt.collect``, ``segment``, ``align``, ``pipeline``) sees only the
+The method itself (``skilladapt.learning.collect``, ``segment``, ``align``, ``pipeline``) sees only the
 Robot and Camera protocols. This module supplies them from the simulation and caches what it
 produces, one folder per object, modality and preset::
 
@@ -34,16 +34,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import pipeline, se3
 from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
+from skilladapt.geometry import se3
+from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.io import atomic_write_json
+from skilladapt.learning import pipeline
 from skilladapt.protocols import Frame
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
-from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 DEFAULT_ROOT = Path("artifacts/models")
@@ -409,7 +410,7 @@ def _ensure(
     paths.models.mkdir(parents=True, exist_ok=True)
     cached("collect_eef_s", collect_eef, paths.eef_data)
     cached("collect_object_s", collect_object, paths.data)
-    # the robot time the collections took (the sim teleports: its modelled time, skilladapt.collect),
+    # the robot time the collections took (the sim teleports: its modelled time, skilladapt.learning.collect),
     # beside their compute time; "_robot_s" keys are not part of total_s
     for key, where in (("collect_eef_robot_s", paths.eef_data), ("collect_object_robot_s", paths.data)):
         timings[key] = _robot_time_s(where)
@@ -426,8 +427,8 @@ def _ensure(
         if _complete(old, names):
             _publish(cache, lambda tmp: [shutil.copy2(old / n, tmp / n) for n in names])
             return
-        from skilladapt.dataset import Dataset
-        from skilladapt.segment.train import train_eef_segmenter
+        from skilladapt.learning.dataset import Dataset
+        from skilladapt.learning.segment.train import train_eef_segmenter
 
         def train(tmp: Path) -> None:
             eef_ds = Dataset.open(paths.eef_data, require_complete=True)
@@ -513,8 +514,8 @@ def _finish(
     calibration (timed: part of the pipeline) and the segmentation evaluation (not timed: evaluation only)."""
     m = paths.models
     if not (m / pipeline.OBJECT_REFERENCE_MASK).exists():
-        from skilladapt.dataset import Dataset
-        from skilladapt.segment.train import Segmenter
+        from skilladapt.learning.dataset import Dataset
+        from skilladapt.learning.segment.train import Segmenter
 
         seg = Segmenter.load(m / pipeline.OBJECT_SEGMENTER, role="object", object_name=object_name)
         ref = seg.predict(Dataset.open(paths.data).reference_frame())
@@ -559,7 +560,7 @@ def segmentation_eval(model_dir: Path) -> dict[str, Any]:
 
 def object_segmenter(model_dir: Path) -> Callable[[Frame], NDArray[np.bool_]]:
     """The trained object segmenter of a model dir as ``frame -> bool mask`` (what the baselines use)."""
-    from skilladapt.segment.train import Segmenter
+    from skilladapt.learning.segment.train import Segmenter
 
     model_dir = Path(model_dir)
     try:

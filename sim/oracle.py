@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.aligner import Alignment
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.adaptation.aligner import Alignment
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.protocols import Camera, Robot
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.grasp import get_grasp

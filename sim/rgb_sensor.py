@@ -24,7 +24,7 @@ shutter CMOS, 8-bit output after ISP denoising) at indoor light:
 Noise is independent per pixel (demosaicing and ISP denoising correlate it over a few pixels on
 a real camera; left out). :meth:`RGBSensorModel.sigma_dn` is the model's own per-pixel σ, for
 tests; the method never sees it (it estimates noise from its images,
-:mod:`skilladapt.segment.flow`). Cost: ~2 ms per 256² frame (float32 arithmetic, one normal
+:mod:`skilladapt.learning.segment.flow`). Cost: ~2 ms per 256² frame (float32 arithmetic, one normal
 draw per channel value).
 """
 

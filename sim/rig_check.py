@@ -1,7 +1,7 @@
 """Do models refuse a rig they were not trained for? The camera check, scored on deployments.
 
 Every model bundle carries the camera's view at collection (``camera_reference``, written by
-:func:`skilladapt.pipeline.train_alignment` from the dataset's reference frame), and
+:func:`skilladapt.learning.pipeline.train_alignment` from the dataset's reference frame), and
 :class:`skilladapt.GraspAdapter` checks the live camera against it before every alignment. This
 benchmark deploys ``--trials`` times under a scene (``--scene``, default the collection's own) with
 a deployment grasp, the deployment lighting and a fresh camera noise stream each, the robot at the
@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from skilladapt.camera_check import CameraReference
+from skilladapt.adaptation.camera_check import CameraReference
 from skilladapt.errors import SkillAdaptError
 from skilladapt.io import atomic_write_json
 from skilladapt.sim import splits

@@ -36,8 +36,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
+from skilladapt.geometry import se3
 from skilladapt.sim.grasp import GraspSlip
 from skilladapt.sim.scene import RobotRealism, SimWorld
 

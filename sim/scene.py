@@ -48,8 +48,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim import assets
 from skilladapt.sim.rgb_sensor import RGBSensorModel
 

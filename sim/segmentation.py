@@ -4,7 +4,7 @@
 trains what is missing (:func:`skilladapt.sim.learning.ensure_models`) and prints, per object:
 
 * ``targets``: the object segmenter's training targets (paired differences or subtracted motion
-  masks, :func:`skilladapt.segment.train.object_masks`) on the first ``n`` dataset samples;
+  masks, :func:`skilladapt.learning.segment.train.object_masks`) on the first ``n`` dataset samples;
 * ``object seg``: the trained object segmenter on ``n`` fresh frames at new random displacements
   (not in its training set), the number that matters for alignment;
 * ``eef seg``: the EEF segmenter on the same fresh frames against the gripper + arm mask, and the
@@ -20,12 +20,12 @@ collection (``--n`` EEF-only and ``--n`` object frames per modality, tiny preset
 IoU against the true object mask of
 
 * ``paired``: the difference against the EEF-only frame at the same pose (noise-aware,
-  :func:`skilladapt.segment.flow.changed`) - what :func:`~skilladapt.segment.train.object_masks` does;
+  :func:`skilladapt.learning.segment.flow.changed`) - what :func:`~skilladapt.learning.segment.train.object_masks` does;
 * ``paired, fixed thresholds``: the same with the noiseless rig's fixed thresholds;
 * ``change votes``: the motion masks (votes against partner frames, then the background model:
-  :func:`~skilladapt.segment.flow.dataset_masks`) of the object frames minus those of their
+  :func:`~skilladapt.learning.segment.flow.dataset_masks`) of the object frames minus those of their
   EEF-only partners;
-* ``DIS flow``: the flow-magnitude mask (:func:`~skilladapt.segment.flow.flow_mask`) of each object
+* ``DIS flow``: the flow-magnitude mask (:func:`~skilladapt.learning.segment.flow.flow_mask`) of each object
   frame against the object frame at the nearest pose, minus the same for their EEF-only partners
   (the paper's flow-minus-EEF route, with DIS for the unavailable pretrained flow network);
 
@@ -47,13 +47,13 @@ from typing import Any
 import cv2
 import numpy as np
 
-from skilladapt import pipeline
-from skilladapt.collect import sample_displacement
-from skilladapt.dataset import Dataset, Samples
 from skilladapt.errors import UnreachablePoseError
 from skilladapt.io import atomic_write_json
-from skilladapt.segment.flow import changed, clean_mask, dataset_masks, flow_mask, iou
-from skilladapt.segment.train import Segmenter, SegmenterConfig, object_masks, paired_indices, primary_images
+from skilladapt.learning import pipeline
+from skilladapt.learning.collect import sample_displacement
+from skilladapt.learning.dataset import Dataset, Samples
+from skilladapt.learning.segment.flow import changed, clean_mask, dataset_masks, flow_mask, iou
+from skilladapt.learning.segment.train import Segmenter, SegmenterConfig, object_masks, paired_indices, primary_images
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.oracle import Oracle
@@ -147,7 +147,7 @@ def evaluate(
 
 def obj_cfg(seg: Segmenter) -> Any:
     """The segmenter config a trained segmenter recorded (for recomputing its targets alike)."""
-    from skilladapt.segment.train import SegmenterConfig
+    from skilladapt.learning.segment.train import SegmenterConfig
 
     c = dict(seg.stats.get("config", {}))
     keep = {k: v for k, v in c.items() if k in SegmenterConfig.__dataclass_fields__}

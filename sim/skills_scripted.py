@@ -2,12 +2,12 @@
 
 For a task, a skill grasp ``S_eef_obj`` and a fixture pose, the demonstrated EEF trajectory is
 ``T_world_eef(t) = T_world_obj(t) · S_eef_obj⁻¹`` (the tool follows :meth:`Task.tool_path`). It is
-recorded two ways (:mod:`skilladapt.skills`):
+recorded two ways (:mod:`skilladapt.adaptation.skills`):
 
-* as a :class:`~skilladapt.skills.PoseTrajectory` of the whole path (how the paper scripts the
+* as a :class:`~skilladapt.adaptation.skills.PoseTrajectory` of the whole path (how the paper scripts the
   peg insertions);
 * DOME-style: an approach that may use the fixture pose (DOME servoes to the target with its wrist
-  camera), then a :class:`~skilladapt.skills.DomeSkill` — the bottleneck pose (first pose of the
+  camera), then a :class:`~skilladapt.adaptation.skills.DomeSkill` — the bottleneck pose (first pose of the
   interaction) and the body-frame twists that replay the interaction
   (``TwistSequence.from_world_poses``).
 
@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim.tasks.base import Task
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
 
 F64 = NDArray[np.float64]
 

@@ -2,22 +2,24 @@
 
 The public API in a few names::
 
-    from skilladapt import GraspAdapter, PoseTrajectory, TwistSequence, DomeSkill, adapt, se3
+    from skilladapt import GraspAdapter, PoseTrajectory, TwistSequence, DomeSkill, adapt
 
-See README.md for the method and :mod:`skilladapt.correction` for the algebra.
+    from skilladapt.geometry import se3
+
+See README.md for the method and :mod:`skilladapt.geometry.correction` for the algebra.
 """
 
 from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from skilladapt import se3
-from skilladapt.adapter import AdaptedPolicy, Correction, GraspAdapter
-from skilladapt.aligner import Aligner, Alignment, FixedAligner
-from skilladapt.correction import corrective_from_grasps, corrective_transform
+from skilladapt.adaptation.adapter import AdaptedPolicy, Correction, GraspAdapter
+from skilladapt.adaptation.aligner import Aligner, Alignment, FixedAligner
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
 from skilladapt.errors import SkillAdaptError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps, corrective_transform
 from skilladapt.protocols import Camera, Frame, Robot
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
 
 __all__ = [
     "AdaptedPolicy",

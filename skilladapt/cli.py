@@ -31,10 +31,10 @@ def _cmd_version(args: argparse.Namespace) -> int:
 
 def _cmd_mock_demo(args: argparse.Namespace) -> int:
     """Adapt a recorded skill to a new grasp on a kinematic mock rig and report the tool error."""
-    from skilladapt import se3
-    from skilladapt.adapter import GraspAdapter
-    from skilladapt.aligner import Alignment
-    from skilladapt.skills import DomeSkill, TwistSequence
+    from skilladapt.adaptation.adapter import GraspAdapter
+    from skilladapt.adaptation.aligner import Alignment
+    from skilladapt.adaptation.skills import DomeSkill, TwistSequence
+    from skilladapt.geometry import se3
 
     rng = np.random.default_rng(args.seed)
     R_eef_obj = se3.from_xyz_rotvec([0.0, 0.0, 0.02, 0.0, 0.0, 0.0])

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from skilladapt import se3
-from skilladapt.aligner import Alignment
+from skilladapt.adaptation.aligner import Alignment
+from skilladapt.geometry import se3
 from skilladapt.protocols import Frame
 
 

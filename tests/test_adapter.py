@@ -9,10 +9,9 @@ import pytest
 from hypothesis import given, settings
 
 from integrations.policy import grasp_adapted
-from skilladapt import se3
-from skilladapt.adapter import GraspAdapter
-from skilladapt.aligner import Alignment, FixedAligner
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.adaptation.adapter import GraspAdapter
+from skilladapt.adaptation.aligner import Alignment, FixedAligner
+from skilladapt.adaptation.skills import PoseTrajectory
 from skilladapt.errors import (
     CorruptStateError,
     InvalidInputError,
@@ -23,7 +22,8 @@ from skilladapt.errors import (
     SkillAdaptError,
     UnknownObjectError,
 )
-from skilladapt.skills import PoseTrajectory
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
 from tests.mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
 from tests.strategies import rigid, trajectories
 

@@ -7,10 +7,11 @@ import pytest
 
 from integrations.policy import grasp_adapted
 from integrations.replay import replay_dome
-from skilladapt import se3
-from skilladapt.adapter import GraspAdapter
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.adaptation.adapter import GraspAdapter
+from skilladapt.adaptation.skills import DomeSkill, TwistSequence
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.safety import (
     CommandGuard,
     CorrectionMismatchError,
@@ -20,7 +21,6 @@ from skilladapt.safety import (
     StaleCorrectionError,
     measure_profile,
 )
-from skilladapt.skills import DomeSkill, TwistSequence
 from tests.mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
 
 R_REF = se3.exp(np.array([0.0, 0.0, 0.02, 0.0, 0.0, 0.0]))

@@ -8,11 +8,11 @@ import logging
 import numpy as np
 import pytest
 
-from skilladapt import se3
-from skilladapt.adapter import REALIGN_OFFSETS, GraspAdapter
-from skilladapt.aligner import Alignment
-from skilladapt.confidence import FLOORS, ConfidenceModel, calibrate, flag_rates
+from skilladapt.adaptation.adapter import REALIGN_OFFSETS, GraspAdapter
+from skilladapt.adaptation.aligner import Alignment
 from skilladapt.errors import CorruptStateError, InvalidInputError, LowConfidenceError
+from skilladapt.geometry import se3
+from skilladapt.learning.confidence import FLOORS, ConfidenceModel, calibrate, flag_rates
 from tests.mock_rig import BlankCamera, KinematicRobot
 
 GOOD = {"spread_mm": 0.2, "spread_deg": 0.1, "fg_mm": 1.0, "fg_deg": 0.5, "ref_mask_miss": 0.1, "area_dev": 0.05}
@@ -85,7 +85,7 @@ class _Restartable:
 def test_an_untrusted_alignment_is_asked_again_from_other_poses_and_the_confident_one_kept(caplog):
     al = _Restartable(later=0.9)
     adapter = GraspAdapter({"hammer": al}, min_confidence=0.5, realign_attempts=2)
-    with caplog.at_level(logging.INFO, logger="skilladapt.adapter"):
+    with caplog.at_level(logging.INFO, logger="skilladapt.adaptation.adapter"):
         a = adapter.deploy("hammer", KinematicRobot(), BlankCamera())
     assert a.confidence == 0.9
     assert al.starts == [None, REALIGN_OFFSETS[0]]
@@ -105,7 +105,7 @@ def test_refusal_stops_a_wrapped_skill_before_any_command_is_sent(caplog):
         return T_world_eef
 
     with (
-        caplog.at_level(logging.WARNING, logger="skilladapt.adapter"),
+        caplog.at_level(logging.WARNING, logger="skilladapt.adaptation.adapter"),
         pytest.raises(LowConfidenceError, match="after 3 attempt"),
     ):
         adapter.deploy("hammer", robot, BlankCamera())
@@ -147,9 +147,9 @@ class _SpinningAligner:
 
 
 def test_calibration_of_a_symmetric_object_ignores_the_rotation_no_image_can_observe():
-    from skilladapt.align.calibrate import calibrate_confidence
     from skilladapt.errors import AlignmentError
-    from skilladapt.symmetry import Symmetry
+    from skilladapt.geometry.symmetry import Symmetry
+    from skilladapt.learning.align.calibrate import calibrate_confidence
 
     sym = Symmetry((0.0, 0.0, 1.0), (0.0, 0.0, 0.1))
     model, _ = calibrate_confidence(_SpinningAligner(sym), KinematicRobot(), BlankCamera(), n=8, symmetry=sym)
@@ -176,8 +176,8 @@ class _BiasedAligner:
 
 
 def test_calibration_judges_the_corrective_transform_so_a_shared_bias_cancels():
-    from skilladapt.align.calibrate import calibrate_confidence, emulated_alignments, selection_score
     from skilladapt.errors import AlignmentError
+    from skilladapt.learning.align.calibrate import calibrate_confidence, emulated_alignments, selection_score
 
     B = se3.make(se3.so3_exp(np.deg2rad([0.0, 4.0, 0.0])), [0.0, 0.006, 0.0])  # 6 mm / 4 deg
     model, records = calibrate_confidence(_BiasedAligner(B), KinematicRobot(), BlankCamera(), n=8)
@@ -194,7 +194,7 @@ def test_calibration_judges_the_corrective_transform_so_a_shared_bias_cancels():
 
 
 def test_selection_score_ranks_accurate_aligners_first_and_counts_refusals_as_the_worst():
-    from skilladapt.align.calibrate import selection_score
+    from skilladapt.learning.align.calibrate import selection_score
 
     good = [{"err_mm": 1.0, "err_deg": 0.3}, {"err_mm": 2.0, "err_deg": 0.6}]
     worse = [{"err_mm": 4.0, "err_deg": 1.0}, {"err_mm": 2.0, "err_deg": 0.6}]

@@ -7,8 +7,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skilladapt import se3
-from skilladapt.correction import (
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import (
     adapt_delta,
     adapt_pose,
     adapt_twist,
@@ -17,7 +18,6 @@ from skilladapt.correction import (
     corrective_transform,
     virtual_eef,
 )
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
 from tests.strategies import rigid, trajectories
 
 settings.register_profile("default", max_examples=120, deadline=None)

@@ -23,17 +23,18 @@ import numpy as np
 import pytest
 import torch
 
-from skilladapt import pipeline, se3
-from skilladapt.align.model import AlignArch, AlignmentModel, AlignNet
-from skilladapt.checkpoint import checkpoint_files, load_checkpoint, save_checkpoint
-from skilladapt.dataset import Dataset, DatasetWriter, Ranges
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, load_skill, save_skill
 from skilladapt.errors import CorruptStateError, SkillAdaptError, UnsafeFileError
+from skilladapt.geometry import se3
 from skilladapt.io import read_bytes, resolve_inside
-from skilladapt.modelio import InputSpec
+from skilladapt.learning import pipeline
+from skilladapt.learning.align.model import AlignArch, AlignmentModel, AlignNet
+from skilladapt.learning.checkpoint import checkpoint_files, load_checkpoint, save_checkpoint
+from skilladapt.learning.dataset import Dataset, DatasetWriter, Ranges
+from skilladapt.learning.modelio import InputSpec
+from skilladapt.learning.segment.train import Segmenter
+from skilladapt.learning.segment.unet import UNet
 from skilladapt.protocols import Frame
-from skilladapt.segment.train import Segmenter
-from skilladapt.segment.unet import UNet
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, load_skill, save_skill
 
 RES = (12, 16)
 RANGES = Ranges((0.01, 0.01, 0.01), (0.1, 0.1, 0.1))
@@ -114,7 +115,7 @@ def _N(i: int) -> np.ndarray:
 
 
 def _collect(root: Path, n: int = 7, chunk: int = 3) -> None:
-    """What skilladapt.collect does with a writer: create or resume, reference, samples, finalize."""
+    """What skilladapt.learning.collect does with a writer: create or resume, reference, samples, finalize."""
     if (root / "manifest.json").exists():
         w = DatasetWriter.open(root)
     else:
@@ -570,7 +571,7 @@ def test_a_journal_that_leads_outside_the_dataset_is_refused(tmp_path):
 def test_a_checkpoint_save_interrupted_between_tensors_and_json_keeps_the_one_before(tmp_path, monkeypatch):
     import torch
 
-    import skilladapt.checkpoint as ckpt
+    import skilladapt.learning.checkpoint as ckpt
 
     stem = tmp_path / "f.ckpt"
     save_checkpoint(stem, {"w": torch.ones(3)}, {"epoch": 1})

@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skilladapt import se3
-from skilladapt.correction import corrective_from_grasps
-from skilladapt.metrics import format_summary_table, pose_errors, symmetric_pose_errors
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
+from skilladapt.geometry.metrics import format_summary_table, pose_errors, symmetric_pose_errors
 from tests.strategies import rigid
 
 settings.register_profile("default", max_examples=80, deadline=None)

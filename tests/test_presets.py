@@ -6,7 +6,8 @@ import itertools
 
 import numpy as np
 
-from skilladapt import pipeline, se3
+from skilladapt.geometry import se3
+from skilladapt.learning import pipeline
 
 
 def _extreme_alignments(R_eef_obj):

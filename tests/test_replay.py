@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from integrations.replay import replay_dome, replay_pose_trajectory, replay_twists
-from skilladapt import se3
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
 from tests.mock_rig import KinematicRobot
 
 RNG = np.random.default_rng(11)

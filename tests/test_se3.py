@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skilladapt import se3
 from skilladapt.errors import InvalidTransformError, ShapeError
+from skilladapt.geometry import se3
 from tests.strategies import near_identity, rigid
 
 settings.register_profile("default", max_examples=150, deadline=None)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
 from skilladapt.errors import CorruptStateError, InvalidInputError, InvalidTransformError, ShapeError
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
+from skilladapt.geometry import se3
 
 RNG = np.random.default_rng(5)
 

@@ -13,17 +13,17 @@ aligns again (``deploy``) and compares ``C`` with the truth. Two protocols:
 * ``regrasp`` — the object is regrasped in the gripper (``world.set_grasp(D)``): the fingers
   occlude it differently (the harder case); the true ``C = S · D⁻¹`` comes from the oracle.
 
-Errors (:mod:`skilladapt.metrics`): per-DoF mean ± std in mm and degrees (the paper's table; its
+Errors (:mod:`skilladapt.geometry.metrics`): per-DoF mean ± std in mm and degrees (the paper's table; its
 "position" and "orientation" columns are the means over the three DoFs), translation norm and
 geodesic angle. The glass is symmetric about its stem: the rotation about it cannot be seen, so its
-errors are symmetry-aware (:func:`~skilladapt.metrics.symmetric_pose_errors`, the nearest
+errors are symmetry-aware (:func:`~skilladapt.geometry.metrics.symmetric_pose_errors`, the nearest
 symmetric equivalent of the true ``C``); the raw errors are reported beside them.
 
 Sampling (documented choices; the paper gives no ranges for this experiment): ``S`` and the
 regrasped ``D`` are valid grasps within ±3 cm slide / ±25° / ±6 mm depth of the reference grasp ``R``
 (``GraspSampler(world, R)``),
 ``M`` is uniform in ±(30, 10, 20) mm and ±(20, 20, 6)° — together inside the learned aligner's
-collection range (±6 / 1.5 / 4 cm, ±45 / 45 / 10°, :data:`skilladapt.collect.DEFAULT_RANGES`).
+collection range (±6 / 1.5 / 4 cm, ±45 / 45 / 10°, :data:`skilladapt.learning.collect.DEFAULT_RANGES`).
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.metrics import DOF_NAMES, PoseErrors, pose_errors, symmetric_pose_errors
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import DOF_NAMES, PoseErrors, pose_errors, symmetric_pose_errors
 from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp, trial_scene
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache

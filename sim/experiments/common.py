@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.adapter import GraspAdapter
+from skilladapt.adaptation.adapter import GraspAdapter
 from skilladapt.errors import SkillAdaptError
+from skilladapt.geometry import se3
 from skilladapt.sim.experiments.methods import CAMERA_MODALITY, LEARNED, MethodContext, build_aligner
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 from skilladapt.sim.proxies import protocol_rig

@@ -1,4 +1,4 @@
-"""The methods compared in the experiments, each an :class:`skilladapt.aligner.Aligner` for a GraspAdapter.
+"""The methods compared in the experiments, each an :class:`skilladapt.adaptation.aligner.Aligner` for a GraspAdapter.
 
 ========================  ========================================================================
 ``rgb``, ``depth``,       the learned visual-servoing aligner (paper §IV) of that modality; it comes
@@ -46,10 +46,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.aligner import Aligner, Alignment, FixedAligner
-from skilladapt.emulate import DisplacedRobot  # re-exported: the experiments' protocol (a)
+from skilladapt.adaptation.aligner import Aligner, Alignment, FixedAligner
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.learning.emulate import DisplacedRobot  # re-exported: the experiments' protocol (a)
 from skilladapt.protocols import Camera, Frame, Robot
 
 F64 = NDArray[np.float64]
@@ -135,7 +135,7 @@ def learned_provider(
             f"skilladapt.sim.learning, which is not available ({exc}); run only "
             "--methods oracle none icp colored_icp correspondence --oracle-masks"
         ) from exc
-    from skilladapt.pipeline import load_aligner
+    from skilladapt.learning.pipeline import load_aligner
 
     kw: dict[str, Any] = {"preset": preset, "scene": scene}
     if root is not None:

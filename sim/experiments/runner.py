@@ -30,10 +30,7 @@ _FINGERPRINTED = (
     "sim/*.py",
     "sim/tasks/*.py",
     "sim/experiments/*.py",
-    "skilladapt/*.py",
-    "skilladapt/align/*.py",
-    "skilladapt/baselines/*.py",
-    "skilladapt/segment/*.py",
+    "skilladapt/**/*.py",
 )
 #: command-line front ends: they parse arguments, prepare models and render tables, and a trial's
 #: outcome is fixed by its spec (its key) and the trial functions, so editing them leaves the cache valid

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from skilladapt import se3
-from skilladapt.metrics import pose_errors
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import pose_errors
 from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp, trial_scene
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 

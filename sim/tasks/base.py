@@ -30,8 +30,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim.objects import CONTACT_SOLIMP, CONTACT_SOLREF, ObjectModel, get_object
 
 F64 = NDArray[np.float64]

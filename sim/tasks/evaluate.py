@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from skilladapt import se3
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import TASKS, get_task
 from skilladapt.sim.tasks.base import Task, TaskResult

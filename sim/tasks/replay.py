@@ -24,8 +24,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.safety import (
     CommandGuard,
     SafetyLimits,
@@ -307,7 +307,7 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
     """The examples' script: replay a task's scripted skill on the Sawyer three ways and save GIFs.
 
     1. under the skill grasp S (succeeds); 2. under a sampled new grasp D without adaptation (usually
-    fails); 3. under D with the skill adapted through :class:`skilladapt.adapter.GraspAdapter`, whose
+    fails); 3. under D with the skill adapted through :class:`skilladapt.adaptation.adapter.GraspAdapter`, whose
     aligner is the sim's :class:`~skilladapt.sim.oracle.OracleAligner` (the exact corrective transform).
     Each run's external-camera view is written to ``<out_dir>/<task>_<run>.gif``; returns the outcomes.
     """
@@ -315,9 +315,9 @@ def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: boo
 
     import imageio.v2 as imageio
 
-    from skilladapt import se3
-    from skilladapt.adapter import GraspAdapter
-    from skilladapt.correction import corrective_from_grasps
+    from skilladapt.adaptation.adapter import GraspAdapter
+    from skilladapt.geometry import se3
+    from skilladapt.geometry.correction import corrective_from_grasps
     from skilladapt.sim.camera import SimCamera, stream_seed
     from skilladapt.sim.grasp import GraspSampler
     from skilladapt.sim.oracle import OracleAligner

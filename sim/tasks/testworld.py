@@ -15,8 +15,8 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim.objects import add_standard_materials
 from skilladapt.sim.tasks.base import DEFAULT_FIXTURE_XYZ, Task, TaskResult
 

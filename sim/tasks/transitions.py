@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from skilladapt.correction import corrective_from_grasps
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.safety import measure_profile, pose_distance
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import TASKS, get_task

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 from skilladapt.sim.tasks.base import (
     METAL,
     PLASTIC_GREY,

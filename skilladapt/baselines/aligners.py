@@ -1,4 +1,4 @@
-"""The paper's baselines as :class:`skilladapt.aligner.Aligner` s, with the same servoing budget.
+"""The paper's baselines as :class:`skilladapt.adaptation.aligner.Aligner` s, with the same servoing budget.
 
 A :class:`RegistrationAligner` keeps the first grasp it sees as its reference: at the reference
 pose it stores that view (segmented RGB-D). Any later grasp is aligned by visual servoing on
@@ -27,8 +27,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.aligner import Alignment
+from skilladapt.adaptation.aligner import Alignment
 from skilladapt.baselines.registration import (
     Cloud,
     WorkingVolume,
@@ -41,6 +40,7 @@ from skilladapt.baselines.registration import (
     remove_statistical_outliers,
 )
 from skilladapt.errors import AlignmentError, InvalidInputError, SkillAdaptError
+from skilladapt.geometry import se3
 from skilladapt.protocols import Camera, Frame, Robot
 
 log = logging.getLogger(__name__)

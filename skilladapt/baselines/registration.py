@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import AlignmentError, InvalidInputError, ShapeError
+from skilladapt.geometry import se3
 
 F64 = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ sent at all. It is numpy only, float64 throughout, and imports neither ``sim`` n
 * :mod:`~skilladapt.safety.limits` — :class:`SafetyLimits` (speed, acceleration, jerk per second of robot
   time, stale-command timeout, tracking error, tool point), :class:`WorkspaceBox`, :class:`CorrectionBounds`.
 * :mod:`~skilladapt.safety.validation` — :func:`validate_command`, :func:`validate_correction`,
-  :func:`check_confidence`, :class:`CorrectionStamp`; one rigidity rule and tolerance, :mod:`skilladapt.se3`'s.
+  :func:`check_confidence`, :class:`CorrectionStamp`; one rigidity rule and tolerance, :mod:`skilladapt.geometry.se3`'s.
 * :mod:`~skilladapt.safety.rate` — the speed / acceleration / jerk limiter of one streamed command.
 * :mod:`~skilladapt.safety.clock` — checks against the robot's clock and measured pose (stale
   commands, cycle time, tracking error).

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.safety.errors import MissingActionKeyError, NonFiniteCommandError, UnknownCommandLayoutError
 from skilladapt.safety.guard import CommandGuard
 from skilladapt.safety.validation import _real_array, validate_pose

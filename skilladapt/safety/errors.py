@@ -21,7 +21,7 @@ class NonFiniteCommandError(UnsafeCommandError, InvalidTransformError):
 
 
 class NonRigidCommandError(UnsafeCommandError, InvalidTransformError):
-    """A pose or transform is not rigid (:func:`skilladapt.se3.rigidity_residual` above the tolerance)."""
+    """A pose or transform is not rigid (:func:`skilladapt.geometry.se3.rigidity_residual` above the tolerance)."""
 
     code = "non_rigid"
 

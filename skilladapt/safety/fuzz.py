@@ -6,7 +6,7 @@ Routes, each fed >= 10,000 malformed inputs from a seeded generator (:func:`fuzz
   :func:`validate_command` / corrections, on a guard right after ``start`` (first commands);
 * ``guard_mid`` — the same malformed inputs mid-stream (the guard has emitted a few commands), plus
   jumps, over-limit rates (reject mode) and targets outside the workspace box;
-* ``adapted_policy`` — :class:`skilladapt.adapter.AdaptedPolicy` (default guard) whose policy returns
+* ``adapted_policy`` — :class:`skilladapt.adaptation.adapter.AdaptedPolicy` (default guard) whose policy returns
   the malformed command, raises, or whose correction is stale, untrusted or out of range;
 * ``replay`` — :mod:`skilladapt.integrations.replay` with malformed corrections, twists and ``dt``;
 * ``lerobot_step`` — :class:`skilladapt.safety.actions.ActionGuard`, the pure part of the LeRobot
@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from skilladapt import safety as sf
-from skilladapt import se3
 from skilladapt.errors import SkillAdaptError, UnsafeCommandError
+from skilladapt.geometry import se3
 
 F64 = sf.F64
 
@@ -237,8 +237,8 @@ class _Robot:
 
 def run_policy_route(n: int = 10_000, seed: int = 0) -> RouteReport:
     """AdaptedPolicy with its default guard: malformed commands, a raising policy, bad corrections."""
-    from skilladapt.adapter import GraspAdapter
-    from skilladapt.aligner import FixedAligner
+    from skilladapt.adaptation.adapter import GraspAdapter
+    from skilladapt.adaptation.aligner import FixedAligner
 
     rep = RouteReport("adapted_policy")
     rng = np.random.default_rng(seed)
@@ -295,8 +295,8 @@ def run_policy_route(n: int = 10_000, seed: int = 0) -> RouteReport:
 
 def run_replay_route(n: int = 10_000, seed: int = 0) -> RouteReport:
     """The replays (default guard): malformed corrections, twists and sample periods."""
+    from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
     from skilladapt.integrations.replay import Expect, replay_dome, replay_pose_trajectory, replay_twists
-    from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence
 
     rep = RouteReport("replay")
     rng = np.random.default_rng(seed)

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from skilladapt import safety as sf
-from skilladapt import se3
+from skilladapt.geometry import se3
 
 F64 = sf.F64
 

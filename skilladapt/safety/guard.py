@@ -20,8 +20,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.safety.clock import check_cycle, check_stale, check_tracking, robot_time
 from skilladapt.safety.errors import (
     AccelerationLimitExceededError,

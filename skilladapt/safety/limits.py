@@ -15,8 +15,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 
 F64 = NDArray[np.float64]
 Mode = Literal["clamp", "reject"]
@@ -244,7 +244,7 @@ class WorkspaceBox:
 @dataclass(frozen=True, eq=False)
 class CorrectionBounds:
     """The range an object's alignment models were trained on, applied to ``C`` in the label layout
-    (:func:`skilladapt.se3.to_xyz_rotvec`): ``|t_i| <= max_translation_m[i]`` and
+    (:func:`skilladapt.geometry.se3.to_xyz_rotvec`): ``|t_i| <= max_translation_m[i]`` and
     ``|rotvec_i| <= max_rotation_rad[i]``, each a scalar or one value per axis. The paper's coarse
     network covers ±0.30 m / ±60° per axis (the defaults)."""
 
@@ -261,7 +261,7 @@ class CorrectionBounds:
 
     @classmethod
     def from_ranges(cls, ranges: Any, scale: float = 1.0) -> CorrectionBounds:
-        """From a :class:`skilladapt.dataset.Ranges` (``translation_m``, ``rotation_rad``), times ``scale``."""
+        """From a :class:`skilladapt.learning.dataset.Ranges` (``translation_m``, ``rotation_rad``), times ``scale``."""
         return cls(
             np.asarray(ranges.translation_m, dtype=np.float64) * float(scale),
             np.asarray(ranges.rotation_rad, dtype=np.float64) * float(scale),

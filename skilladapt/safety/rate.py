@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 from skilladapt.safety.limits import SafetyLimits, WorkspaceBox
 
 F64 = NDArray[np.float64]

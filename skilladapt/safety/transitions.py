@@ -12,8 +12,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.safety.errors import TransitionRefusedError
 from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.limits import SafetyLimits, _positive

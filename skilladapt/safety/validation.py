@@ -3,7 +3,7 @@
 :func:`validate_command`: no NaN (quiet or signalling, any sign) and no ±inf anywhere, numeric real
 dtype only (a torch tensor is detached first), a known command layout and frame, plausible
 magnitudes, and for 4x4 layouts a rigid transform by the package's one rule and tolerance,
-:func:`skilladapt.se3.rigidity_residual` ≤ :data:`skilladapt.se3.RIGID_ATOL` (libfranka rejects
+:func:`skilladapt.geometry.se3.rigidity_residual` ≤ :data:`skilladapt.geometry.se3.RIGID_ATOL` (libfranka rejects
 non-finite values and non-homogeneous poses the same way; MoveIt Servo rejects NaN commands).
 :func:`validate_correction`: a corrective transform is only applied while it is fresh (robot time),
 for the expected object and grasp, inside the trained range and with a finite confidence.
@@ -18,8 +18,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.safety.errors import (
     CommandShapeError,
     CorrectionMismatchError,
@@ -118,7 +118,7 @@ def _check_finite(arr: F64, what: str) -> None:
 
 
 def describe_non_rigid(T: F64) -> str:
-    """What makes a finite ``(..., 4, 4)`` fail :func:`skilladapt.se3.is_rigid` (the worst element)."""
+    """What makes a finite ``(..., 4, 4)`` fail :func:`skilladapt.geometry.se3.is_rigid` (the worst element)."""
     T = np.asarray(T, dtype=np.float64)
     res = se3.rigidity_residual(T)
     k = np.unravel_index(int(np.argmax(res)), res.shape) if res.ndim else ()
@@ -136,7 +136,7 @@ def describe_non_rigid(T: F64) -> str:
         why = f"rotation has determinant {det:.9f}; expected 1"
     else:
         why = f"last row is {np.array2string(M[3], precision=9)}; expected [0, 0, 0, 1]"
-    return f"{why}{where}; expected residual within {se3.RIGID_ATOL:g} (skilladapt.se3.check_rigid's rule)"
+    return f"{why}{where}; expected residual within {se3.RIGID_ATOL:g} (skilladapt.geometry.se3.check_rigid's rule)"
 
 
 def _check_rigid(arr: F64, what: str) -> None:

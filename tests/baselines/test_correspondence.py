@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.baselines.registration import WorkingVolume, correspondence_registration
 from skilladapt.errors import AlignmentError
+from skilladapt.geometry import se3
 
 cv2 = pytest.importorskip("cv2")
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.baselines.registration import (
     Cloud,
     colored_icp,
@@ -16,6 +15,7 @@ from skilladapt.baselines.registration import (
     ransac_rigid,
 )
 from skilladapt.errors import AlignmentError, ShapeError
+from skilladapt.geometry import se3
 
 pytest.importorskip("open3d")
 

@@ -13,7 +13,7 @@ torch.set_num_threads(1)
 
 import synthetic_rig as sr  # noqa: E402
 
-from skilladapt import pipeline  # noqa: E402
+from skilladapt.learning import pipeline  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from skilladapt import se3
 from skilladapt.errors import UnreachablePoseError
+from skilladapt.geometry import se3
 from skilladapt.protocols import Frame
 
 # --------------------------------------------------------------------------------------------

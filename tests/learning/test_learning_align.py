@@ -9,15 +9,16 @@ import pytest
 import synthetic_rig as sr
 import torch
 
-from skilladapt import pipeline, se3
-from skilladapt.align.model import AlignArch, AlignmentModel, AlignNet
-from skilladapt.align.train import AlignTrainConfig, build_training_set, train_alignment_model
-from skilladapt.augment import AugmentConfig, augment_batch, load_photo_backgrounds, procedural_backgrounds
-from skilladapt.correction import corrective_from_grasps, corrective_transform
 from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError, ShapeError
-from skilladapt.modelio import InputSpec
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps, corrective_transform
+from skilladapt.learning import pipeline
+from skilladapt.learning.align.model import AlignArch, AlignmentModel, AlignNet
+from skilladapt.learning.align.train import AlignTrainConfig, build_training_set, train_alignment_model
+from skilladapt.learning.augment import AugmentConfig, augment_batch, load_photo_backgrounds, procedural_backgrounds
+from skilladapt.learning.modelio import InputSpec
+from skilladapt.learning.segment.train import Segmenter
 from skilladapt.protocols import Frame
-from skilladapt.segment.train import Segmenter
 
 
 @pytest.mark.parametrize("mod,ch", [("rgb", 3), ("depth", 1), ("rgbd", 4)])
@@ -53,7 +54,7 @@ def test_augmentation_occludes_replaces_background_and_jitters(tmp_path):
 
 
 def _rig_training_set(n, ranges, cfg):
-    from skilladapt.collect import collect
+    from skilladapt.learning.collect import collect
 
     r, c = sr.make_rig()
     import tempfile
@@ -82,8 +83,8 @@ def test_alignment_model_trained_briefly_beats_the_identity():
 def test_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     """A run interrupted after an epoch resumes from its safetensors + JSON checkpoint and ends
     bit-identical to an uninterrupted one; a finished run extended by an epoch continues its history."""
-    import skilladapt.align.train as train_mod
-    from skilladapt.checkpoint import checkpoint_files
+    import skilladapt.learning.align.train as train_mod
+    from skilladapt.learning.checkpoint import checkpoint_files
 
     cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=3, n_backgrounds=8)
     ts, ds = _rig_training_set(40, pipeline.TINY_RANGES, cfg)
@@ -142,7 +143,7 @@ def test_an_old_pickled_checkpoint_is_deleted_unread(tmp_path, caplog):
 
 
 def test_a_damaged_checkpoint_is_ignored_and_training_starts_afresh(tmp_path, caplog):
-    from skilladapt.checkpoint import checkpoint_files
+    from skilladapt.learning.checkpoint import checkpoint_files
 
     cfg = AlignTrainConfig(size=16, widths=(4, 8), hidden=16, batch=16, epochs=1, n_backgrounds=8)
     ts, ds = _rig_training_set(40, pipeline.TINY_RANGES, cfg)
@@ -270,7 +271,7 @@ def test_a_budget_cut_bundle_says_incomplete_keeps_its_checkpoint_and_resumes(
     import shutil
     from dataclasses import replace
 
-    from skilladapt.checkpoint import checkpoint_files
+    from skilladapt.learning.checkpoint import checkpoint_files
 
     _, obj = tiny_datasets
     models, _ = tiny_models

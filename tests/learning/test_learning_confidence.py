@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import synthetic_rig as sr
 
-from skilladapt import pipeline, se3
-from skilladapt.confidence import SIGNALS, calibrate
 from skilladapt.errors import AlignmentError
+from skilladapt.geometry import se3
+from skilladapt.learning import pipeline
+from skilladapt.learning.confidence import SIGNALS, calibrate
 from skilladapt.protocols import Frame
 
 
@@ -59,7 +60,7 @@ def test_confidence_separates_correct_from_corrupted_alignments(tiny_models):
 def _calibrated_copy(tiny_models, tmp_path, monkeypatch, fine_bias_m=None):
     import shutil
 
-    from skilladapt.align.model import AlignmentModel
+    from skilladapt.learning.align.model import AlignmentModel
 
     src, _ = tiny_models
     model_dir = tmp_path / "models"

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import synthetic_rig as sr
 
-from skilladapt import se3
-from skilladapt.collect import collect, sample_displacement
-from skilladapt.dataset import Dataset, Ranges
 from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.io import sha256_file
+from skilladapt.learning.collect import collect, sample_displacement
+from skilladapt.learning.dataset import Dataset, Ranges
 
 RANGES = Ranges((0.03, 0.01, 0.02), (0.3, 0.3, 0.1))
 

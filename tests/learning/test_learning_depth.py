@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import synthetic_rig as sr
 
-from skilladapt import pipeline
-from skilladapt.align.model import AlignmentModel
-from skilladapt.dataset import Dataset
+from skilladapt.learning import pipeline
+from skilladapt.learning.align.model import AlignmentModel
+from skilladapt.learning.dataset import Dataset
+from skilladapt.learning.segment.train import Segmenter
 from skilladapt.protocols import Frame
-from skilladapt.segment.train import Segmenter
 
 
 def test_reference_depth_is_the_median_of_the_valid_masked_pixels():
@@ -64,7 +64,7 @@ class _Stub:
     R_world_eef = np.eye(4)
 
     def __init__(self, depth_m=None):
-        from skilladapt.dataset import Ranges
+        from skilladapt.learning.dataset import Ranges
 
         self.ranges = Ranges((0.05, 0.05, 0.05), (0.5, 0.5, 0.5))
         self.depth_m = depth_m
@@ -86,7 +86,7 @@ class _Stub:
 
 
 def test_depth_signal_measures_how_far_the_object_is_from_its_reference_depth():
-    from skilladapt.align.servo import VisualServoAligner
+    from skilladapt.learning.align.servo import VisualServoAligner
 
     stub = _Stub()
     aligner = VisualServoAligner(stub, stub, reference_depth_m=0.800)  # type: ignore[arg-type]

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import synthetic_rig as sr
 
-from skilladapt.dataset import Samples
 from skilladapt.errors import InvalidInputError, SegmentationQualityError
-from skilladapt.segment.flow import iou
-from skilladapt.segment.train import (
+from skilladapt.learning.dataset import Samples
+from skilladapt.learning.segment.flow import iou
+from skilladapt.learning.segment.train import (
     Segmenter,
     SegmenterConfig,
     check_segmentation,
@@ -85,7 +85,7 @@ def test_the_quality_gate_refuses_empty_targets_a_changed_scene_and_a_weak_segme
 
 def test_an_object_dataset_without_the_object_is_refused(tmp_path, tiny_config, tiny_datasets, tiny_models):
     """The object collection run with nothing in the gripper: every paired difference is empty."""
-    from skilladapt import pipeline
+    from skilladapt.learning import pipeline
 
     eef_ds, _ = tiny_datasets
     model_dir, _ = tiny_models
@@ -127,7 +127,7 @@ def _noisy_depth_pair(seed: int = 0, res: int = 96, dx: int = 0, dy: int = 0):
 
 
 def test_noise_is_estimated_from_the_data_and_the_depth_change_test_scales_with_it():
-    from skilladapt.segment.flow import DEPTH_LEVEL_EDGES, changed, clean_mask, noise_profile, robust_sigma
+    from skilladapt.learning.segment.flow import DEPTH_LEVEL_EDGES, changed, clean_mask, noise_profile, robust_sigma
 
     rng = np.random.default_rng(1)
     x = rng.normal(0, 2.0, 20000)
@@ -148,7 +148,7 @@ def test_noise_is_estimated_from_the_data_and_the_depth_change_test_scales_with_
 
 
 def test_rgb_change_test_absorbs_exposure_drift_and_sensor_noise():
-    from skilladapt.segment.flow import changed, clean_mask
+    from skilladapt.learning.segment.flow import changed, clean_mask
 
     rng = np.random.default_rng(2)
     res = 96
@@ -173,7 +173,7 @@ def test_rgb_change_test_absorbs_exposure_drift_and_sensor_noise():
 def test_noisy_pairs_give_clean_targets_and_a_changed_scene_is_still_refused():
     """object_masks on independent-noise pairs: the targets are the object and the background
     gate passes; a light change over part of the backdrop (in the object collection only) trips it."""
-    from skilladapt.segment.flow import dataset_masks
+    from skilladapt.learning.segment.flow import dataset_masks
 
     n, res = 10, 128
     moves = np.random.default_rng(3).integers(0, 40, (n, 2))  # the robot moves between samples

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from skilladapt import pipeline
+from skilladapt.learning import pipeline
 
 learning = pytest.importorskip("skilladapt.sim.learning")
 

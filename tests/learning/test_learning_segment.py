@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import synthetic_rig as sr
 
-from skilladapt.collect import DEFAULT_RANGES, sample_displacement
-from skilladapt.segment.flow import dataset_masks, flow_mask, iou, moving_mask
-from skilladapt.segment.train import Segmenter, SegmenterConfig, fit_unet
+from skilladapt.learning.collect import DEFAULT_RANGES, sample_displacement
+from skilladapt.learning.segment.flow import dataset_masks, flow_mask, iou, moving_mask
+from skilladapt.learning.segment.train import Segmenter, SegmenterConfig, fit_unet
 
 
 def _frames(n, with_object=True, res=(96, 96), seed=0, noise_std=None, drift=0.0):
@@ -70,7 +70,7 @@ def test_segmenter_trained_briefly_beats_a_trivial_mask():
         SegmenterConfig(size=48, widths=(8, 16, 32), steps=120, batch=8, budget_s=20),
         progress=False,
     )
-    from skilladapt.modelio import InputSpec
+    from skilladapt.learning.modelio import InputSpec
 
     seg = Segmenter(net, InputSpec("rgb", (48, 48), 48), "eef", "eef", stats)
     pred = seg.predict_small(x[70:]) > 0.5

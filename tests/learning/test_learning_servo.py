@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import synthetic_rig as sr
 
-from skilladapt import se3
-from skilladapt.align.servo import ServoConfig, VisualServoAligner
-from skilladapt.aligner import Aligner
-from skilladapt.dataset import Ranges
+from skilladapt.adaptation.aligner import Aligner
 from skilladapt.errors import AlignmentError
+from skilladapt.geometry import se3
+from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
+from skilladapt.learning.dataset import Ranges
 
 RANGES = Ranges((0.06, 0.015, 0.04), (0.8, 0.8, 0.2))
 

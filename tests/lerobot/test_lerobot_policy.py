@@ -14,9 +14,9 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.processor import DataProcessorPipeline, NormalizerProcessorStep, UnnormalizerProcessorStep
 from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
-from skilladapt import se3
-from skilladapt.correction import adapt_pose, corrective_from_grasps, virtual_eef
 from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import adapt_pose, corrective_from_grasps, virtual_eef
 from skilladapt.integrations.lerobot import (
     AdaptedLeRobotPolicy,
     EEFPolicyActionCorrectionStep,
@@ -209,7 +209,7 @@ def test_missing_correction_raises_no_skill_grasp(T_real) -> None:
 
 def test_world_twist_policy_gets_the_measured_pose(grasps, T_real) -> None:
     """In a world-frame mode the action step maps with the real EEF pose of the observation just seen."""
-    from skilladapt.correction import adapt_world_twist
+    from skilladapt.geometry.correction import adapt_world_twist
 
     _, _, C = grasps
     policy, pre, post = small_act()
@@ -261,7 +261,7 @@ def test_wrapper_validates_its_parts() -> None:
 def test_correction_from_a_grasp_adapter(grasps, T_real) -> None:
     """The lead's GraspAdapter as the correction source: NoSkillGraspError until both grasps are
     known, then its current C (a Correction object) is used, and a new deployment grasp is picked up."""
-    from skilladapt.adapter import GraspAdapter
+    from skilladapt.adaptation.adapter import GraspAdapter
 
     class NoAligner:
         def align(self, robot, camera):  # pragma: no cover - alignments are set by hand here

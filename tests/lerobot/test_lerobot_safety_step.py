@@ -9,8 +9,8 @@ import pytest
 from lerobot.processor import ProcessorStepRegistry, RobotProcessorPipeline
 from lerobot.processor.converters import robot_action_observation_to_transition, transition_to_robot_action
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.integrations.lerobot import EE_POSE_KEYS, EEFActionCorrectionStep, EEFSafetyStep
 from skilladapt.safety import (
     CommandGuard,

@@ -27,8 +27,9 @@ from lerobot.processor.converters import (
 )
 from lerobot.robots.so_follower.robot_kinematic_processor import EEReferenceAndDelta
 
-from skilladapt import se3
-from skilladapt.correction import (
+from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError, ShapeError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import (
     adapt_delta,
     adapt_pose,
     adapt_twist,
@@ -36,7 +37,6 @@ from skilladapt.correction import (
     corrective_from_grasps,
     virtual_eef,
 )
-from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError, ShapeError
 from skilladapt.integrations.lerobot import (
     EE_POSE_KEYS,
     EE_TARGET_KEYS,

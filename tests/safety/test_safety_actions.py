@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skilladapt import safety as sf
-from skilladapt import se3
+from skilladapt.geometry import se3
 from skilladapt.safety.actions import EE_POSE_KEYS, ActionGuard
 
 T0 = se3.from_xyz_rotvec([0.5, 0.0, 0.3, math.pi, 0.0, 0.0])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skilladapt import safety as sf
-from skilladapt import se3
+from skilladapt.geometry import se3
 
 HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))
 C = se3.from_xyz_rotvec([0.02, -0.01, 0.03, 0.1, 0.2, -0.3])

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from skilladapt import safety as sf
-from skilladapt import se3
 from skilladapt.errors import UnsafeCommandError
+from skilladapt.geometry import se3
 from skilladapt.safety.fuzz import run_concurrent, run_guard_route
 from skilladapt.safety.fuzz_cases import GENERATORS, T_HOME, fuzz_cases
 

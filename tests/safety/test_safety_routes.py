@@ -11,12 +11,12 @@ import pytest
 from integrations.policy import grasp_adapted
 from integrations.replay import Expect, replay_dome, replay_pose_trajectory, replay_twists, resample_poses
 from skilladapt import safety as sf
-from skilladapt import se3
-from skilladapt.adapter import DEFAULT_MIN_CONFIDENCE, GraspAdapter
-from skilladapt.aligner import FixedAligner
-from skilladapt.camera_check import CameraMovedError
+from skilladapt.adaptation.adapter import DEFAULT_MIN_CONFIDENCE, GraspAdapter
+from skilladapt.adaptation.aligner import FixedAligner
+from skilladapt.adaptation.camera_check import CameraMovedError
+from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError, LowConfidenceError
-from skilladapt.skills import DomeSkill, PoseTrajectory, TwistSequence
+from skilladapt.geometry import se3
 from tests.mock_rig import BlankCamera, KinematicRobot
 
 HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))
@@ -260,8 +260,8 @@ def test_a_torch_tensor_that_requires_grad_is_detached_not_a_bare_runtime_error(
 def test_the_learned_aligner_exposes_its_trained_range_as_correction_bounds() -> None:
     from types import SimpleNamespace
 
-    from skilladapt.align.servo import ServoConfig, VisualServoAligner
-    from skilladapt.dataset import Ranges
+    from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
+    from skilladapt.learning.dataset import Ranges
 
     stub = SimpleNamespace(coarse=SimpleNamespace(ranges=Ranges((0.03, 0.04, 0.0), (0.0, 0.3, 0.4))),
                            config=ServoConfig())

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from skilladapt import safety as sf
-from skilladapt import se3
-from skilladapt.correction import adapt_pose
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import adapt_pose
 
 HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))
 # the largest deployment grasp difference in the design: ~10 cm and ~90°

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from skilladapt import safety as sf
-from skilladapt import se3
 from skilladapt.errors import InvalidTransformError, ShapeError, SkillAdaptError, UnsafeCommandError
+from skilladapt.geometry import se3
 
 HOME = se3.make(se3.so3_exp(np.array([0.3, -0.2, 0.1])), np.array([0.5, 0.1, 0.3]))
 

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 from skilladapt.sim.accuracy import table_of
 from skilladapt.sim.objects import get_object
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
-from skilladapt.camera_check import CameraMovedError, CameraReference
+from skilladapt.adaptation.camera_check import CameraMovedError, CameraReference
 from skilladapt.errors import CorruptStateError
+from skilladapt.geometry import se3
 from skilladapt.sim import SceneConfig, SimCamera, SimRobot, build_world
 from skilladapt.sim.camera import randomize_appearance
 
@@ -68,7 +68,7 @@ def test_corrupt_reference_is_refused(tmp_path):
 
 
 def test_adapter_refuses_to_align_after_the_camera_moved(rig):
-    from skilladapt.adapter import GraspAdapter
+    from skilladapt.adaptation.adapter import GraspAdapter
     from skilladapt.sim import OracleAligner
 
     world, robot, cam = rig

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from skilladapt.confidence import ConfidenceModel
+from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.sim import confidence as sc
 
 

@@ -12,9 +12,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import pytest
 
-from skilladapt import se3
-from skilladapt.adapter import GraspAdapter
-from skilladapt.metrics import pose_errors
+from skilladapt.adaptation.adapter import GraspAdapter
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import pose_errors
 from skilladapt.sim.experiments.methods import DisplacedRobot, check_methods, method_label
 from skilladapt.sim.experiments.runner import ResultStore, TrialSpec
 
@@ -265,7 +265,7 @@ def test_a_bad_provider_fails_clearly(tmp_path, capsys):
 
 def fake_provider(object_name: str, modality: str):
     """A model provider standing in for skilladapt.sim.learning: C = I and a box mask around the image centre."""
-    from skilladapt.aligner import FixedAligner
+    from skilladapt.adaptation.aligner import FixedAligner
 
     def segment(frame):
         h, w = frame.shape

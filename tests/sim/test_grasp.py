@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim import GraspSampler, build_world, check_grasp, get_grasp, set_grasp
 from skilladapt.sim.grasp import grasp_geometry
 

@@ -8,9 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from skilladapt import pipeline, se3
-from skilladapt.adapter import GraspAdapter
-from skilladapt.confidence import ConfidenceModel
+from skilladapt.adaptation.adapter import GraspAdapter
+from skilladapt.geometry import se3
+from skilladapt.learning import pipeline
+from skilladapt.learning.confidence import ConfidenceModel
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +41,7 @@ def test_pipeline_writes_every_artifact_and_its_timings(tiny_sim_models):
         "rig.json",
     ):
         assert (model_dir / name).exists(), name
-    from skilladapt.pipeline import load_aligner
+    from skilladapt.learning.pipeline import load_aligner
 
     assert load_aligner(model_dir).camera_reference is not None  # the adapter checks the camera with it
     t = json.loads((model_dir / "timings.json").read_text())

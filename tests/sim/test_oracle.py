@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from skilladapt import se3
-from skilladapt.aligner import Aligner
-from skilladapt.correction import corrective_transform
+from skilladapt.adaptation.aligner import Aligner
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_transform
 from skilladapt.sim import GraspSampler, Oracle, OracleAligner, SimCamera, SimRobot, set_grasp
 from skilladapt.sim.scene import RobotRealism
 

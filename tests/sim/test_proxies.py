@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.protocols import Camera, Robot
 from skilladapt.sim import SimCamera, SimRobot
 from skilladapt.sim.proxies import CAMERA_MEMBERS, ROBOT_MEMBERS, ProtocolCamera, ProtocolRobot, protocol_rig
@@ -90,8 +90,8 @@ def test_the_tiny_pipeline_runs_end_to_end_through_the_walls(tmp_path, monkeypat
     but the protocols: every step receives a ProtocolRobot / ProtocolCamera."""
     import torch
 
-    from skilladapt import pipeline
-    from skilladapt.adapter import GraspAdapter
+    from skilladapt.adaptation.adapter import GraspAdapter
+    from skilladapt.learning import pipeline
     from skilladapt.sim.learning import ensure_models, reference_grasp
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.scene import SceneConfig, build_world

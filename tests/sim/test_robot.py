@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.errors import InvalidTransformError, UnreachablePoseError
+from skilladapt.geometry import se3
 from skilladapt.protocols import Robot
 from skilladapt.sim import IKSolver, SimRobot
 from skilladapt.sim.robot import joint_move_time

@@ -11,8 +11,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim import SimCamera, SimRobot, build_world
 from skilladapt.sim.grasp import GraspSlip, get_grasp
 from skilladapt.sim.robot import joint_offsets
@@ -109,8 +109,8 @@ def test_move_eef_to_arrives_within_the_repeatability(fresh_box_world):
 def test_two_collections_of_one_sequence_differ_slightly_and_still_pair(tools):
     """Paired collections: the same displacement sequence, two robots (the empty gripper, the object),
     two independent error streams: not bit-identical, yet within the pairing tolerance."""
-    from skilladapt.collect import DEFAULT_RANGES, sample_displacement
-    from skilladapt.segment.train import PAIR_ATOL_M, paired_indices
+    from skilladapt.learning.collect import DEFAULT_RANGES, sample_displacement
+    from skilladapt.learning.segment.train import PAIR_ATOL_M, paired_indices
 
     measured = {}
     for name, obj, seed in (("eef", None, 11), ("object", tools.BoxTool(), 12)):
@@ -130,7 +130,7 @@ def test_two_collections_of_one_sequence_differ_slightly_and_still_pair(tools):
 
 
 class _Samples(SimpleNamespace):
-    """The fields of skilladapt.dataset.Samples that paired_indices reads."""
+    """The fields of skilladapt.learning.dataset.Samples that paired_indices reads."""
 
     def __len__(self) -> int:
         return len(self.index)
@@ -175,7 +175,7 @@ def test_slips_run_mostly_along_the_handle(box_world):
 
 
 def test_collection_reports_the_robot_time_of_its_moves(tmp_path, fresh_box_world):
-    from skilladapt.collect import collect
+    from skilladapt.learning.collect import collect
     from skilladapt.sim.proxies import protocol_rig
 
     world = fresh_box_world
@@ -277,8 +277,8 @@ def _glass_pairs(n=200, seed=0):
 
 def _symmetric_error_with_declared_axis(axis_error_deg):
     """The method's best case: each alignment is exactly its training label, canonical under the
-    declared symmetry; scored with the true symmetry (skilladapt.metrics.symmetric_pose_errors)."""
-    from skilladapt.metrics import symmetric_pose_errors
+    declared symmetry; scored with the true symmetry (skilladapt.geometry.metrics.symmetric_pose_errors)."""
+    from skilladapt.geometry.metrics import symmetric_pose_errors
     from skilladapt.sim.learning import object_symmetry
 
     R, axis, S, D = _glass_pairs()
@@ -315,7 +315,7 @@ def test_paired_collections_visit_the_same_joint_sequence_despite_their_own_erro
     """The empty-gripper and the object collection replay one displacement sequence on arms that draw
     different encoder / arrival errors: their IK must still pick the same posture for every sample
     (the redundant arm once landed on another elbow posture, from warm starts 1e-15 apart)."""
-    from skilladapt.collect import DEFAULT_RANGES, sample_displacement
+    from skilladapt.learning.collect import DEFAULT_RANGES, sample_displacement
     from skilladapt.sim.learning import reference_grasp
     from skilladapt.sim.objects import get_object
     from skilladapt.sim.robot import SimRobot

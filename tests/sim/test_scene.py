@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 from skilladapt.sim import CameraConfig, ObjectModel, SceneConfig, SimCamera, SimRobot, Task, build_world
 from skilladapt.sim.oracle import Oracle
 

@@ -118,8 +118,8 @@ def test_stream_seeds_are_stable_and_distinct():
 def test_two_collections_cameras_draw_independent_depth_noise(tmp_path):
     """The EEF-only and the object collection at the same poses: their background depth differs by
     the modelled noise (not bit-identical, as when both cameras shared seed 0)."""
-    from skilladapt import pipeline
-    from skilladapt.dataset import Dataset
+    from skilladapt.learning import pipeline
+    from skilladapt.learning.dataset import Dataset
     from skilladapt.sim.learning import ensure_datasets, reference_grasp
     from skilladapt.sim.objects import get_object
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skilladapt import se3
-from skilladapt.correction import corrective_from_grasps
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.safety import NonFiniteCommandError, measure_profile
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import get_task

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.errors import UnknownObjectError
+from skilladapt.geometry import se3
 from skilladapt.sim.skills_scripted import eef_path, record_demo
 from skilladapt.sim.tasks import TASKS, get_task
 from skilladapt.sim.tasks.testworld import MocapWorld
@@ -143,7 +143,7 @@ def test_scripted_run_on_the_sawyer(name):
 
 @pytest.mark.sim
 def test_deployment_grasps_that_put_the_hand_into_the_fixture_are_redrawn():
-    from skilladapt.correction import corrective_from_grasps
+    from skilladapt.geometry.correction import corrective_from_grasps
     from skilladapt.sim.tasks.evaluate import RobotRunner, sample_deployment_grasp
     from skilladapt.sim.tasks.replay import hand_clearance
 

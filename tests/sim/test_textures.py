@@ -7,9 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from skilladapt import se3
 from skilladapt.baselines.registration import correspondence_registration, depth_to_cloud, lift, match_features
 from skilladapt.errors import InvalidInputError, ShapeError
+from skilladapt.geometry import se3
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.objects import OBJECTS, get_object
 from skilladapt.sim.oracle import Oracle

@@ -33,7 +33,6 @@ from safetensors import SafetensorError
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from skilladapt.dataset import check_frame, modality_streams
 from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError
 from skilladapt.io import (
     MAX_JSON_BYTES,
@@ -45,6 +44,7 @@ from skilladapt.io import (
     resolve_inside,
     sha256_bytes,
 )
+from skilladapt.learning.dataset import check_frame, modality_streams
 from skilladapt.protocols import Frame
 
 FORMAT_VERSION = 1

@@ -15,7 +15,7 @@ the reference pose (EEF segmenter on the reference frame). Per model:
   run it cuts short is labelled ``complete: false`` (and ``stopped_by: "budget_s"``) in its stats,
   which the model's manifest and the bundle carry. The epoch with the lowest held-out error is kept.
 * **Checkpoint**: after every epoch (atomically), as safetensors + JSON
-  (:mod:`skilladapt.checkpoint`, no pickle) — an interrupted or budget-stopped training resumes
+  (:mod:`skilladapt.learning.checkpoint`, no pickle) — an interrupted or budget-stopped training resumes
   from it. An old pickled ``*.ckpt`` file is deleted unread.
 """
 
@@ -36,16 +36,17 @@ from numpy.typing import NDArray
 from torch.nn import functional as F  # noqa: N812
 from tqdm.auto import tqdm
 
-from skilladapt import se3
-from skilladapt.align.model import AlignArch, AlignmentModel, AlignNet, alignment_to_targets, label_scales
-from skilladapt.augment import (
+from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.learning.align.model import AlignArch, AlignmentModel, AlignNet, alignment_to_targets, label_scales
+from skilladapt.learning.augment import (
     AugmentConfig,
     augment_batch,
     load_photo_backgrounds,
     procedural_backgrounds,
     test_time_input,
 )
-from skilladapt.checkpoint import (
+from skilladapt.learning.checkpoint import (
     discard_legacy,
     finite_or_none,
     flatten_optimizer,
@@ -54,9 +55,8 @@ from skilladapt.checkpoint import (
     unflatten_optimizer,
     with_prefix,
 )
-from skilladapt.dataset import Ranges, Samples
-from skilladapt.errors import CorruptStateError, InvalidInputError
-from skilladapt.modelio import InputSpec
+from skilladapt.learning.dataset import Ranges, Samples
+from skilladapt.learning.modelio import InputSpec
 
 F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -204,7 +204,7 @@ def train_alignment_model(
     """Train one alignment model (f or g) on a :class:`TrainingSet`; resumes from ``checkpoint``.
 
     ``checkpoint``: the stem of the checkpoint files (``<checkpoint>.safetensors`` and
-    ``<checkpoint>.json``, see :mod:`skilladapt.checkpoint`); a file at ``<checkpoint>`` itself
+    ``<checkpoint>.json``, see :mod:`skilladapt.learning.checkpoint`); a file at ``<checkpoint>`` itself
     ending in ``.ckpt`` is an old pickled checkpoint and is deleted unread. A checkpoint of another
     configuration or a damaged one is ignored (with a warning): training starts afresh.
     ``config.budget_s`` (opt-in) stops training after that many seconds; the model's stats then say
@@ -317,7 +317,7 @@ def train_alignment_model(
     if state["best"] is not None:
         net.load_state_dict(state["best"])
     _, out = validate()
-    from skilladapt.align.model import outputs_to_alignment
+    from skilladapt.learning.align.model import outputs_to_alignment
 
     pred = outputs_to_alignment(out, scales)
     ident = np.broadcast_to(np.eye(4), pred.shape)

@@ -4,7 +4,7 @@ An aligner looks at the grasped object through the external camera (moving the E
 and returns the EEF displacement ``X`` (EEF frame) that would bring the object, as grasped now,
 to the pose it has under the reference grasp: ``X = R_eef_obj · current_eef_obj⁻¹``. The learned
 visual-servoing aligner, the ICP and correspondence baselines and the simulator's evaluation
-oracle are all aligners; :class:`skilladapt.adapter.GraspAdapter` uses one per object.
+oracle are all aligners; :class:`skilladapt.adaptation.adapter.GraspAdapter` uses one per object.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ class Aligner(Protocol):
     ``correction_bounds`` (:class:`skilladapt.safety.CorrectionBounds`)
         the range of corrective transforms ``C = S_X⁻¹ · D_X`` its models can produce from alignments
         inside their trained range: a ``C`` outside it is refused before use (the learned
-        :class:`skilladapt.align.servo.VisualServoAligner` exposes it).
-    ``camera_reference`` (:class:`skilladapt.camera_check.CameraReference`)
+        :class:`skilladapt.learning.align.servo.VisualServoAligner` exposes it).
+    ``camera_reference`` (:class:`skilladapt.adaptation.camera_check.CameraReference`)
         the view its models were trained from: when present the adapter checks the camera has not
         moved before every alignment.
     """
@@ -57,7 +57,7 @@ class FixedAligner:
     """An aligner that returns a given displacement (tests, and rigs with an external tracker)."""
 
     def __init__(self, X_eef: NDArray[np.float64], confidence: float = 1.0) -> None:
-        from skilladapt import se3
+        from skilladapt.geometry import se3
 
         self.X_eef = se3.check_rigid(X_eef, "X_eef")
         self.confidence = float(confidence)

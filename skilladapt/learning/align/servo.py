@@ -32,14 +32,14 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.align.model import AlignmentModel
-from skilladapt.aligner import Alignment
-from skilladapt.confidence import ConfidenceModel
-from skilladapt.dataset import Ranges
+from skilladapt.adaptation.aligner import Alignment
 from skilladapt.errors import AlignmentError, UnreachablePoseError
+from skilladapt.geometry import se3
+from skilladapt.learning.align.model import AlignmentModel
+from skilladapt.learning.confidence import ConfidenceModel
+from skilladapt.learning.dataset import Ranges
+from skilladapt.learning.segment.train import Segmenter
 from skilladapt.protocols import Camera, Frame, Robot
-from skilladapt.segment.train import Segmenter
 
 F64 = NDArray[np.float64]
 
@@ -106,7 +106,7 @@ def _mean_pose(Ts: list[F64]) -> F64:
 
 
 class VisualServoAligner:
-    """:class:`skilladapt.aligner.Aligner` from a segmenter and the f / g alignment models."""
+    """:class:`skilladapt.adaptation.aligner.Aligner` from a segmenter and the f / g alignment models."""
 
     def __init__(
         self,
@@ -176,7 +176,7 @@ class VisualServoAligner:
 
     def signals(self, robot: Robot, camera: Camera, X: F64, ref_area: float | None) -> dict[str, float]:
         """The confidence signals of an answer ``X`` with the EEF at its final pose
-        (:mod:`skilladapt.confidence`): one more frame, segmented, through f."""
+        (:mod:`skilladapt.learning.confidence`): one more frame, segmented, through f."""
         frame = camera.capture()
         P = se3.inverse(self.R_world_eef) @ robot.eef_pose()
         p_f, mask = self._predict_masked(frame, self.coarse)

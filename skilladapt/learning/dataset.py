@@ -39,11 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.dataset_files import check_entry as _check_entry
-from skilladapt.dataset_files import check_samples, npz_cap
-from skilladapt.dataset_files import load_npz as _load_npz
 from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError, UnsafeFileError
+from skilladapt.geometry import se3
 from skilladapt.io import (
     MAX_JSON_BYTES,
     atomic_write_bytes,
@@ -55,6 +52,9 @@ from skilladapt.io import (
     sha256_bytes,
     sha256_file,
 )
+from skilladapt.learning.dataset_files import check_entry as _check_entry
+from skilladapt.learning.dataset_files import check_samples, npz_cap
+from skilladapt.learning.dataset_files import load_npz as _load_npz
 from skilladapt.protocols import Frame
 
 FORMAT_VERSION = 1
@@ -99,7 +99,7 @@ def check_frame(frame: Frame, modality: str, resolution: tuple[int, int] | None,
 @dataclass(frozen=True)
 class Ranges:
     """Per-axis sampling ranges of the displacement ``N`` (EEF frame): translation ``±t`` metres and
-    rotation-vector components ``±r`` radians, as :func:`skilladapt.se3.random_uniform_box` samples."""
+    rotation-vector components ``±r`` radians, as :func:`skilladapt.geometry.se3.random_uniform_box` samples."""
 
     translation_m: tuple[float, float, float]
     rotation_rad: tuple[float, float, float]

@@ -1,6 +1,6 @@
 """Recorded skills and how a corrective transform adapts them.
 
-Three kinds of recorded skill (closed-loop policies are wrapped by :mod:`skilladapt.adapter`):
+Three kinds of recorded skill (closed-loop policies are wrapped by :mod:`skilladapt.adaptation.adapter`):
 
 * :class:`PoseTrajectory` — EEF poses relative to the skill's start pose (paper §III):
   ``{T_world_start · Δ_t}``; adapted: ``{T_world_start · Δ_t · C}``.
@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
-from skilladapt.correction import adapt_delta, adapt_pose, adapt_twist
 from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist
 
 F64 = NDArray[np.float64]
 

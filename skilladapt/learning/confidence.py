@@ -21,7 +21,7 @@ when its answer is wrong (:data:`SIGNALS`, all "larger = worse"):
     error along the line of sight, which barely changes the image, shows here.
 
 A :class:`ConfidenceModel` holds one threshold per signal, calibrated on alignments known to be
-good (:func:`calibrate`): the self-supervised calibration of :mod:`skilladapt.align.calibrate`
+good (:func:`calibrate`): the self-supervised calibration of :mod:`skilladapt.learning.align.calibrate`
 emulates grasps by moving the EEF by known displacements, so it needs no ground truth. The
 confidence is ``min_i 2^-(v_i / t_i)²``: 1 for a perfect signal, 0.5 exactly at a threshold, so
 ``GraspAdapter(min_confidence=0.5)`` refuses any alignment with a signal beyond its threshold.

@@ -1,16 +1,16 @@
 """Training the EEF and object segmenters (paper §I-A, Algorithm 1 lines 7-12).
 
-1. EEF segmenter (once per robot): motion masks (:func:`skilladapt.segment.flow.dataset_masks`) of
+1. EEF segmenter (once per robot): motion masks (:func:`skilladapt.learning.segment.flow.dataset_masks`) of
    the EEF-only dataset are the targets of a small UNet.
 2. Object segmenter (per object): a second UNet learns the object's masks, its targets made in one
    of two ways (:func:`object_masks`):
 
    * **paired** (preferred): the EEF-only collection visits the same displacement sequence as the
-     object collection (same seed and ranges: :func:`skilladapt.collect.sample_displacement`), so
+     object collection (same seed and ranges: :func:`skilladapt.learning.collect.sample_displacement`), so
      object sample ``i`` and EEF sample ``i`` show the gripper at the same pose, once with and once
      without the object. What changed between the two frames is the object, wherever it lies
      (in front of the background or of the fingers). "Changed" is judged against the two frames'
-     own noise (:func:`skilladapt.segment.flow.changed`: gain-matched RGB, depth thresholds that
+     own noise (:func:`skilladapt.learning.segment.flow.changed`: gain-matched RGB, depth thresholds that
      grow with the estimated noise at each depth, silhouettes common to both frames ignored):
      two captures by a real camera never agree bit for bit. Measured on the noisy sim rig
      (``python -m skilladapt.sim.segmentation --compare``, IoU against the true object mask,
@@ -42,12 +42,12 @@ from numpy.typing import NDArray
 from torch.nn import functional as F  # noqa: N812
 from tqdm.auto import tqdm
 
-from skilladapt.dataset import Dataset, Samples, modality_streams
 from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
-from skilladapt.modelio import InputSpec, load_model, save_model
+from skilladapt.learning.dataset import Dataset, Samples, modality_streams
+from skilladapt.learning.modelio import InputSpec, load_model, save_model
+from skilladapt.learning.segment.flow import changed, clean_mask, dataset_masks, iou
+from skilladapt.learning.segment.unet import UNet
 from skilladapt.protocols import Frame
-from skilladapt.segment.flow import changed, clean_mask, dataset_masks, iou
-from skilladapt.segment.unet import UNet
 
 Mask = NDArray[np.bool_]
 log = logging.getLogger(__name__)

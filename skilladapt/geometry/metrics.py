@@ -19,10 +19,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 
 if TYPE_CHECKING:
-    from skilladapt.symmetry import Symmetry
+    from skilladapt.geometry.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 

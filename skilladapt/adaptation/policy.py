@@ -1,5 +1,6 @@
 """AdaptedPolicy: a closed-loop policy whose EEF commands are rewritten for the grasp held now, and
-checked by the motion-safety guard on every call (see :meth:`skilladapt.adapter.GraspAdapter.wrap_policy`)."""
+checked by the motion-safety guard on every call
+(see :meth:`skilladapt.adaptation.adapter.GraspAdapter.wrap_policy`)."""
 
 from __future__ import annotations
 
@@ -10,15 +11,15 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
-from skilladapt.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
 from skilladapt.errors import InvalidInputError, SkillAdaptError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
 from skilladapt.safety import DEFAULT_GUARD, PolicyFailedError, UnsafeCommandError, command_to_pose, resolve_guard
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from skilladapt.adapter import GraspAdapter
+    from skilladapt.adaptation.adapter import GraspAdapter
 
 F64 = NDArray[np.float64]
 

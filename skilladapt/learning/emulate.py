@@ -3,7 +3,7 @@
 Moving the EEF by ``M`` while the robot believes it is at the commanded pose makes the camera see
 the grasp ``M · G`` instead of ``G`` (the paper's accuracy protocol, appendix II-A, and the data
 collection itself). Used by the self-supervised confidence calibration
-(:mod:`skilladapt.align.calibrate`) and by the simulated experiments; the true corrective
+(:mod:`skilladapt.learning.align.calibrate`) and by the simulated experiments; the true corrective
 transform is ``M⁻¹``. Needs only the :class:`skilladapt.protocols.Robot` protocol.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 
 F64 = NDArray[np.float64]
 

@@ -29,20 +29,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
-from skilladapt.adapted_policy import COMMAND_KINDS as COMMAND_KINDS  # re-exported: callers import them from here
-from skilladapt.adapted_policy import AdaptedPolicy as AdaptedPolicy
-from skilladapt.adapted_policy import CommandKind as CommandKind
-from skilladapt.aligner import Aligner, Alignment
-from skilladapt.correction import (
-    corrective_transform,
-)
+from skilladapt.adaptation.aligner import Aligner, Alignment
+from skilladapt.adaptation.policy import COMMAND_KINDS as COMMAND_KINDS  # re-exported: callers import them from here
+from skilladapt.adaptation.policy import AdaptedPolicy as AdaptedPolicy
+from skilladapt.adaptation.policy import CommandKind as CommandKind
+from skilladapt.adaptation.skills import Skill, adapt
 from skilladapt.errors import (
     CorruptStateError,
     InvalidInputError,
     LowConfidenceError,
     NoSkillGraspError,
     UnknownObjectError,
+)
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import (
+    corrective_transform,
 )
 from skilladapt.io import atomic_write_json, sha256_bytes
 from skilladapt.protocols import Camera, Robot
@@ -54,7 +55,6 @@ from skilladapt.safety import (
     check_confidence,
     validate_correction,
 )
-from skilladapt.skills import Skill, adapt
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +69,7 @@ F64 = NDArray[np.float64]
 
 STATE_FORMAT = 1
 
-#: ``min_confidence`` when none is given: a :class:`skilladapt.confidence.ConfidenceModel` (calibrated
+#: ``min_confidence`` when none is given: a :class:`skilladapt.learning.confidence.ConfidenceModel` (calibrated
 #: or its documented defaults) scores exactly 0.5 at its thresholds, so 0.5 refuses any alignment with
 #: a signal beyond its calibrated threshold; aligners without a confidence model report 1.0 and pass.
 DEFAULT_MIN_CONFIDENCE = 0.5
@@ -192,16 +192,16 @@ class GraspAdapter:
 
     ``min_confidence``: alignments whose confidence is below it raise :class:`LowConfidenceError`
     (the alignment is still recorded in ``rejected_alignments`` for inspection) — 0 disables it.
-    Default :data:`DEFAULT_MIN_CONFIDENCE` (0.5): a :class:`skilladapt.confidence.ConfidenceModel` puts
+    Default :data:`DEFAULT_MIN_CONFIDENCE` (0.5): a :class:`skilladapt.learning.confidence.ConfidenceModel` puts
     0.5 at its calibrated thresholds. A confidence that is not a finite number in [0, 1] (NaN, None, a
     string) is refused with :class:`skilladapt.safety.UntrustedCorrectionError`, never read as trusted.
     ``realign_attempts``: before refusing, ask the aligner again that many times from other EEF
     start poses (:data:`REALIGN_OFFSETS`; only aligners whose ``align`` takes ``start_offset``);
     the most confident answer is kept. Every decision is logged with its confidence and signals.
-    ``camera_reference``: a :class:`skilladapt.camera_check.CameraReference` captured when the
+    ``camera_reference``: a :class:`skilladapt.adaptation.camera_check.CameraReference` captured when the
     models were trained (default: the aligner's own ``camera_reference`` when its model carries a
     reference view); every alignment first checks the camera has not moved since, and raises
-    :class:`skilladapt.camera_check.CameraMovedError` if it has. ``camera_check=False`` turns that
+    :class:`skilladapt.adaptation.camera_check.CameraMovedError` if it has. ``camera_check=False`` turns that
     check off (a benchmark that scores the alignment alone; the check is scored apart).
     ``clock``: robot time for the corrections' ``created_at`` and age (default: ``robot.now`` of the
     robot last given to :meth:`deploy` / :meth:`record_skill_grasp`, else ``time.monotonic``).

@@ -39,9 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
-from skilladapt import se3
-from skilladapt.dataset import Dataset, DatasetWriter, Ranges
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
+from skilladapt.geometry import se3
+from skilladapt.learning.dataset import Dataset, DatasetWriter, Ranges
 from skilladapt.protocols import Camera, Robot
 
 F64 = NDArray[np.float64]

@@ -13,7 +13,7 @@ Configs are dataclasses; :meth:`PipelineConfig.tiny` is for tests/CI (seconds),
 steps and epochs; a wall-clock ``budget_s`` is an opt-in of the training configs, and a model it
 cuts short makes the bundle say ``"complete": false`` (its checkpoint is kept to resume from).
 
-The model directory's files and how they are read safely: :mod:`skilladapt.bundle`.
+The model directory's files and how they are read safely: :mod:`skilladapt.learning.bundle`.
 """
 
 from __future__ import annotations
@@ -27,12 +27,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.align.calibrate import emulated_alignments, fit_confidence, selection_score
-from skilladapt.align.model import AlignmentModel
-from skilladapt.align.servo import ServoConfig, VisualServoAligner
-from skilladapt.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
-from skilladapt.bundle import (
+from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.geometry.symmetry import Symmetry
+from skilladapt.io import MAX_JSON_BYTES, atomic_write_json, clean_temporary_files, read_json
+from skilladapt.learning.align.calibrate import emulated_alignments, fit_confidence, selection_score
+from skilladapt.learning.align.model import AlignmentModel
+from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
+from skilladapt.learning.align.train import AlignTrainConfig, build_training_set, subset_indices, train_alignment_model
+from skilladapt.learning.bundle import (
     BUNDLE,
     CAMERA_REFERENCE,
     COARSE,
@@ -50,22 +53,19 @@ from skilladapt.bundle import (
     read_bundle,
     save_mask,
 )
-from skilladapt.checkpoint import remove_checkpoint
-from skilladapt.collect import DEFAULT_FINE_FRACTION, DEFAULT_FINE_SCALE, DEFAULT_RANGES, MoveFn, collect
-from skilladapt.confidence import ConfidenceModel
-from skilladapt.dataset import Dataset, Ranges
-from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
-from skilladapt.io import MAX_JSON_BYTES, atomic_write_json, clean_temporary_files, read_json
-from skilladapt.modelio import InputSpec
-from skilladapt.protocols import Camera, Robot
-from skilladapt.segment.train import (
+from skilladapt.learning.checkpoint import remove_checkpoint
+from skilladapt.learning.collect import DEFAULT_FINE_FRACTION, DEFAULT_FINE_SCALE, DEFAULT_RANGES, MoveFn, collect
+from skilladapt.learning.confidence import ConfidenceModel
+from skilladapt.learning.dataset import Dataset, Ranges
+from skilladapt.learning.modelio import InputSpec
+from skilladapt.learning.segment.train import (
     Segmenter,
     SegmenterConfig,
     prepare_all,
     train_eef_segmenter,
     train_object_segmenter,
 )
-from skilladapt.symmetry import Symmetry
+from skilladapt.protocols import Camera, Robot
 
 F64 = NDArray[np.float64]
 log = logging.getLogger(__name__)
@@ -344,7 +344,7 @@ def train_alignment(
 ) -> dict[str, Any]:
     """Train f (coarse) and g (fine) with the segmenters in ``model_dir``; writes ``bundle.json``.
 
-    ``symmetry``: the object's declared symmetry (:mod:`skilladapt.symmetry`); every label is
+    ``symmetry``: the object's declared symmetry (:mod:`skilladapt.geometry.symmetry`); every label is
     replaced by its canonical equivalent, so the unobservable rotation is never learned or punished.
     Resumes an interrupted training from its checkpoint ``model_dir/<f|g>.ckpt.{safetensors,json}``
     (deleted once the model is complete; an old pickled ``<f|g>.ckpt`` is deleted unread). The
@@ -415,7 +415,7 @@ def train_alignment(
     if ref_frame.rgb is not None:
         # the camera's view at collection, stored with the models: GraspAdapter checks the live camera
         # against it before every alignment (CameraMovedError when it moved; load_aligner loads it)
-        from skilladapt.camera_check import CameraReference
+        from skilladapt.adaptation.camera_check import CameraReference
 
         CameraReference.from_frame(ref_frame).save(model_dir / CAMERA_REFERENCE)
     if not complete:
@@ -505,7 +505,7 @@ def load_aligner(
     # a reference view stored with the models (CameraReference.save(model_dir / "camera_reference")):
     # GraspAdapter then checks the camera has not moved before every alignment
     if (model_dir / f"{CAMERA_REFERENCE}.json").is_file():
-        from skilladapt.camera_check import CameraReference
+        from skilladapt.adaptation.camera_check import CameraReference
 
         aligner.camera_reference = CameraReference.load(model_dir / CAMERA_REFERENCE)
     return aligner
@@ -514,12 +514,12 @@ def load_aligner(
 def calibrate_confidence(
     model_dir: Path, robot: Robot, camera: Camera, *, n: int = 24, seed: int = 0, strict: bool = False
 ) -> ConfidenceModel:
-    """Calibrate the aligner's confidence thresholds (:mod:`skilladapt.align.calibrate`) with the
+    """Calibrate the aligner's confidence thresholds (:mod:`skilladapt.learning.align.calibrate`) with the
     object held at its reference grasp; writes ``confidence.json`` that :func:`load_aligner` uses.
 
     It also chooses, on the same self-supervised alignments, whether the servo ends with the fine
     model g or uses f alone: both run on the same ``n`` emulated grasps and the lower
-    :func:`~skilladapt.align.calibrate.selection_score` wins (measured: with depth centred on the
+    :func:`~skilladapt.learning.align.calibrate.selection_score` wins (measured: with depth centred on the
     object, f alone is clearly the more accurate; with RGB the two are close). The choice is the
     bundle's ``use_fine``; :func:`load_aligner` follows it.
 

@@ -15,7 +15,7 @@ segmenter and the EEF's mask at the reference pose ``e`` (s, s):
 4. **Depth**: background filled with zeros (no return), far planes or noise; object depth noise and
    dropouts (pixels and blobs set to 0, as specular or transparent surfaces give).
 
-Channel layout follows :class:`skilladapt.modelio.InputSpec`: RGB in [0, 1] first, then depth.
+Channel layout follows :class:`skilladapt.learning.modelio.InputSpec`: RGB in [0, 1] first, then depth.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Checks of the files a dataset directory holds (:mod:`skilladapt.dataset`): size caps, manifest
+"""Checks of the files a dataset directory holds (:mod:`skilladapt.learning.dataset`): size caps, manifest
 entries, and the fields, shapes, dtypes and indices of the samples in a chunk or journal file.
 Every failure is a :class:`~skilladapt.errors.CorruptStateError` naming the file."""
 
@@ -19,7 +19,7 @@ _NPZ_OVERHEAD = 1 << 16
 
 
 def _streams(modality: str) -> tuple[bool, bool]:
-    from skilladapt.dataset import modality_streams  # the one definition of the modalities
+    from skilladapt.learning.dataset import modality_streams  # the one definition of the modalities
 
     return modality_streams(modality)
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
+from skilladapt.geometry import se3
 
 F64 = NDArray[np.float64]
 

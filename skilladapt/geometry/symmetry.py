@@ -10,7 +10,7 @@ object during collection: e.g. "the glass's stem runs along the EEF's approach a
 point 9 cm ahead of the fingers"), since the method knows nothing of the object's own frame.
 Training uses :meth:`Symmetry.canonical` on every label: among the equivalent labels the one with
 the smallest rotation, so the network learns a function of the image and is never punished for
-the rotation it cannot see. Errors are reported with :func:`skilladapt.metrics.symmetric_pose_errors`.
+the rotation it cannot see. Errors are reported with :func:`skilladapt.geometry.metrics.symmetric_pose_errors`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skilladapt import se3
 from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
 
 F64 = NDArray[np.float64]
 

@@ -23,12 +23,12 @@ from numpy.typing import NDArray
 from torch import nn
 from torch.nn import functional as F  # noqa: N812
 
-from skilladapt import se3
-from skilladapt.dataset import Ranges
 from skilladapt.errors import CorruptStateError, InvalidInputError, SkillAdaptError
-from skilladapt.modelio import InputSpec, load_model, save_model
+from skilladapt.geometry import se3
+from skilladapt.learning.dataset import Ranges
+from skilladapt.learning.modelio import InputSpec, load_model, save_model
+from skilladapt.learning.segment.unet import ConvBlock
 from skilladapt.protocols import Frame
-from skilladapt.segment.unet import ConvBlock
 
 F64 = NDArray[np.float64]
 

@@ -1,7 +1,7 @@
 """Self-supervised calibration of an aligner's confidence thresholds (no ground truth needed).
 
 With the object held at its reference grasp (as during collection), the EEF is displaced by
-known random ``M`` that the aligner is not told about (:class:`skilladapt.emulate.DisplacedRobot`),
+known random ``M`` that the aligner is not told about (:class:`skilladapt.learning.emulate.DisplacedRobot`),
 so it sees the emulated grasp ``M · R_eef_obj`` and the right answer is ``X = M⁻¹``.
 
 Each alignment is judged the way the adapter uses it: in a corrective transform. One alignment at
@@ -13,10 +13,10 @@ wrench's RGB-D models looked wrong on every grasp (0 of 48 within 5 mm / 3° of 
 ``C``, 37 of 48 are right. When the reference alignment itself is
 refused, each ``X`` is judged against ``M⁻¹`` alone (the record says ``"judged": "absolute"``).
 
-The signals of the alignments that came out right (within :data:`skilladapt.confidence.BAD_MM` /
-:data:`~skilladapt.confidence.BAD_DEG`, up to the object's declared symmetry, which no alignment
+The signals of the alignments that came out right (within :data:`skilladapt.learning.confidence.BAD_MM` /
+:data:`~skilladapt.learning.confidence.BAD_DEG`, up to the object's declared symmetry, which no alignment
 can observe) set the thresholds of a
-:class:`~skilladapt.confidence.ConfidenceModel`; the calibration also reports how accurate those
+:class:`~skilladapt.learning.confidence.ConfidenceModel`; the calibration also reports how accurate those
 alignments were. The same emulated alignments score an aligner (:func:`selection_score`), so a
 choice between model variants (f alone, or f then g) is made without ground truth too.
 """
@@ -29,14 +29,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt import se3
-from skilladapt.align.servo import VisualServoAligner
-from skilladapt.confidence import BAD_DEG, BAD_MM, ConfidenceModel, calibrate, is_bad
-from skilladapt.emulate import DisplacedRobot
 from skilladapt.errors import AlignmentError, InvalidInputError
-from skilladapt.metrics import transform_error
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import transform_error
+from skilladapt.geometry.symmetry import Symmetry
+from skilladapt.learning.align.servo import VisualServoAligner
+from skilladapt.learning.confidence import BAD_DEG, BAD_MM, ConfidenceModel, calibrate, is_bad
+from skilladapt.learning.emulate import DisplacedRobot
 from skilladapt.protocols import Camera, Robot
-from skilladapt.symmetry import Symmetry
 
 F64 = NDArray[np.float64]
 
@@ -131,7 +131,7 @@ def _judged(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> float:
     """Mean error of emulated alignments in units of the "bad" limits, ``err_mm / 5 + err_deg / 3``
     per alignment, capped at ``cap`` (a refused alignment counts ``cap``): lower is better. What
-    :func:`skilladapt.pipeline.calibrate_confidence` uses to choose between f alone and f then g."""
+    :func:`skilladapt.learning.pipeline.calibrate_confidence` uses to choose between f alone and f then g."""
     records = _judged(records)
     if not records:
         raise InvalidInputError("no calibration records to score")
