@@ -65,11 +65,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, InvalidTransformError, NoSkillGraspError, ShapeError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
+from skilladapt.types import F64
 
 try:
     import torch
@@ -93,7 +94,6 @@ except ImportError as exc:  # pragma: no cover - exercised only where lerobot is
         "`pip install 'skilladapt[lerobot]'`. Original error: " + str(exc)
     ) from exc
 
-F64 = NDArray[np.float64]
 
 __all__ = [
     "ACTION_MODES",

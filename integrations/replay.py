@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
@@ -53,8 +53,8 @@ from skilladapt.safety import (
     validate_correction,
     validate_pose,
 )
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 StepCallback = Callable[[int, F64], None]
 
 #: The shortest and longest sample period (s) a recorded skill may have.

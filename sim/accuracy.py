@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
@@ -48,8 +47,8 @@ from skilladapt.sim.descriptions import load_scene, resolve_object
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.learning import DEFAULT_ROOT, ensure_models, reference_grasp, timings
 from skilladapt.sim.proxies import protocol_rig
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 VARIANTS = ("none", "single-shot f", "f-only servo", "f->g servo")
 GRASP_RANGE = {"max_slide_m": 0.03, "max_rot_deg": 25.0, "max_depth_m": 0.006}
 M_TRANSLATION_M = (0.03, 0.01, 0.02)

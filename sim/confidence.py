@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.adaptation.camera_check import CameraReference
 from skilladapt.errors import SkillAdaptError
@@ -61,8 +60,8 @@ from skilladapt.sim.oracle import Oracle
 from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world, deployment_scene
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 #: the moved-camera alignments behind the camera check (refused when it sees the camera moved)
 CAMERA_CHECK = "moved camera (camera check)"
 #: the moved-camera alignments scored without the camera check (a diagnosis of the confidence alone)

@@ -53,8 +53,8 @@ from skilladapt.sim.scene import SceneConfig, SimWorld, build_world, deployment_
 from skilladapt.sim.skills_scripted import record_demo
 from skilladapt.sim.tasks import get_task
 from skilladapt.sim.tasks.replay import replay_on_robot
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 #: the confidence below which the demo reports that a refusing adapter would not run the skill
 REFUSE_BELOW = 0.5  # GraspAdapter's default min_confidence: the confidence model's calibrated thresholds
 

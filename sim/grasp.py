@@ -42,8 +42,7 @@ from numpy.typing import NDArray
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.sim.scene import ObjectModel, RobotRealism, SimWorld
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 @dataclass(frozen=True)

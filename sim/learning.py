@@ -45,8 +45,8 @@ from skilladapt.sim.objects import get_object
 from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 DEFAULT_ROOT = Path("artifacts/models")
 MODALITIES = ("rgb", "depth", "rgbd")
 SEG_FILES = (".json", ".safetensors")

@@ -37,8 +37,8 @@ from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError, UnknownObjectError
 from skilladapt.sim.textures import Finish, add_rgb_texture, part_texture
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 Surface = Literal["matte", "specular", "transparent"]
 
 _GEOM_TYPES = {

@@ -22,8 +22,8 @@ from skilladapt.protocols import Camera, Robot
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.grasp import get_grasp
 from skilladapt.sim.scene import SimWorld
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
 
 

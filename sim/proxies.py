@@ -21,8 +21,7 @@ from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.protocols import Camera, Frame, Robot
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 #: the only public members of each proxy
 ROBOT_MEMBERS = ("control_dt", "now", "eef_pose", "move_eef_to", "servo_eef", "teleport_eef_to")

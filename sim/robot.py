@@ -40,8 +40,7 @@ from skilladapt.errors import InvalidInputError, UnreachablePoseError
 from skilladapt.geometry import se3
 from skilladapt.sim.grasp import GraspSlip
 from skilladapt.sim.scene import RobotRealism, SimWorld
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def _rotvec(R: F64) -> F64:

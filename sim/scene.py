@@ -52,8 +52,8 @@ from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.sim import assets
 from skilladapt.sim.rgb_sensor import RGBSensorModel
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 Surface = Literal["matte", "specular", "transparent"]
 SURFACES: tuple[str, ...] = ("matte", "specular", "transparent")
 #: per-geom surface codes in :attr:`SimWorld.geom_surface` (-1 = not part of the grasped object)

@@ -21,14 +21,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.sim.tasks.base import Task
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def eef_path(task: Task, T_world_fixture: ArrayLike, grasp: ArrayLike) -> F64:

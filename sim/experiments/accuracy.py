@@ -32,15 +32,13 @@ from collections import defaultdict
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.geometry import se3
 from skilladapt.geometry.metrics import DOF_NAMES, PoseErrors, pose_errors, symmetric_pose_errors
 from skilladapt.sim.experiments.common import align_pair, camera_for, deploy_lighting, sample_grasp, trial_scene
 from skilladapt.sim.experiments.methods import DisplacedRobot
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 OBJECTS = ("hammer", "screwdriver", "bread", "spoon", "wrench", "glass")
 PROTOCOLS = ("emulated", "regrasp")

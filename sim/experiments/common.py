@@ -17,17 +17,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from skilladapt.adaptation.adapter import GraspAdapter
 from skilladapt.errors import SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.sim.experiments.methods import CAMERA_MODALITY, LEARNED, MethodContext, build_aligner
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 from skilladapt.sim.proxies import protocol_rig
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 

@@ -51,8 +51,8 @@ from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.learning.emulate import DisplacedRobot  # re-exported: the experiments' protocol (a)
 from skilladapt.protocols import Camera, Frame, Robot
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 SegmentFn = Callable[[Frame], NDArray[np.bool_]]
 ModelProvider = Callable[[str, str], tuple[Aligner, SegmentFn]]
 

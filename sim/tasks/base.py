@@ -33,8 +33,7 @@ from numpy.typing import NDArray
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.sim.objects import CONTACT_SOLIMP, CONTACT_SOLREF, ObjectModel, get_object
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 #: Default fixture position (x, y, z = table top) in the world of :mod:`skilladapt.sim.scene`: the table
 #: top is at 0.8 m and the robot base at the origin; 0.62 m in front of the base is comfortably reachable.

@@ -22,7 +22,6 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
@@ -36,8 +35,7 @@ from skilladapt.safety import (
     transition_duration,
 )
 from skilladapt.sim.tasks.base import Task, TaskResult, min_jerk
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def _robot_collides(world: Any, q: F64) -> bool:

@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.sim.objects import add_standard_materials
 from skilladapt.sim.tasks.base import DEFAULT_FIXTURE_XYZ, Task, TaskResult
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 TABLE_HALF = (0.35, 0.45)
 TABLE_CENTER = (0.72, 0.0)

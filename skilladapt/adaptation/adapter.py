@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.adaptation.aligner import Aligner, Alignment
 from skilladapt.adaptation.policy import COMMAND_KINDS as COMMAND_KINDS  # re-exported: callers import them from here
@@ -55,6 +55,7 @@ from skilladapt.safety import (
     check_confidence,
     validate_correction,
 )
+from skilladapt.types import F64
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +65,6 @@ REALIGN_OFFSETS = (
     (-0.015, 0.0, -0.01, 0.09, 0.0, 0.0),
     (0.0, 0.005, 0.015, -0.09, -0.09, 0.0),
 )
-F64 = NDArray[np.float64]
 
 
 STATE_FORMAT = 1

@@ -9,19 +9,19 @@ import inspect
 from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
 from skilladapt.safety import DEFAULT_GUARD, PolicyFailedError, UnsafeCommandError, command_to_pose, resolve_guard
+from skilladapt.types import F64
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
     from skilladapt.adaptation.adapter import GraspAdapter
 
-F64 = NDArray[np.float64]
 
 CommandKind = Literal["pose", "delta_eef", "twist_eef", "twist_world", "xyz_rotvec"]
 COMMAND_KINDS: tuple[str, ...] = get_args(CommandKind)

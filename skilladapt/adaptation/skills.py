@@ -20,13 +20,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def _check_dt(dt: float) -> float:

@@ -42,9 +42,9 @@ from skilladapt.baselines.registration import (
 from skilladapt.errors import AlignmentError, InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.protocols import Camera, Frame, Robot
+from skilladapt.types import F64
 
 log = logging.getLogger(__name__)
-F64 = NDArray[np.float64]
 Method = Literal["icp", "colored_icp", "correspondence"]
 Segmenter = Callable[[Frame], NDArray[np.bool_]]
 

@@ -24,8 +24,7 @@ from numpy.typing import NDArray
 
 from skilladapt.errors import AlignmentError, InvalidInputError, ShapeError
 from skilladapt.geometry import se3
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,10 @@ How each kind of command maps (all exact, property-tested in ``tests/test_correc
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.geometry import se3
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def corrective_transform(S_X: ArrayLike, D_X: ArrayLike) -> F64:

@@ -17,14 +17,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.geometry import se3
+from skilladapt.types import F64
 
 if TYPE_CHECKING:
     from skilladapt.geometry.symmetry import Symmetry
 
-F64 = NDArray[np.float64]
 
 DOF_NAMES = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 

@@ -23,8 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skilladapt.errors import InvalidTransformError, ShapeError
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 #: Tolerance on orthonormality / last row used by :func:`check_rigid` by default.
 RIGID_ATOL = 1e-5

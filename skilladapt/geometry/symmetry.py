@@ -20,12 +20,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 @dataclass(frozen=True)

@@ -36,15 +36,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
 from skilladapt.geometry import se3
 from skilladapt.learning.dataset import Dataset, DatasetWriter, Ranges
 from skilladapt.protocols import Camera, Robot
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 MoveFn = Callable[[F64], None]
 
 DEFAULT_RANGES = Ranges(

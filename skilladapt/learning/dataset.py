@@ -56,6 +56,7 @@ from skilladapt.learning.dataset_files import check_entry as _check_entry
 from skilladapt.learning.dataset_files import check_samples, npz_cap
 from skilladapt.learning.dataset_files import load_npz as _load_npz
 from skilladapt.protocols import Frame
+from skilladapt.types import F64
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -65,7 +66,6 @@ _CHUNK_NAME = re.compile(r"chunk_\d{5,}\.npz")
 MODALITIES = ("rgb", "depth", "rgbd")
 KINDS = ("object", "eef")
 
-F64 = NDArray[np.float64]
 
 
 def modality_streams(modality: str) -> tuple[bool, bool]:

@@ -11,12 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from skilladapt.geometry import se3
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 class DisplacedRobot:

@@ -66,8 +66,8 @@ from skilladapt.learning.segment.train import (
     train_object_segmenter,
 )
 from skilladapt.protocols import Camera, Robot
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 log = logging.getLogger(__name__)
 
 

@@ -28,9 +28,6 @@ ones at INFO, rejections at WARNING, halts at ERROR.
 
 from __future__ import annotations
 
-import numpy as _np
-from numpy.typing import NDArray as _NDArray
-
 from skilladapt.errors import (
     InvalidInputError,
     InvalidTransformError,
@@ -95,8 +92,7 @@ from skilladapt.safety.validation import (
     validate_correction,
     validate_pose,
 )
-
-F64 = _NDArray[_np.float64]
+from skilladapt.types import F64 as F64  # re-exported: callers use sf.F64
 
 __all__ = [
     "DEFAULT_GUARD",

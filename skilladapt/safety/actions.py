@@ -13,15 +13,14 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
 from skilladapt.geometry import se3
 from skilladapt.safety.errors import MissingActionKeyError, NonFiniteCommandError, UnknownCommandLayoutError
 from skilladapt.safety.guard import CommandGuard
 from skilladapt.safety.validation import _real_array, validate_pose
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 EE_POSE_KEYS: tuple[str, ...] = ("ee.x", "ee.y", "ee.z", "ee.wx", "ee.wy", "ee.wz")
 
 

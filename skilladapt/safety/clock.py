@@ -5,14 +5,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-import numpy as np
-from numpy.typing import NDArray
-
 from skilladapt.safety.errors import CycleTimeError, StaleCommandError, TrackingErrorExceededError
 from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.limits import SafetyLimits
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def robot_time(clock: Callable[[], float]) -> float:

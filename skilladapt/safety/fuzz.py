@@ -37,10 +37,8 @@ import numpy as np
 from skilladapt import safety as sf
 from skilladapt.errors import SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
-
-F64 = sf.F64
-
-from skilladapt.safety.fuzz_cases import FUZZ_BOUNDS, GENERATORS, T_HOME, FuzzCase, _near_home, fuzz_cases  # noqa: E402
+from skilladapt.safety.fuzz_cases import FUZZ_BOUNDS, GENERATORS, T_HOME, FuzzCase, _near_home, fuzz_cases
+from skilladapt.types import F64
 
 _CORR = (sf.MissingCorrectionError, sf.NonFiniteCommandError, sf.NonRigidCommandError, sf.CorrectionMismatchError,
          sf.StaleCorrectionError, sf.CorrectionOutOfRangeError, sf.UntrustedCorrectionError)

@@ -12,8 +12,7 @@ import numpy as np
 
 from skilladapt import safety as sf
 from skilladapt.geometry import se3
-
-F64 = sf.F64
+from skilladapt.types import F64
 
 #: The measured pose the fuzz guards are started from.
 T_HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))

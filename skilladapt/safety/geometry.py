@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import NDArray
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 def pose_distance(T_a: F64, T_b: F64) -> tuple[float, float]:

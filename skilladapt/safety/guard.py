@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
@@ -45,8 +45,8 @@ from skilladapt.safety.limits import CorrectionBounds, SafetyLimits, WorkspaceBo
 from skilladapt.safety.rate import StreamState, in_box, limit_rate, rates_of, violations
 from skilladapt.safety.transitions import plan_transition
 from skilladapt.safety.validation import command_to_pose, validate_command, validate_correction, validate_pose
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 Status = Literal["ok", "clamped"]
 
 logger = logging.getLogger("skilladapt.safety")

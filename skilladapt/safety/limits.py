@@ -13,12 +13,12 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 Mode = Literal["clamp", "reject"]
 
 #: Shortest and longest cycle time (s) a robot may report: outside this range ``control_dt`` is a

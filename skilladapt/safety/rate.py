@@ -16,12 +16,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.geometry import se3
 from skilladapt.safety.limits import SafetyLimits, WorkspaceBox
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 _EPS = 1e-12  # relative slack on the limits for a requested command (rounding, never a real violation)
 _ZERO3 = np.zeros(3)
 

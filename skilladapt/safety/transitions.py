@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
@@ -18,8 +18,7 @@ from skilladapt.safety.errors import TransitionRefusedError
 from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.limits import SafetyLimits, _positive
 from skilladapt.safety.validation import validate_pose
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 _MJ_PEAK_V = 1.875  # max ds/dτ of 10τ³ - 15τ⁴ + 6τ⁵
 _MJ_PEAK_A = 10.0 / math.sqrt(3.0)  # max |d²s/dτ²|

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
 from skilladapt.geometry import se3
@@ -34,8 +34,7 @@ from skilladapt.safety.errors import (
     UntrustedCorrectionError,
 )
 from skilladapt.safety.limits import CorrectionBounds
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 #: Largest absolute entry accepted in any command (m, rad, m/s, rad/s): anything bigger is not a
 #: plausible EEF command and would overflow to inf in the products downstream.

@@ -27,7 +27,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from skilladapt.errors import AlignmentError, InvalidInputError
 from skilladapt.geometry import se3
@@ -37,8 +36,7 @@ from skilladapt.learning.align.servo import VisualServoAligner
 from skilladapt.learning.confidence import BAD_DEG, BAD_MM, ConfidenceModel, calibrate, is_bad
 from skilladapt.learning.emulate import DisplacedRobot
 from skilladapt.protocols import Camera, Robot
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 #: emulated grasp changes for calibration: inside the fine-to-coarse range the models were trained on
 CALIBRATION_TRANSLATION_M = (0.025, 0.008, 0.015)

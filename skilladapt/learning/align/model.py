@@ -29,8 +29,7 @@ from skilladapt.learning.dataset import Ranges
 from skilladapt.learning.modelio import InputSpec, load_model, save_model
 from skilladapt.learning.segment.unet import ConvBlock
 from skilladapt.protocols import Frame
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 class CoordConvBlock(nn.Module):

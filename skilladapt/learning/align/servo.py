@@ -40,8 +40,7 @@ from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.learning.dataset import Ranges
 from skilladapt.learning.segment.train import Segmenter
 from skilladapt.protocols import Camera, Frame, Robot
-
-F64 = NDArray[np.float64]
+from skilladapt.types import F64
 
 
 @dataclass

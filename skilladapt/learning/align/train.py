@@ -57,8 +57,8 @@ from skilladapt.learning.checkpoint import (
 )
 from skilladapt.learning.dataset import Ranges, Samples
 from skilladapt.learning.modelio import InputSpec
+from skilladapt.types import F64
 
-F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
 log = logging.getLogger(__name__)
 
