@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
+from strategies import rigid, trajectories
 
-from integrations.policy import grasp_adapted
 from skilladapt.adaptation.adapter import GraspAdapter
 from skilladapt.adaptation.aligner import Alignment, FixedAligner
 from skilladapt.adaptation.skills import PoseTrajectory
@@ -24,8 +25,7 @@ from skilladapt.errors import (
 )
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
-from tests.mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
-from tests.strategies import rigid, trajectories
+from skilladapt.integrations.policy import grasp_adapted
 
 settings.register_profile("default", max_examples=60, deadline=None)
 settings.load_profile("default")

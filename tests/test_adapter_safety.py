@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
 
-from integrations.policy import grasp_adapted
-from integrations.replay import replay_dome
 from skilladapt.adaptation.adapter import GraspAdapter
 from skilladapt.adaptation.skills import DomeSkill, TwistSequence
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
+from skilladapt.integrations.policy import grasp_adapted
+from skilladapt.integrations.replay import replay_dome
 from skilladapt.safety import (
     CommandGuard,
     CorrectionMismatchError,
@@ -21,7 +22,6 @@ from skilladapt.safety import (
     StaleCorrectionError,
     measure_profile,
 )
-from tests.mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
 
 R_REF = se3.exp(np.array([0.0, 0.0, 0.02, 0.0, 0.0, 0.0]))
 S = se3.exp(np.array([0.02, 0.0, 0.0, 0.0, 0.3, 0.0]))

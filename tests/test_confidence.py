@@ -7,13 +7,13 @@ import logging
 
 import numpy as np
 import pytest
+from mock_rig import BlankCamera, KinematicRobot
 
 from skilladapt.adaptation.adapter import REALIGN_OFFSETS, GraspAdapter
 from skilladapt.adaptation.aligner import Alignment
 from skilladapt.errors import CorruptStateError, InvalidInputError, LowConfidenceError
 from skilladapt.geometry import se3
 from skilladapt.learning.confidence import FLOORS, ConfidenceModel, calibrate, flag_rates
-from tests.mock_rig import BlankCamera, KinematicRobot
 
 GOOD = {"spread_mm": 0.2, "spread_deg": 0.1, "fg_mm": 1.0, "fg_deg": 0.5, "ref_mask_miss": 0.1, "area_dev": 0.05}
 

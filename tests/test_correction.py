@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import rigid, trajectories
 
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt
 from skilladapt.geometry import se3
@@ -18,7 +19,6 @@ from skilladapt.geometry.correction import (
     corrective_transform,
     virtual_eef,
 )
-from tests.strategies import rigid, trajectories
 
 settings.register_profile("default", max_examples=120, deadline=None)
 settings.load_profile("default")

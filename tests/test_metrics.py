@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import rigid
 
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.geometry.metrics import format_summary_table, pose_errors, symmetric_pose_errors
-from tests.strategies import rigid
 
 settings.register_profile("default", max_examples=80, deadline=None)
 settings.load_profile("default")

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mock_rig import KinematicRobot
 
-from integrations.replay import replay_dome, replay_pose_trajectory, replay_twists
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
-from tests.mock_rig import KinematicRobot
+from skilladapt.integrations.replay import replay_dome, replay_pose_trajectory, replay_twists
 
 RNG = np.random.default_rng(11)
 

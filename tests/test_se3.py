@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import near_identity, rigid
 
 from skilladapt.errors import InvalidTransformError, ShapeError
 from skilladapt.geometry import se3
-from tests.strategies import near_identity, rigid
 
 settings.register_profile("default", max_examples=150, deadline=None)
 settings.load_profile("default")

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import rigid
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.geometry.metrics import symmetric_pose_errors
 from skilladapt.geometry.symmetry import Symmetry
-from tests.strategies import rigid
 
 settings.register_profile("default", max_examples=60, deadline=None)
 settings.load_profile("default")

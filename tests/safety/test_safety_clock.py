@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from mock_rig import KinematicRobot
 
 from skilladapt import safety as sf
 from skilladapt.geometry import se3
-from tests.mock_rig import KinematicRobot
 
 HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))
 

@@ -7,9 +7,8 @@ import warnings
 
 import numpy as np
 import pytest
+from mock_rig import BlankCamera, KinematicRobot
 
-from integrations.policy import grasp_adapted
-from integrations.replay import Expect, replay_dome, replay_pose_trajectory, replay_twists, resample_poses
 from skilladapt import safety as sf
 from skilladapt.adaptation.adapter import DEFAULT_MIN_CONFIDENCE, GraspAdapter
 from skilladapt.adaptation.aligner import FixedAligner
@@ -17,7 +16,8 @@ from skilladapt.adaptation.camera_check import CameraMovedError
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError, LowConfidenceError
 from skilladapt.geometry import se3
-from tests.mock_rig import BlankCamera, KinematicRobot
+from skilladapt.integrations.policy import grasp_adapted
+from skilladapt.integrations.replay import Expect, replay_dome, replay_pose_trajectory, replay_twists, resample_poses
 
 HOME = se3.make(se3.so3_exp(np.array([math.pi, 0.0, 0.0])), np.array([0.5, 0.0, 0.3]))
 C_SMALL = se3.from_xyz_rotvec([0.01, 0.0, 0.005, 0.0, 0.05, 0.0])
