@@ -40,7 +40,8 @@ from tqdm.auto import tqdm
 
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
 from skilladapt.geometry import se3
-from skilladapt.learning.dataset import Dataset, DatasetWriter, Ranges
+from skilladapt.learning.dataset import Dataset, DatasetWriter
+from skilladapt.learning.ranges import Ranges
 from skilladapt.protocols import Camera, Robot
 from skilladapt.types import F64
 

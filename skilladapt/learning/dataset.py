@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt.errors import CorruptStateError, InvalidInputError, ShapeError, SkillAdaptError, UnsafeFileError
+from skilladapt.errors import CorruptStateError, InvalidInputError, SkillAdaptError, UnsafeFileError
 from skilladapt.geometry import se3
 from skilladapt.io import (
     MAX_JSON_BYTES,
@@ -55,7 +55,9 @@ from skilladapt.io import (
 from skilladapt.learning.dataset_files import check_entry as _check_entry
 from skilladapt.learning.dataset_files import check_samples, npz_cap
 from skilladapt.learning.dataset_files import load_npz as _load_npz
-from skilladapt.protocols import Frame
+from skilladapt.learning.ranges import Ranges as Ranges  # re-exported: callers import it from here
+from skilladapt.protocols import MODALITIES as MODALITIES  # re-exported
+from skilladapt.protocols import Frame, check_frame, modality_streams
 from skilladapt.types import F64
 
 FORMAT_VERSION = 1
@@ -63,67 +65,7 @@ MANIFEST = "manifest.json"
 JOURNAL = "journal"
 _JOURNAL_NAME = re.compile(r"s_(\d{8,})\.npz")
 _CHUNK_NAME = re.compile(r"chunk_\d{5,}\.npz")
-MODALITIES = ("rgb", "depth", "rgbd")
 KINDS = ("object", "eef")
-
-
-
-def modality_streams(modality: str) -> tuple[bool, bool]:
-    """(has_rgb, has_depth) of a modality name; raises InvalidInputError for an unknown one."""
-    if modality not in MODALITIES:
-        raise InvalidInputError(f"modality must be one of {MODALITIES}; got {modality!r}")
-    return modality in ("rgb", "rgbd"), modality in ("depth", "rgbd")
-
-
-def check_frame(frame: Frame, modality: str, resolution: tuple[int, int] | None, what: str = "frame") -> None:
-    """Refuse a frame that lacks a stream the modality needs, or has the wrong size or dtype."""
-    want_rgb, want_depth = modality_streams(modality)
-    if want_rgb:
-        if frame.rgb is None:
-            raise InvalidInputError(f"{what}: modality {modality!r} needs an RGB image but the frame has none")
-        rgb = np.asarray(frame.rgb)
-        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-            raise ShapeError(f"{what}: rgb must be (H, W, 3) uint8; got {rgb.shape} {rgb.dtype}")
-        if resolution is not None and tuple(rgb.shape[:2]) != tuple(resolution):
-            raise ShapeError(f"{what}: rgb is {rgb.shape[:2]} but (H, W) = {tuple(resolution)} was expected")
-    if want_depth:
-        if frame.depth is None:
-            raise InvalidInputError(f"{what}: modality {modality!r} needs a depth image but the frame has none")
-        d = np.asarray(frame.depth)
-        if d.ndim != 2 or not np.issubdtype(d.dtype, np.floating):
-            raise ShapeError(f"{what}: depth must be (H, W) float metres; got {d.shape} {d.dtype}")
-        if resolution is not None and tuple(d.shape) != tuple(resolution):
-            raise ShapeError(f"{what}: depth is {d.shape} but (H, W) = {tuple(resolution)} was expected")
-
-
-@dataclass(frozen=True)
-class Ranges:
-    """Per-axis sampling ranges of the displacement ``N`` (EEF frame): translation ``±t`` metres and
-    rotation-vector components ``±r`` radians, as :func:`skilladapt.geometry.se3.random_uniform_box` samples."""
-
-    translation_m: tuple[float, float, float]
-    rotation_rad: tuple[float, float, float]
-
-    def to_json(self) -> dict[str, list[float]]:
-        return {
-            "translation_m": list(map(float, self.translation_m)),
-            "rotation_rad": list(map(float, self.rotation_rad)),
-        }
-
-    @staticmethod
-    def from_json(d: dict[str, Any]) -> Ranges:
-        t, r = d["translation_m"], d["rotation_rad"]
-        return Ranges((float(t[0]), float(t[1]), float(t[2])), (float(r[0]), float(r[1]), float(r[2])))
-
-    def scaled(self, s: float) -> Ranges:
-        t, r = self.translation_m, self.rotation_rad
-        return Ranges((t[0] * s, t[1] * s, t[2] * s), (r[0] * s, r[1] * s, r[2] * s))
-
-    def contains(self, N: F64, margin: float = 1.0) -> NDArray[np.bool_]:
-        """Which displacements ``(..., 4, 4)`` lie inside the box (times ``margin``)."""
-        v = se3.to_xyz_rotvec(N)
-        lim = np.concatenate([self.translation_m, self.rotation_rad]) * margin
-        return np.all(np.abs(v) <= lim + 1e-12, axis=-1)
 
 
 @dataclass

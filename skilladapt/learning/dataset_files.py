@@ -11,17 +11,12 @@ import numpy as np
 
 from skilladapt.errors import CorruptStateError
 from skilladapt.io import parse_npz, read_bytes, sha256_bytes
+from skilladapt.protocols import modality_streams as _streams
 
 #: bytes a sample takes besides its images (label, N, T_world_eef, index, timestamp), and the
 #: fixed overhead of an .npz file (zip and .npy headers), for the size caps
 _SAMPLE_BYTES = 3 * 16 * 8 + 2 * 8
 _NPZ_OVERHEAD = 1 << 16
-
-
-def _streams(modality: str) -> tuple[bool, bool]:
-    from skilladapt.learning.dataset import modality_streams  # the one definition of the modalities
-
-    return modality_streams(modality)
 
 
 def npz_cap(modality: str, resolution: tuple[int, int], n: int) -> int:

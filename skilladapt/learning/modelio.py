@@ -44,8 +44,7 @@ from skilladapt.io import (
     resolve_inside,
     sha256_bytes,
 )
-from skilladapt.learning.dataset import check_frame, modality_streams
-from skilladapt.protocols import Frame
+from skilladapt.protocols import Frame, check_frame, modality_streams
 
 FORMAT_VERSION = 1
 F32 = NDArray[np.float32]

@@ -25,9 +25,9 @@ from torch.nn import functional as F  # noqa: N812
 
 from skilladapt.errors import CorruptStateError, InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
-from skilladapt.learning.dataset import Ranges
 from skilladapt.learning.modelio import InputSpec, load_model, save_model
-from skilladapt.learning.segment.unet import ConvBlock
+from skilladapt.learning.nn import ConvBlock
+from skilladapt.learning.ranges import Ranges
 from skilladapt.protocols import Frame
 from skilladapt.types import F64
 

@@ -37,7 +37,7 @@ from skilladapt.errors import AlignmentError, UnreachablePoseError
 from skilladapt.geometry import se3
 from skilladapt.learning.align.model import AlignmentModel
 from skilladapt.learning.confidence import ConfidenceModel
-from skilladapt.learning.dataset import Ranges
+from skilladapt.learning.ranges import Ranges
 from skilladapt.learning.segment.train import Segmenter
 from skilladapt.protocols import Camera, Frame, Robot
 from skilladapt.types import F64

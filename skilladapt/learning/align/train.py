@@ -55,8 +55,9 @@ from skilladapt.learning.checkpoint import (
     unflatten_optimizer,
     with_prefix,
 )
-from skilladapt.learning.dataset import Ranges, Samples
+from skilladapt.learning.dataset import Samples
 from skilladapt.learning.modelio import InputSpec
+from skilladapt.learning.ranges import Ranges
 from skilladapt.types import F64
 
 Mask = NDArray[np.bool_]

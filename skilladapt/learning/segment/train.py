@@ -43,11 +43,11 @@ from torch.nn import functional as F  # noqa: N812
 from tqdm.auto import tqdm
 
 from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
-from skilladapt.learning.dataset import Dataset, Samples, modality_streams
+from skilladapt.learning.dataset import Dataset, Samples
 from skilladapt.learning.modelio import InputSpec, load_model, save_model
 from skilladapt.learning.segment.flow import changed, clean_mask, dataset_masks, iou
 from skilladapt.learning.segment.unet import UNet
-from skilladapt.protocols import Frame
+from skilladapt.protocols import Frame, modality_streams
 
 Mask = NDArray[np.bool_]
 log = logging.getLogger(__name__)
