@@ -30,7 +30,13 @@ from skilladapt.integrations.policy import grasp_adapted
 settings.register_profile("default", max_examples=60, deadline=None)
 settings.load_profile("default")
 
-RNG = np.random.default_rng(7)
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A generator of the test's own (same seed for every test): no draw depends on which tests ran first."""
+    return np.random.default_rng(7)
+
+
 R_REF = se3.exp(np.array([0.01, 0.0, 0.02, 0.1, 0.0, 0.2]))
 
 
@@ -55,8 +61,8 @@ def test_adapter_rewrites_recorded_skills_exactly(S, D, T_world_eef):
     np.testing.assert_allclose(adapted.world_poses() @ D, traj.world_poses() @ S, atol=1e-9)
 
 
-def test_skill_grasp_is_aligned_once_and_deployments_recompute_C():
-    S, D1, D2 = (se3.exp(RNG.normal(size=6) * 0.2) for _ in range(3))
+def test_skill_grasp_is_aligned_once_and_deployments_recompute_C(rng):
+    S, D1, D2 = (se3.exp(rng.normal(size=6) * 0.2) for _ in range(3))
     adapter, aligner, robot, cam = _setup(S, D1)
     assert aligner.calls == 2
     C1 = adapter.correction("hammer_nail")
@@ -68,14 +74,14 @@ def test_skill_grasp_is_aligned_once_and_deployments_recompute_C():
     np.testing.assert_allclose(C2.C_eef, corrective_from_grasps(S, D2), atol=1e-9)
 
 
-def test_same_grasp_gives_identity():
-    S = se3.exp(RNG.normal(size=6) * 0.2)
+def test_same_grasp_gives_identity(rng):
+    S = se3.exp(rng.normal(size=6) * 0.2)
     adapter, *_ = _setup(S, S)
     np.testing.assert_allclose(adapter.correction("hammer_nail").C_eef, np.eye(4), atol=1e-12)
 
 
-def test_wrapped_policy_sees_virtual_eef_and_chunks_map():
-    S, D = (se3.exp(RNG.normal(size=6) * 0.2) for _ in range(2))
+def test_wrapped_policy_sees_virtual_eef_and_chunks_map(rng):
+    S, D = (se3.exp(rng.normal(size=6) * 0.2) for _ in range(2))
     adapter, *_ = _setup(S, D)
     C = adapter.correction("hammer_nail").C_eef
     seen = []
@@ -93,7 +99,7 @@ def test_wrapped_policy_sees_virtual_eef_and_chunks_map():
 
     inner = Policy()
     policy = adapter.wrap_policy(inner, "hammer_nail", command="pose", guard=None)  # the mapping alone
-    T_real = se3.exp(RNG.normal(size=6))
+    T_real = se3.exp(rng.normal(size=6))
     chunk = policy(T_real, 4)
     np.testing.assert_allclose(seen[0], T_real @ se3.inverse(C), atol=1e-12)
     assert chunk.shape == (4, 4, 4)
@@ -106,8 +112,8 @@ def test_wrapped_policy_sees_virtual_eef_and_chunks_map():
     assert inner.resets == 1
 
 
-def test_decorator_forms():
-    S, D = (se3.exp(RNG.normal(size=6) * 0.2) for _ in range(2))
+def test_decorator_forms(rng):
+    S, D = (se3.exp(rng.normal(size=6) * 0.2) for _ in range(2))
     adapter, *_ = _setup(S, D)
     C = adapter.correction("hammer_nail").C_eef
 
@@ -127,7 +133,7 @@ def test_decorator_forms():
     def dict_policy(obs):
         return {"ee_target": obs["ee"], "gripper": 1.0}
 
-    T = se3.exp(RNG.normal(size=6) * 0.5)
+    T = se3.exp(rng.normal(size=6) * 0.5)
     act = dict_policy({"ee": se3.to_xyz_rotvec(T), "image": None})
     assert act["gripper"] == 1.0
     np.testing.assert_allclose(se3.from_xyz_rotvec(act["ee_target"]), T, atol=1e-9)
@@ -135,8 +141,8 @@ def test_decorator_forms():
         dict_policy({"wrong": 1})
 
 
-def test_state_save_load_roundtrip(tmp_path):
-    S, D = (se3.exp(RNG.normal(size=6) * 0.2) for _ in range(2))
+def test_state_save_load_roundtrip(tmp_path, rng):
+    S, D = (se3.exp(rng.normal(size=6) * 0.2) for _ in range(2))
     adapter, *_ = _setup(S, D)
     path = adapter.save(tmp_path / "state.json")
     fresh = GraspAdapter({"hammer": FixedAligner(np.eye(4))})
@@ -147,8 +153,8 @@ def test_state_save_load_roundtrip(tmp_path):
     assert fresh.correction("hammer_nail").grasp_id == adapter.correction("hammer_nail").grasp_id
 
 
-def test_corrupt_state_is_refused(tmp_path):
-    S, D = (se3.exp(RNG.normal(size=6) * 0.2) for _ in range(2))
+def test_corrupt_state_is_refused(tmp_path, rng):
+    S, D = (se3.exp(rng.normal(size=6) * 0.2) for _ in range(2))
     adapter, *_ = _setup(S, D)
     path = adapter.save(tmp_path / "state.json")
     doc = json.loads(path.read_text())

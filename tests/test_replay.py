@@ -12,12 +12,16 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.integrations.replay import replay_dome, replay_pose_trajectory, replay_twists
 
-RNG = np.random.default_rng(11)
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A generator of the test's own (same seed for every test): no draw depends on which tests ran first."""
+    return np.random.default_rng(11)
 
 
-def _path(n=30):
+def _path(rng: np.random.Generator, n=30):
     T0 = se3.exp(np.array([0.5, 0.1, 0.3, 0.0, 3.0, 0.0]))
-    steps = se3.exp(RNG.normal(size=(n, 6)) * 0.01)  # under the 5 cm / 0.25 rad per-cycle jump limit
+    steps = se3.exp(rng.normal(size=(n, 6)) * 0.01)  # under the 5 cm / 0.25 rad per-cycle jump limit
     out = [T0]
     for s in steps:
         out.append(out[-1] @ s)
@@ -25,10 +29,10 @@ def _path(n=30):
 
 
 @pytest.mark.parametrize("kind", ["pose", "twists", "dome"])
-def test_replay_moves_tool_along_skill_path(kind):
-    S, D = se3.exp(RNG.normal(size=6) * 0.1), se3.exp(RNG.normal(size=6) * 0.1)
+def test_replay_moves_tool_along_skill_path(kind, rng):
+    S, D = se3.exp(rng.normal(size=6) * 0.1), se3.exp(rng.normal(size=6) * 0.1)
     C = corrective_from_grasps(S, D)
-    T = _path()
+    T = _path(rng)
     robot = KinematicRobot(se3.exp(np.r_[0.4, 0, 0.5, 0, 0, 0]), control_dt=0.02)  # the skill's dt: no resampling
     if kind == "pose":
         log = replay_pose_trajectory(robot, PoseTrajectory.from_world_poses(T, 0.02), C_eef=C, guard=None)

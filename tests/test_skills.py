@@ -9,15 +9,19 @@ from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequenc
 from skilladapt.errors import CorruptStateError, InvalidInputError, InvalidTransformError, ShapeError
 from skilladapt.geometry import se3
 
-RNG = np.random.default_rng(5)
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A generator of the test's own (same seed for every test): no draw depends on which tests ran first."""
+    return np.random.default_rng(5)
 
 
-def _poses(n=6):
-    return se3.exp(RNG.normal(size=(n, 6)) * 0.3)
+def _poses(rng: np.random.Generator, n=6):
+    return se3.exp(rng.normal(size=(n, 6)) * 0.3)
 
 
-def test_pose_trajectory_from_world_poses_roundtrip():
-    T = _poses()
+def test_pose_trajectory_from_world_poses_roundtrip(rng):
+    T = _poses(rng)
     traj = PoseTrajectory.from_world_poses(T, 0.05)
     np.testing.assert_allclose(traj.world_poses(), T, atol=1e-12)
     np.testing.assert_allclose(traj.T_start_eef[0], np.eye(4), atol=1e-12)
@@ -26,8 +30,8 @@ def test_pose_trajectory_from_world_poses_roundtrip():
     np.testing.assert_allclose(moved.world_poses(), traj.T_start_eef, atol=1e-12)
 
 
-def test_twists_integrate_back_to_the_poses():
-    T = _poses(10)
+def test_twists_integrate_back_to_the_poses(rng):
+    T = _poses(rng, 10)
     tw = TwistSequence.from_world_poses(T, 0.01)
     np.testing.assert_allclose(tw.integrate(T[0]), T, atol=1e-9)
 
@@ -51,8 +55,8 @@ def test_bad_skills_are_refused(make, err, msg):
 
 
 @pytest.mark.parametrize("kind", ["pose", "twists", "dome"])
-def test_save_load_roundtrip(tmp_path, kind):
-    T = _poses()
+def test_save_load_roundtrip(tmp_path, kind, rng):
+    T = _poses(rng)
     skill = {
         "pose": PoseTrajectory.from_world_poses(T, 0.05),
         "twists": TwistSequence.from_world_poses(T, 0.05),
@@ -61,7 +65,7 @@ def test_save_load_roundtrip(tmp_path, kind):
     path = save_skill(skill, tmp_path / f"{kind}.npz")
     back = load_skill(path)
     assert type(back) is type(skill)
-    C = se3.exp(RNG.normal(size=6) * 0.1)
+    C = se3.exp(rng.normal(size=6) * 0.1)
     a, b = adapt(skill, C), adapt(back, C)
     pa = a.world_poses() if not isinstance(a, TwistSequence) else a.integrate(np.eye(4))
     pb = b.world_poses() if not isinstance(b, TwistSequence) else b.integrate(np.eye(4))
