@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
+from skilladapt.geometry.timing import min_jerk as min_jerk  # the one minimum-jerk profile (also used by replay)
 from skilladapt.sim.objects import CONTACT_SOLIMP, CONTACT_SOLREF, ObjectModel, get_object
 from skilladapt.types import F64
 
@@ -65,12 +66,6 @@ def rot_y(angle: float) -> F64:
 
 def trans(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> F64:
     return se3.make(np.eye(3), [x, y, z])
-
-
-def min_jerk(s: NDArray[np.float64]) -> F64:
-    """Minimum-jerk time scaling on [0, 1] (zero velocity and acceleration at both ends)."""
-    s = np.clip(np.asarray(s, float), 0.0, 1.0)
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
 class PathBuilder:

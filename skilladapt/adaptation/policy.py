@@ -6,14 +6,17 @@ from __future__ import annotations
 
 import functools
 import inspect
-from typing import TYPE_CHECKING, Any, Literal, get_args
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
-from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist, adapt_world_twist, virtual_eef
+from skilladapt.geometry.commands import COMMAND_KINDS as COMMAND_KINDS  # re-exported (adapter.py, callers)
+from skilladapt.geometry.commands import CommandKind as CommandKind
+from skilladapt.geometry.commands import command_kind
+from skilladapt.geometry.correction import virtual_eef
 from skilladapt.safety import DEFAULT_GUARD, PolicyFailedError, UnsafeCommandError, command_to_pose, resolve_guard
 from skilladapt.types import F64
 
@@ -21,10 +24,6 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from skilladapt.adaptation.adapter import GraspAdapter
-
-
-CommandKind = Literal["pose", "delta_eef", "twist_eef", "twist_world", "xyz_rotvec"]
-COMMAND_KINDS: tuple[str, ...] = get_args(CommandKind)
 
 
 class AdaptedPolicy:
@@ -39,9 +38,9 @@ class AdaptedPolicy:
     measured pose and the policy's raw command are validated at the boundary, the correction must be
     fresh (robot time), for this skill's object and for the grasp the stream started with (a regrasp
     needs :meth:`reset`), with a finite confidence at least the adapter's ``min_confidence``, and inside
-    the aligner's trained range (``aligner.correction_bounds``); the rewritten command — any layout,
-    one or a chunk — passes the guard's limits as absolute targets and comes back in the policy's
-    layout. Any refusal — a policy that raises included — raises a
+    the aligner's trained range (``aligner.correction_bounds``); the rewritten command — any command kind
+    (:mod:`skilladapt.geometry.commands`), one or a chunk — passes the guard's limits as absolute targets
+    and comes back as a command of the policy's kind. Any refusal — a policy that raises included — raises a
     :class:`skilladapt.errors.UnsafeCommandError` and latches the guard: nothing is returned.
     """
 
@@ -54,8 +53,7 @@ class AdaptedPolicy:
         command: CommandKind = "pose",
         guard: Any = DEFAULT_GUARD,
     ) -> None:
-        if command not in COMMAND_KINDS:
-            raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
+        command_kind(command, allowed=COMMAND_KINDS)  # an unknown kind is refused here
         if not callable(policy):
             raise InvalidInputError(f"policy must be callable; got {type(policy).__name__}")
         self.policy = policy
@@ -130,41 +128,23 @@ class AdaptedPolicy:
             raise guard.refuse(UnsafeCommandError(f"rewritten command refused: {exc}")) from exc
         return self._guarded(targets, T)
 
+    @property
+    def _kind(self) -> Any:
+        return command_kind(self.command, allowed=COMMAND_KINDS)
+
     def map_command(self, command: Any, T_world_eef: F64, C: F64) -> F64:
-        """Map one command or a chunk ``(K, …)`` from the virtual EEF to the real EEF."""
-        kind = self.command
-        if kind in ("pose", "delta_eef"):
-            cmd = se3.check_rigid(command, f"policy command ({kind})", batch=True)
-            return adapt_pose(cmd, C) if kind == "pose" else adapt_delta(cmd, C)
-        vec = se3.check_vector(command, 6, f"policy command ({kind})", batch=True)
-        if kind == "twist_eef":
-            return adapt_twist(vec, C)
-        if kind == "twist_world":
-            return adapt_world_twist(vec, T_world_eef, C)
-        return se3.to_xyz_rotvec(adapt_pose(se3.from_xyz_rotvec(vec), C))  # xyz_rotvec
+        """Map one command or a chunk ``(K, …)`` from the virtual EEF to the real EEF
+        (:meth:`skilladapt.geometry.commands.CommandSpec.rewrite`)."""
+        kind = self._kind
+        return kind.rewrite(kind.check(command, f"policy command ({kind.name})"), C, T_world_eef)
 
     def _guarded(self, targets: F64, T_world_eef: F64) -> F64:
-        """Pass absolute targets through the guard; return them in the policy's layout (relative
-        commands re-expressed from the targets the guard let through)."""
+        """Pass absolute targets through the guard; return them in the policy's command kind (relative
+        commands re-expressed from the targets the guard let through,
+        :meth:`~skilladapt.geometry.commands.CommandSpec.from_pose`)."""
         guard: Any = self.guard
-        kind = self.command
-        dt = float(guard.limits.control_dt)
         chunk = targets.ndim == 3
         results = guard.filter_chunk(targets if chunk else targets[None])
         T_out = np.stack([np.asarray(r.T_out) for r in results])
-        if kind == "pose":
-            out = T_out
-        elif kind == "xyz_rotvec":
-            out = se3.to_xyz_rotvec(T_out)
-        else:
-            prev = np.concatenate([T_world_eef[None], T_out[:-1]])
-            rel = se3.inverse(prev) @ T_out
-            if kind == "delta_eef":
-                out = rel
-            elif kind == "twist_eef":
-                out = se3.log(rel) / dt
-            else:  # twist_world: linear velocity of the EEF origin, world angular velocity
-                v = (T_out[:, :3, 3] - prev[:, :3, 3]) / dt
-                w = se3.so3_log(T_out[:, :3, :3] @ np.swapaxes(prev[:, :3, :3], -1, -2)) / dt
-                out = np.concatenate([v, w], axis=-1)
+        out = self._kind.from_pose(T_out, T_world_eef, float(guard.limits.control_dt))
         return out if chunk else out[0]

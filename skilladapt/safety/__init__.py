@@ -35,6 +35,7 @@ from skilladapt.errors import (
     SkillAdaptError,
     UnsafeCommandError,
 )
+from skilladapt.geometry.se3 import pose_distance
 from skilladapt.safety.errors import (
     AccelerationLimitExceededError,
     CommandShapeError,
@@ -65,7 +66,6 @@ from skilladapt.safety.errors import (
     WorkspaceViolationError,
     error_code,
 )
-from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.guard import CommandGuard, GuardResult, GuardStats, logger
 from skilladapt.safety.limits import (
     MAX_CONTROL_DT,

@@ -110,7 +110,7 @@ class ActionGuard:
 def _scalar(value: Any) -> Any:
     """A 0-d or 1-element value as itself (a torch scalar detached); anything else as given, for the
     guard's validation to refuse with a typed error."""
-    from skilladapt.safety.validation import _untorch
+    from skilladapt.geometry.commands import untorch as _untorch
 
     v = _untorch(value)
     if isinstance(v, np.ndarray) and v.size == 1:

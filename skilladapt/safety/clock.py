@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from skilladapt.geometry.se3 import pose_distance
 from skilladapt.safety.errors import CycleTimeError, StaleCommandError, TrackingErrorExceededError
-from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.limits import SafetyLimits
 from skilladapt.types import F64
 

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
+from skilladapt.geometry.se3 import pose_distance
 from skilladapt.safety.clock import check_cycle, check_stale, check_tracking, robot_time
 from skilladapt.safety.errors import (
     AccelerationLimitExceededError,
@@ -40,7 +41,6 @@ from skilladapt.safety.errors import (
     WorkspaceViolationError,
     error_code,
 )
-from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.limits import CorrectionBounds, SafetyLimits, WorkspaceBox
 from skilladapt.safety.rate import StreamState, in_box, limit_rate, rates_of, violations
 from skilladapt.safety.transitions import plan_transition

@@ -14,18 +14,15 @@ from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
+from skilladapt.geometry.se3 import pose_distance
+from skilladapt.geometry.timing import MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_VELOCITY, min_jerk
 from skilladapt.safety.errors import TransitionRefusedError
-from skilladapt.safety.geometry import pose_distance
 from skilladapt.safety.limits import SafetyLimits, _positive
 from skilladapt.safety.validation import validate_pose
 from skilladapt.types import F64
 
-_MJ_PEAK_V = 1.875  # max ds/dτ of 10τ³ - 15τ⁴ + 6τ⁵
-_MJ_PEAK_A = 10.0 / math.sqrt(3.0)  # max |d²s/dτ²|
-
-
-def _min_jerk(tau: F64) -> F64:
-    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+_MJ_PEAK_V = MIN_JERK_PEAK_VELOCITY  # max ds/dτ of 10τ³ - 15τ⁴ + 6τ⁵
+_MJ_PEAK_A = MIN_JERK_PEAK_ACCEL  # max |d²s/dτ²|
 
 
 def _trapezoid(tau: F64, v_peak: float, t_acc: float) -> F64:
@@ -107,7 +104,7 @@ def plan_transition(
     n = max(1, math.ceil(duration / dt))  # stretching to whole cycles only lowers speeds and accelerations
     tau = np.arange(n + 1, dtype=np.float64) / n
     if profile == "min_jerk":
-        s = _min_jerk(tau)
+        s = min_jerk(tau)
     else:
         vs, a_s = _path_limits(dp, dth, lim)
         if not math.isfinite(vs):

@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
 from skilladapt.geometry import se3
+from skilladapt.geometry.commands import COMMAND_KINDS, CommandSpec, command_kind, registered
+from skilladapt.geometry.commands import untorch as _untorch
 from skilladapt.safety.errors import (
     CommandShapeError,
     CorrectionMismatchError,
@@ -43,46 +45,23 @@ MAX_ABS_VALUE = 1e6
 MAX_ROTVEC_ANGLE = 2.0 * math.pi
 
 
-@dataclass(frozen=True)
-class CommandLayout:
-    """A command layout: the shape of one command and the frame it is expressed in."""
+#: A command kind of :mod:`skilladapt.geometry.commands` (this module's older name for it).
+CommandLayout = CommandSpec
 
-    name: str
-    shape: tuple[int, ...]
-    frame: Literal["world", "eef"]
-    description: str
-
-
-#: The layouts :func:`validate_command` knows. A chunk of ``K >= 1`` commands has shape ``(K, *shape)``.
-LAYOUTS: dict[str, CommandLayout] = {
-    "pose": CommandLayout("pose", (4, 4), "world", "absolute EEF target T_world_eef"),
-    "delta_eef": CommandLayout("delta_eef", (4, 4), "eef", "EEF-frame displacement from the current target"),
-    "twist_eef": CommandLayout("twist_eef", (6,), "eef", "EEF-frame (body) twist (v [m/s], w [rad/s])"),
-    "twist_world": CommandLayout(
-        "twist_world", (6,), "world", "world-frame twist at the EEF origin (v [m/s], w [rad/s])"
-    ),
-    "xyz_rotvec": CommandLayout("xyz_rotvec", (6,), "world", "absolute EEF target [x, y, z, rx, ry, rz] (m, rad)"),
-}
+#: The core command kinds :func:`validate_command` knows (from the registry,
+#: :data:`skilladapt.geometry.commands.COMMAND_KINDS`; a kind an integration registers is accepted
+#: too). A chunk of ``K >= 1`` commands has shape ``(K, *shape)``.
+LAYOUTS: dict[str, CommandSpec] = {name: command_kind(name) for name in COMMAND_KINDS}
 FRAMES = ("world", "eef")
 
 
-def _layout(layout: object) -> CommandLayout:
-    spec = LAYOUTS.get(layout) if isinstance(layout, str) else None
-    if spec is None:
-        raise UnknownCommandLayoutError(f"unknown command layout {layout!r}; expected one of {sorted(LAYOUTS)}")
-    return spec
-
-
-def _untorch(x: object) -> object:
-    """A torch tensor (found by duck typing: torch is not a dependency) as a detached CPU numpy array."""
-    if type(x).__module__.startswith("torch") and hasattr(x, "detach") and hasattr(x, "cpu"):
-        t = x.detach().cpu()
-        if getattr(t, "is_complex", lambda: False)():
-            return t.numpy()
-        if getattr(t, "is_floating_point", lambda: False)():
-            t = t.double()  # bfloat16 / float16 have no numpy twin
-        return t.numpy()
-    return x
+def _layout(layout: object) -> CommandSpec:
+    try:
+        return command_kind(layout)
+    except InvalidInputError:
+        raise UnknownCommandLayoutError(
+            f"unknown command kind {layout!r}; expected one of {sorted(registered())}"
+        ) from None
 
 
 def _real_array(x: object, what: str) -> F64:
@@ -104,16 +83,31 @@ def _real_array(x: object, what: str) -> F64:
 
 
 def _check_finite(arr: F64, what: str) -> None:
+    """The package's one finiteness check: :class:`NonFiniteCommandError` naming the first NaN / ±inf."""
     finite = np.isfinite(arr)
     if finite.all():
         return
     bad = np.argwhere(~finite)
     idx = tuple(int(i) for i in bad[0])
-    kind = "NaN" if np.isnan(arr[idx]) else ("+inf" if arr[idx] > 0 else "-inf")
+    v = arr[idx]
+    kind = "NaN" if np.isnan(v) else ("+inf" if np.real(v) > 0 else "-inf")
     raise NonFiniteCommandError(
         f"{what} contains {kind} at index {idx} ({len(bad)} non-finite of {arr.size} values); "
-        "expected finite float64 values, nothing was sent"
+        "expected finite values (no NaN or inf), nothing was sent"
     )
+
+
+def check_finite(x: object, what: str) -> None:
+    """:func:`_check_finite` of any value: floating or complex arrays, numbers and torch tensors are
+    checked; anything else (strings, flags, ``None``, integers, objects) passes, for later steps."""
+    if isinstance(x, bool | str | bytes) or x is None:
+        return
+    try:
+        arr = np.asarray(_untorch(x))
+    except Exception:  # exotic objects are left to later steps
+        return
+    if arr.dtype.kind in "fc":
+        _check_finite(arr, what)
 
 
 def describe_non_rigid(T: F64) -> str:
@@ -223,44 +217,30 @@ def validate_pose(T: ArrayLike, name: str = "pose") -> F64:
 def command_to_pose(
     command: ArrayLike, layout: str, T_world_eef_ref: ArrayLike | None = None, dt: float | None = None
 ) -> F64:
-    """Validate a command of any layout and turn it into absolute ``T_world_eef`` target(s).
+    """Validate a command of any kind (``layout``: a registered command kind,
+    :mod:`skilladapt.geometry.commands`) and turn it into absolute ``T_world_eef`` target(s).
 
     ``pose`` / ``xyz_rotvec`` are absolute. ``delta_eef`` is applied as ``T_ref · Δ``, ``twist_eef`` as
     ``T_ref · exp(ξ dt)`` and ``twist_world`` (linear velocity of the EEF origin and angular velocity,
     both in the world frame) as ``p + v dt``, ``exp(w dt) R``; a chunk of relative commands is applied
-    one after the other. Returns ``(4, 4)`` or ``(K, 4, 4)``, validated again.
+    one after the other (:meth:`~skilladapt.geometry.commands.CommandSpec.to_pose`). Returns ``(4, 4)``
+    or ``(K, 4, 4)``, validated again.
     """
     spec = _layout(layout)
     arr = validate_command(command, layout)
     single = arr.shape == spec.shape
     chunk = arr[None] if single else arr
-    if spec.name == "pose":
-        out = chunk
-    elif spec.name == "xyz_rotvec":
-        out = se3.from_xyz_rotvec(chunk)
-    else:
+    T: F64 | None = None
+    dt_s: float | None = None
+    if spec.relative:
         if T_world_eef_ref is None:
             raise InvalidInputError(f"a {spec.name} command needs T_world_eef_ref, the pose it is relative to")
         T = validate_pose(T_world_eef_ref, "T_world_eef_ref")
-        steps: F64 | None
-        dt_s = 0.0
-        if spec.name == "delta_eef":
-            steps = chunk
-        else:
+        if spec.velocity:
             if dt is None or not math.isfinite(float(dt)) or float(dt) <= 0:
                 raise InvalidInputError(f"a {spec.name} command needs a positive, finite dt; got {dt!r}")
             dt_s = float(dt)
-            steps = se3.exp(chunk * dt_s) if spec.name == "twist_eef" else None
-        out = np.empty((len(chunk), 4, 4))
-        cur = T
-        for k in range(len(chunk)):
-            if steps is not None:
-                cur = cur @ steps[k]
-            else:  # twist_world
-                v, w = chunk[k, :3] * dt_s, chunk[k, 3:] * dt_s
-                cur = se3.make(se3.so3_exp(w) @ cur[:3, :3], cur[:3, 3] + v)
-            out[k] = cur
-    out = validate_command(out, "pose")
+    out = validate_command(spec.to_pose(chunk, T, dt_s), "pose")
     return out[0] if single else out
 
 
