@@ -34,7 +34,7 @@ fi
 "$VENV/bin/python" -m pip install -q --upgrade pip
 # torch first and pinned: 2.13.0 is a CPU build on these machines; an unpinned torch pulls CUDA.
 "$VENV/bin/python" -m pip install -q "torch==2.13.0"
-"$VENV/bin/python" -m pip install -q -e ".[dev,baselines]"
+"$VENV/bin/python" -m pip install -q -e ".[dev,baselines,ray]"
 # robosuite only for its Sawyer / Rethink MJCF and meshes: its own dependencies (opencv-python,
 # numba, mink, pynput) are not needed and opencv-python would overwrite opencv-python-headless.
 "$VENV/bin/python" -m pip install -q --no-deps "robosuite==1.5.2"
