@@ -1,17 +1,80 @@
-"""Peg-in-hole on the simulated Sawyer (2, 4, 8 or 12 mm clearance per side): skill grasp, a new grasp
-without adaptation, and adapted.
+"""Peg-in-hole on the simulated Sawyer (2, 4, 8 or 12 mm clearance per side), holding the peg in a way
+the skill was never taught.
 
-    MUJOCO_GL=egl python examples/peg_in_hole.py [--clearance 2] [--seed N] [--out out] [--no-gif]
+    python examples/peg_in_hole.py [--clearance 2] [--aligner learned|oracle|none] [--seed N] [--no-gif]
+
+The skill (a pose trajectory: down to the hole, then straight in) was recorded with the peg at its
+skill grasp S. The robot now holds it at another grasp D; the adapter aligns
+both grasps with the chosen aligner and rewrites the skill by the corrective transform C:
+
+- ``learned`` (default: the method): the alignment networks trained from the camera alone; trained on
+  first use and cached (about 14 min per object on 2 cores, plus about 7 min once for the empty
+  gripper; ``--preset tiny`` for a quick, inaccurate run);
+- ``oracle``: the simulator's ground truth (the exact C; the ceiling, seconds);
+- ``none``: an aligner that always answers the identity, so C = I (the skill unadapted).
+
+It prints each replay's outcome and C's error against the truth, and writes GIFs under ``--out``.
 """
 
-import sys
+from __future__ import annotations
 
-from skilladapt.sim.tasks.replay import example_main
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; set before MuJoCo is imported
+
+from skilladapt import FixedAligner, GraspAdapter, se3
+from skilladapt.errors import LowConfidenceError
+from skilladapt.sim.tasks.replay import ExampleScene, example_parser, learned_models
+
+CLEARANCES_MM = ("2", "4", "8", "12")
+
+
+def build_parser():
+    ap = example_parser("peg_2mm", __doc__)
+    ap.add_argument("--clearance", choices=CLEARANCES_MM, default="2", help="mm per side (default: 2)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    TASK = f"peg_{args.clearance}mm"
+    ex = ExampleScene(TASK, args)  # the simulated Sawyer, the block with the hole, grasps S and D, the demonstration
+    robot, camera = ex.robot, ex.camera
+    if args.aligner == "learned":  # the method: alignment networks trained from the fixed camera's images
+        from skilladapt.learning.pipeline import load_aligner
+        from skilladapt.sim.proxies import protocol_rig
+
+        aligner = load_aligner(learned_models(ex.object, args))
+        robot, camera = protocol_rig(robot, camera)  # it sees the Robot / Camera protocols, nothing else
+    elif args.aligner == "oracle":  # the simulator's ground truth: the exact grasp, for comparison
+        from skilladapt.sim.oracle import OracleAligner
+
+        aligner = OracleAligner(ex.world, R_eef_obj=se3.identity())
+    else:  # no adaptation: every alignment is the identity, so C = I
+        aligner = FixedAligner(se3.identity())
+    adapter = GraspAdapter({ex.object: aligner})  # one aligner per object
+
+    try:
+        try:
+            # when the skill is taught: align the skill grasp S, once per skill
+            ex.hold(ex.S)
+            adapter.record_skill_grasp(TASK, ex.object, robot, camera)
+            ex.replay("skill_grasp", ex.S, ex.demo.eef_poses())
+            # later, the peg regrasped at D: align it, once per new grasp
+            ex.hold(ex.D)
+            adapter.deploy(ex.object, robot, camera)
+        except LowConfidenceError as exc:  # low confidence, or the camera moved: nothing adapted, nothing runs
+            print(f"{TASK}: the adapter refused an alignment: {exc}")
+            return 1
+        ex.report(adapter.correction(TASK).C_eef)
+
+        # the skill rewritten by C: every pose target T becomes T · C
+        adapted = adapter.adapt(TASK, ex.demo.trajectory).world_poses()
+        ex.replay(f"new_grasp_{args.aligner}", ex.D, adapted)
+    finally:
+        ex.close()
+    return 0
+
 
 if __name__ == "__main__":
-    clearance = "2"
-    if "--clearance" in sys.argv:
-        i = sys.argv.index("--clearance")
-        clearance = sys.argv[i + 1]
-        del sys.argv[i : i + 2]
-    raise SystemExit(example_main(f"peg_{clearance}mm"))
+    raise SystemExit(main())

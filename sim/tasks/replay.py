@@ -18,6 +18,7 @@ fixture), which the evaluation uses to redraw such deployment grasps.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -301,100 +302,175 @@ def replay_on_robot(
     return res
 
 
-def run_example(task_name: str, *, seed: int = 0, out_dir: str = "out", gif: bool = True) -> dict[str, bool]:
-    """The examples' script: replay a task's scripted skill on the Sawyer three ways and save GIFs.
+# --------------------------------------------------------------------------------------------
+# the examples' plumbing (examples/<task>.py): arguments, the scene, replays and GIFs. The adapter
+# calls are the examples' own, in their bodies.
+# --------------------------------------------------------------------------------------------
 
-    1. under the skill grasp S (succeeds); 2. under a sampled new grasp D without adaptation (usually
-    fails); 3. under D with the skill adapted through :class:`skilladapt.adaptation.adapter.GraspAdapter`, whose
-    aligner is the sim's :class:`~skilladapt.sim.oracle.OracleAligner` (the exact corrective transform).
-    Each run's external-camera view is written to ``<out_dir>/<task>_<run>.gif``; returns the outcomes.
-    """
-    from pathlib import Path
-
-    import imageio.v2 as imageio
-
-    from skilladapt.adaptation.adapter import GraspAdapter
-    from skilladapt.geometry import se3
-    from skilladapt.geometry.correction import corrective_from_grasps
-    from skilladapt.sim.camera import SimCamera, stream_seed
-    from skilladapt.sim.grasp import GraspSampler
-    from skilladapt.sim.oracle import OracleAligner
-    from skilladapt.sim.robot import SimRobot
-    from skilladapt.sim.scene import CameraConfig, SceneConfig, build_world
-    from skilladapt.sim.skills_scripted import record_demo
-    from skilladapt.sim.tasks import get_task
-
-    task = get_task(task_name)
-    rng = np.random.default_rng(seed)
-    T_fix = task.sample_fixture_pose(rng)
-    fx, fy, fz = T_fix[:3, 3]
-    cam = CameraConfig(
-        pos=(fx + 0.05, fy - 0.75, fz + 0.38), lookat=(fx - 0.02, fy, fz + 0.12), fovy=45.0, resolution=(240, 320)
-    )
-    world = build_world(
-        SceneConfig(camera=cam, control_dt=task.dt), task.obj, task, task_layout=T_fix, T_eef_obj=task.skill_grasp
-    )
-    robot = SimRobot(world)
-    camera = SimCamera(world, "rgb", seed=stream_seed("replay", task_name, seed))
-    S = task.skill_grasp
-    demo = record_demo(task, T_fix, S)
-    sampler = GraspSampler(world, S, seed=seed, max_slide_m=0.10, max_rot_deg=90.0)
-    D = sampler.sample()
-    for _ in range(50):  # a grasp with which the task is possible at all (see evaluate.sample_deployment_grasp)
-        world.set_grasp(D)
-        if hand_clearance(world, task, demo.eef_poses(corrective_from_grasps(S, D))) >= 0.0:
-            break
-        D = sampler.sample()
-    adapter = GraspAdapter({task.object_name: OracleAligner(world, R_eef_obj=se3.identity())})
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    outcomes: dict[str, bool] = {}
-
-    def replay(label: str, grasp: F64, poses: F64) -> None:
-        world.reset()
-        task.place_fixture(world.model, world.data, T_fix)
-        world.set_grasp(grasp)
-        frames: list[np.ndarray] = []
-        res = replay_on_robot(robot, task, poses, frames=frames if gif else None, camera=camera, frame_every=4)
-        outcomes[label] = bool(res.success)
-        info = ", ".join(f"{k} {v:.1f}" for k, v in res.info.items() if isinstance(v, float))
-        print(f"{task.name:12s} {label:<22s} {'SUCCESS' if res.success else 'failure'}   ({info})")
-        if gif and frames:
-            imageio.mimsave(out / f"{task.name}_{label}.gif", frames, duration=0.08, loop=0)
-
-    # 1. the skill grasp: record the skill grasp's alignment, replay the demonstration
-    world.set_grasp(S)
-    adapter.record_skill_grasp(task.name, task.object_name, robot, camera)
-    replay("skill_grasp", S, demo.eef_poses())
-    # 2. a new grasp, no adaptation
-    replay("new_grasp_no_adapt", D, demo.eef_poses())
-    # 3. the new grasp aligned, the skill adapted (the approach poses by C, the DOME skill by the adapter)
-    world.set_grasp(D)
-    adapter.deploy(task.object_name, robot, camera)
-    C = adapter.correction(task.name).C_eef
-    if demo.kind == "pose":
-        adapted = adapter.adapt(task.name, demo.trajectory).world_poses()  # type: ignore[union-attr]
-    else:
-        dome = adapter.adapt(task.name, demo.dome)
-        adapted = np.concatenate([demo.approach.world_poses() @ C, dome.world_poses()[1:]])  # type: ignore[union-attr]
-    replay("new_grasp_adapted", D, adapted)
-    world.close()
-    return outcomes
+#: what ``--aligner`` offers: the learned method, the simulator's ground truth, no adaptation (C = I)
+EXAMPLE_ALIGNERS = ("learned", "oracle", "none")
+#: the deployment grasp is drawn within this fraction of the preset's collection ranges (along the
+#: handle, about the closing axis), so the learned models are asked only what they were trained on
+EXAMPLE_RANGE_FRACTION = 0.8
 
 
-def example_main(task_name: str) -> int:
-    """``python examples/<task>.py [--seed N] [--out DIR] [--no-gif]``."""
+def example_parser(task_name: str, description: str | None = None) -> Any:
+    """The examples' command line: ``--aligner learned|oracle|none`` and the plumbing options."""
     import argparse
-    import os
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    from skilladapt.sim.learning import DEFAULT_ROOT
+
+    first = (description or "").strip().splitlines()
     ap = argparse.ArgumentParser(
-        description=f"replay the {task_name} skill under the skill grasp, a new grasp, "
-        "and the new grasp with adaptation"
+        description=first[0] if first else f"the {task_name} skill under a new grasp, adapted",
+        epilog="learned: the method (trains its models on first use, cached under --artifacts); oracle: the "
+        "simulator's exact corrective transform (the ceiling); none: no adaptation (C = I)",
     )
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="out")
-    ap.add_argument("--no-gif", action="store_true")
-    a = ap.parse_args()
-    run_example(task_name, seed=a.seed, out_dir=a.out, gif=not a.no_gif)
-    return 0
+    ap.add_argument(
+        "--aligner",
+        choices=EXAMPLE_ALIGNERS,
+        default="learned",
+        help="what aligns the grasps (default: learned; choices: %(choices)s)",
+    )
+    ap.add_argument(
+        "--modality", choices=("rgb", "depth", "rgbd"), default="rgbd", help="camera streams (default: rgbd)"
+    )
+    ap.add_argument(
+        "--preset",
+        choices=("default", "tiny", "wide"),
+        default="default",
+        help="the learned models' preset (default: default; tiny: a quick smoke run, not accurate)",
+    )
+    ap.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT, help="cache of datasets and models")
+    ap.add_argument("--seed", type=int, default=0, help="fixture pose and deployment grasp")
+    ap.add_argument("--out", type=Path, default=Path("out"), help="where the GIFs go (default: out)")
+    ap.add_argument("--no-gif", action="store_true", help="do not render GIFs (faster)")
+    return ap
+
+
+def learned_models(object_name: str, args: Any) -> Path:
+    """The learned models of ``object_name`` for ``args.modality`` / ``args.preset``: from the cache
+    under ``args.artifacts``, trained there first when missing (saying how long that takes)."""
+    from skilladapt.sim.learning import ModelPaths, ensure_models, models_ready
+
+    paths = ModelPaths(Path(args.artifacts), object_name, args.modality, args.preset)
+    if not models_ready(paths):
+        print(
+            f"no trained {args.modality} models of the {object_name} (preset {args.preset!r}) under "
+            f"{args.artifacts}: training them now, once. Measured for the hammer (RGB-D, default preset) on a "
+            "2-core CPU: about 14 min per object, plus about 7 min once for the empty-gripper collection and "
+            "the EEF segmenter (docs/results/honest_rig.md); --preset tiny takes a few minutes. "
+            "--aligner oracle needs no models.",
+            flush=True,
+        )
+    return ensure_models(object_name, args.modality, preset=args.preset, root=Path(args.artifacts))
+
+
+def _task_view(world: Any, T_world_fixture: F64, size: tuple[int, int] = (240, 320)) -> Any:
+    """A free camera on the fixture, for the GIFs only (the method sees the fixed camera)."""
+    renderer = world.renderer(*size)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = T_world_fixture[:3, 3] + np.array([0.0, 0.0, 0.12])
+    cam.distance, cam.azimuth, cam.elevation = 0.9, 120.0, -25.0
+
+    class View:
+        def render_rgb(self) -> np.ndarray:
+            renderer.update_scene(world.data, camera=cam)
+            return renderer.render().copy()
+
+    return View()
+
+
+class ExampleScene:
+    """One task on the simulated Sawyer, set up as the examples use it.
+
+    The scene is the training rig (the default camera, which the learned models were collected
+    with) under a deployment lighting; ``S`` is the task's skill grasp (the object's reference grasp),
+    ``D`` a deployment grasp within :data:`EXAMPLE_RANGE_FRACTION` of the preset's ranges with which
+    the task is physically possible; ``demo`` the task's scripted demonstration, recorded under ``S``.
+    :meth:`hold` puts a grasp in the gripper, :meth:`replay` runs EEF poses and judges the task.
+    """
+
+    def __init__(self, task_name: str, args: Any) -> None:
+        from skilladapt.learning.pipeline import preset
+        from skilladapt.sim.camera import SimCamera, stream_seed
+        from skilladapt.sim.grasp import GraspSampler
+        from skilladapt.sim.robot import SimRobot
+        from skilladapt.sim.scene import SceneConfig, build_world, deployment_scene
+        from skilladapt.sim.skills_scripted import record_demo
+        from skilladapt.sim.tasks import get_task
+
+        self.task = get_task(task_name)
+        self.object = self.task.object_name
+        self.out = Path(args.out)
+        self.gif = not args.no_gif
+        self.outcomes: dict[str, bool] = {}
+        rng = np.random.default_rng(args.seed)
+        self.T_fix = self.task.sample_fixture_pose(rng)
+        scene = deployment_scene(SceneConfig(control_dt=self.task.dt), args.seed)
+        self.S = np.asarray(self.task.skill_grasp, float)
+        self.world = build_world(scene, self.task.obj, self.task, task_layout=self.T_fix, T_eef_obj=self.S)
+        self.robot = SimRobot(self.world, noise_seed=stream_seed("robot", "example", task_name, args.seed))
+        self.camera = SimCamera(self.world, args.modality, seed=stream_seed("example", task_name, args.seed))
+        self.demo = record_demo(self.task, self.T_fix, self.S)
+        r = preset(args.preset).collect.ranges
+        sampler = GraspSampler(
+            self.world,
+            self.S,
+            seed=args.seed,
+            max_slide_m=EXAMPLE_RANGE_FRACTION * float(r.translation_m[0]),
+            max_rot_deg=EXAMPLE_RANGE_FRACTION * float(np.degrees(r.rotation_rad[1])),
+        )
+        D = sampler.sample()
+        for _ in range(50):  # a grasp with which the task is possible at all (as skilladapt task-eval draws them)
+            self.world.set_grasp(D)
+            if hand_clearance(self.world, self.task, self.demo.eef_poses(self.S @ se3.inverse(D))) >= 0.0:
+                break
+            D = sampler.sample()
+        self.D = D
+        self._view = _task_view(self.world, self.T_fix) if self.gif else None
+
+    def hold(self, grasp: F64) -> None:
+        """A fresh episode with ``grasp`` in the gripper and the arm at the reference pose."""
+        self.world.reset()
+        self.task.place_fixture(self.world.model, self.world.data, self.T_fix)
+        self.world.set_grasp(grasp)
+        self.robot.teleport_eef_to(self.world.T_world_ref)
+
+    def replay(self, label: str, grasp: F64, poses: F64) -> bool:
+        """Replay EEF ``poses`` with ``grasp`` held; print and return the task's physical outcome
+        (and write ``<out>/<task>_<label>.gif`` unless ``--no-gif``)."""
+        self.hold(grasp)
+        frames: list[Any] = []
+        res = replay_on_robot(
+            self.robot, self.task, poses, frames=frames if self.gif else None, camera=self._view, frame_every=4
+        )
+        self.outcomes[label] = bool(res.success)
+        info = ", ".join(f"{k} {v:.1f}" for k, v in res.info.items() if isinstance(v, float))
+        print(f"{self.task.name:12s} {label:<22s} {'SUCCESS' if res.success else 'failure'}   ({info})", flush=True)
+        if self.gif and frames:
+            import imageio.v2 as imageio
+
+            self.out.mkdir(parents=True, exist_ok=True)
+            path = self.out / f"{self.task.name}_{label}.gif"
+            imageio.mimsave(path, frames, duration=0.08, loop=0)
+        return bool(res.success)
+
+    def report(self, C_eef: F64) -> None:
+        """Print ``C`` and its error against the simulator's truth ``S · D⁻¹`` (evaluation only)."""
+        from skilladapt.geometry.metrics import pose_errors
+
+        truth = self.S @ se3.inverse(self.D)
+        e = pose_errors(C_eef, truth)
+        print(
+            f"{self.task.name:12s} new grasp {1e3 * np.linalg.norm(truth[:3, 3]):.0f} mm / "
+            f"{np.degrees(se3.geodesic_angle(truth)):.0f} deg from the skill grasp; C: "
+            f"{1e3 * np.linalg.norm(C_eef[:3, 3]):.1f} mm / {np.degrees(se3.geodesic_angle(C_eef)):.1f} deg, "
+            f"error vs the truth {e.translation_mm[0]:.2f} mm / {e.angle_deg[0]:.2f} deg (evaluation only)",
+            flush=True,
+        )
+
+    def close(self) -> None:
+        self.world.close()
+
