@@ -45,8 +45,9 @@ from skilladapt.learning.emulate import DisplacedRobot
 from skilladapt.learning.pipeline import load_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim import splits
-from skilladapt.sim.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M, _sample_grasp
 from skilladapt.sim.camera import SimCamera, stream_seed
+from skilladapt.sim.experiments.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M
+from skilladapt.sim.experiments.accuracy import sample_near_reference as _sample_grasp
 from skilladapt.sim.learning import (
     DEFAULT_ROOT,
     ModelPaths,

@@ -28,9 +28,9 @@ from skilladapt.adaptation.camera_check import CameraReference
 from skilladapt.errors import SkillAdaptError
 from skilladapt.io import atomic_write_json
 from skilladapt.sim import splits
-from skilladapt.sim.accuracy import _sample_grasp
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.descriptions import load_scene, resolve_object
+from skilladapt.sim.experiments.accuracy import sample_near_reference as _sample_grasp
 from skilladapt.sim.learning import reference_grasp, scene_fingerprint
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.robot import SimRobot

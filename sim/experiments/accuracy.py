@@ -47,6 +47,27 @@ M_TRANSLATION_M = (0.03, 0.01, 0.02)
 M_ROTATION_RAD = tuple(float(np.radians(a)) for a in (20.0, 20.0, 6.0))
 
 
+def _limits() -> dict[str, Any]:
+    """:data:`GRASP_RANGE` as keyword arguments of the grasp samplers."""
+    return dict(GRASP_RANGE)
+
+
+def sample_near_reference(world: Any, around: F64, seed: int) -> F64:
+    """A valid grasp within :data:`GRASP_RANGE` of ``around`` from an integer seed (up to 20 draws,
+    ``seed * 1000 + attempt``): the grasps of ``skilladapt align``, the confidence benchmark and
+    the camera check (:mod:`skilladapt.sim.confidence`, :mod:`skilladapt.sim.rig_check`)."""
+    from skilladapt.errors import InvalidInputError
+    from skilladapt.sim.grasp import GraspSampler
+
+    last: Exception | None = None
+    for attempt in range(20):
+        try:
+            return GraspSampler(world, around, seed=seed * 1000 + attempt, **_limits()).sample()
+        except InvalidInputError as e:
+            last = e
+    raise InvalidInputError(f"no valid grasp: {last}")
+
+
 def make_specs(
     objects: list[str],
     methods: list[str],
@@ -92,8 +113,8 @@ def sample_grasps(spec: TrialSpec, world: Any) -> tuple[F64, F64, F64]:
 
     i, j = spec.index
     R = reference_grasp(spec.subject)
-    S = sample_grasp(world, R, spec.base_seed("skill", i), **GRASP_RANGE)
-    D = sample_grasp(world, R, spec.base_seed("deploy", i, j), **GRASP_RANGE)
+    S = sample_grasp(world, R, spec.base_seed("skill", i), **_limits())
+    D = sample_grasp(world, R, spec.base_seed("deploy", i, j), **_limits())
     M = se3.random_uniform_box(np.random.default_rng(spec.base_seed("displace", i, j)), M_TRANSLATION_M, M_ROTATION_RAD)
     return S, D, np.asarray(M, float).reshape(4, 4)
 

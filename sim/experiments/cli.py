@@ -1,7 +1,9 @@
-"""Command line of the experiments: ``python -m skilladapt.sim.experiments accuracy|peg|tasks [options]``.
+"""The benchmarks' command line: ``skilladapt bench accuracy|peg|tasks|report|confidence|rig-check [options]``.
 
-:func:`register` adds the three sub-commands to any ``argparse`` sub-parser group (the lead exposes
-them as ``skilladapt bench accuracy|peg|tasks``); :func:`main` is the module's own entry point.
+:func:`register_bench` adds ``bench`` to the ``skilladapt`` command (:mod:`skilladapt.sim.cli`);
+:func:`register` adds the experiments alone to any ``argparse`` sub-parser group.
+``python -m skilladapt.sim.experiments`` and ``python -m skilladapt.sim.accuracy`` are aliases of
+``skilladapt bench`` and ``skilladapt bench accuracy`` (docs/cli.md).
 
 Outputs, under ``--out`` (default ``out/experiments``) ``/<experiment>/``: ``trials.jsonl`` (the
 per-trial cache; rerunning resumes, a finished run re-renders instantly), ``summary.json``,
@@ -130,6 +132,48 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
     p.set_defaults(func=run_command, experiment=experiment)
 
 
+def _passthrough(module: str) -> Any:
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+
+        return int(importlib.import_module(module).main(args.rest))
+
+    return run
+
+
+def register_bench(sub: Any) -> None:
+    """Add ``bench`` (the experiments, ``report`` and the confidence and camera-check benchmarks)."""
+    bench = sub.add_parser("bench", help="the benchmarks: accuracy, peg, tasks, confidence, rig-check; report")
+    group = bench.add_subparsers(dest="experiment_cmd", metavar="BENCHMARK", required=True)
+    register(group)
+    from skilladapt.sim.experiments import report
+
+    p = group.add_parser(
+        "report",
+        help="read an experiment's cached trials: its tables, success by grasp change, error of C per axis",
+    )
+    report.add_arguments(p)
+    p.set_defaults(func=lambda a: _guarded(report.report, a))
+    for name, module, text in (
+        ("confidence", "skilladapt.sim.confidence", "does the aligner know when it is wrong? flag rates per condition"),
+        (
+            "rig-check",
+            "skilladapt.sim.rig_check",
+            "the camera check: do models refuse a camera they were not trained on?",
+        ),
+    ):
+        p = group.add_parser(name, help=text, add_help=False)
+        p.set_defaults(func=_passthrough(module), passthrough=True, rest=[])
+
+
+def _guarded(fn: Any, args: argparse.Namespace) -> int:
+    try:
+        return int(fn(args))
+    except SkillAdaptError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
 def register(subparsers: Any) -> None:
     """Add ``accuracy``, ``peg`` and ``tasks`` to an argparse sub-parser group."""
     helps = {
@@ -143,15 +187,19 @@ def register(subparsers: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m skilladapt.sim.experiments", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="experiment_cmd", metavar="EXPERIMENT", required=True)
-    register(sub)
+    """The ``skilladapt bench`` parser alone (``python -m skilladapt.sim.experiments``)."""
+    from skilladapt.cli import HelpFormatter
+
+    ap = argparse.ArgumentParser(prog="skilladapt", formatter_class=HelpFormatter)
+    register_bench(ap.add_subparsers(dest="command", metavar="COMMAND", required=True))
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    """``python -m skilladapt.sim.experiments ARGS`` is ``skilladapt bench ARGS``."""
+    from skilladapt.cli import main as skilladapt_main
+
+    return skilladapt_main(["bench", *(sys.argv[1:] if argv is None else argv)])
 
 
 # --------------------------------------------------------------------------------------------
@@ -246,7 +294,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     wall = time.time() - t0
     label_order = [labels[m] for m in methods]
-    md_cmd = "python -m skilladapt.sim.experiments " + " ".join(shlex.quote(a) for a in _argv_of(args))
+    md_cmd = "skilladapt bench " + " ".join(shlex.quote(a) for a in _argv_of(args))
     if exp == "accuracy":
         summary: dict[str, Any] = acc.summarise(records)
         md = acc.tables(summary, label_order)

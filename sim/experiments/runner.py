@@ -35,7 +35,19 @@ _FINGERPRINTED = (
 #: command-line front ends: they parse arguments, prepare models and render tables, and a trial's
 #: outcome is fixed by its spec (its key) and the trial functions, so editing them leaves the cache valid
 _NOT_FINGERPRINTED = frozenset(
-    {"sim/cli.py", "sim/commands.py", "sim/experiments/cli.py", "sim/experiments/__main__.py", "skilladapt/cli.py"}
+    {
+        "sim/cli.py",
+        "sim/rig.py",
+        "sim/accuracy.py",
+        "sim/experiments/cli.py",
+        "sim/experiments/__main__.py",
+        "sim/experiments/report.py",
+        "skilladapt/cli.py",
+        "skilladapt/commands/__init__.py",
+        "skilladapt/commands/learn.py",
+        "skilladapt/commands/models.py",
+        "skilladapt/commands/rig.py",
+    }
 )
 _CODE: str | None = None
 

@@ -8,7 +8,7 @@ and relief at 0.60 m plus an offset in [-1, 1] cm, which is the target. The proj
 the reference ``(0.70 m - d) / 0.10 m``. It prints the held-out error and the slope of the
 prediction against the truth.
 
-Usage: .venv/bin/python scripts/depth_offset_check.py
+Usage: .venv/bin/python research/depth_offset_check.py (a study, not shipped: research/README.md)
 """
 
 from __future__ import annotations

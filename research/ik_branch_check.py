@@ -1,7 +1,7 @@
 """How far the simulated Sawyer can turn the held object about E y from the reference pose on its
 local IK branch (what a servo's small steps follow), before a joint reaches its limit.
 
-``python scripts/ik_branch_check.py [OBJECT]`` (default peg) prints, every 4°, whether the local IK
+``python research/ik_branch_check.py [OBJECT]`` (default peg) prints, every 4°, whether the local IK
 (seeded with the previous solution, no restarts) reaches ``T_world_ref · Ry(angle)``, the largest
 joint jump from the previous solution and the joint closest to a limit. Measured 2026-12-15 on the
 peg: from +48° joint 4 is at its limit, so a servo step beyond it needs another IK branch.

@@ -1,0 +1,323 @@
+"""``skilladapt collect | train | align | calibrate``: the learning pipeline's steps on any rig.
+
+* ``collect`` runs Algorithm 1: the empty-gripper collection (once per robot and modality) and the
+  object's (resumable: run it again after an interruption and it continues where it stopped);
+* ``train`` collects what is missing, then segments, trains f and g and calibrates the confidence;
+  it prints where the models are, how long each step took and what the calibration chose;
+* ``align`` aligns the grasp held now with the trained models and prints X with its confidence
+  (and, on a rig that knows the truth, such as the simulator, its error: evaluation only);
+* ``calibrate`` runs the confidence calibration of trained models again (the previous file kept
+  as ``confidence.prev.json``) and prints how many calibration alignments were right before and after.
+
+Each step goes through the rig (:mod:`skilladapt.commands.rig`): a rig that does a step its own way
+(the simulator's content-hashed caches) provides it; otherwise the step is the pipeline's function
+(:mod:`skilladapt.learning.pipeline`) on the rig's robot and camera.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from skilladapt.commands.rig import Rig
+from skilladapt.errors import SkillAdaptError
+from skilladapt.geometry import se3
+from skilladapt.geometry.metrics import transform_error
+from skilladapt.learning import pipeline
+from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
+from skilladapt.protocols import MODALITIES
+
+DEFAULT_MODELS_ROOT = Path("artifacts/models")
+DEVICES = ("cpu", "cuda", "auto")
+PREV_CONFIDENCE = "confidence.prev.json"
+
+
+# --------------------------------------------------------------------------------------------
+# the steps, through the rig's own version where it has one
+# --------------------------------------------------------------------------------------------
+
+
+def object_name(rig: Rig, name: str) -> str:
+    f = getattr(rig, "resolve_object", None)
+    return str(f(name)) if f is not None else name
+
+
+def model_dir(rig: Rig, obj: str, modality: str, preset: str, root: Path) -> Path:
+    f = getattr(rig, "model_dir", None)
+    if f is not None:
+        return Path(f(obj, modality, preset, root))
+    return Path(root) / obj / f"{modality}-{preset}" / "models"
+
+
+def models_ready(rig: Rig, model_dir: Path) -> bool:
+    """A bundle, complete (no model cut short by an opt-in training budget); the rig's own check if it has one."""
+    f = getattr(rig, "models_ready", None)
+    if f is not None:
+        return bool(f(model_dir))
+    if not (Path(model_dir) / BUNDLE).exists():
+        return False
+    try:
+        return bundle_complete(read_bundle(model_dir))
+    except SkillAdaptError:
+        return False
+
+
+def _config(preset: str, modality: str) -> pipeline.PipelineConfig:
+    cfg = pipeline.preset(preset)
+    cfg.collect.modality = modality
+    return cfg
+
+
+def ensure_datasets(rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool) -> tuple[Path, Path]:
+    f = getattr(rig, "ensure_datasets", None)
+    if f is not None:
+        eef, data = f(obj, modality, preset, root, progress)
+        return Path(eef), Path(data)
+    cfg = _config(preset, modality)
+    eef_dir, obj_dir = Path(root) / "eef" / modality, Path(root) / obj / f"data-{modality}"
+    for held, out in ((None, eef_dir), (obj, obj_dir)):
+        with rig.station(held, modality, "collect") as st:
+            common: dict[str, Any] = {
+                "config": cfg.collect,
+                "R_world_eef": st.reference_pose,
+                "move": st.move,
+                "progress": progress,
+                "rig": st.description,
+            }
+            if held is None:
+                pipeline.collect_eef(st.robot, st.camera, out, **common)
+            else:
+                pipeline.collect_object(st.robot, st.camera, out, object_name=held, **common)
+    return eef_dir, obj_dir
+
+
+def _calibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str) -> None:
+    with rig.station(obj, modality, "calibrate") as st:
+        pipeline.calibrate_confidence(mdir, st.robot, st.camera, n=_config(preset, modality).calibration_n)
+
+
+def ensure_models(rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool) -> Path:
+    f = getattr(rig, "ensure_models", None)
+    if f is not None:
+        return Path(f(obj, modality, preset, root, progress))
+    mdir = model_dir(rig, obj, modality, preset, root)
+    if not models_ready(rig, mdir):
+        eef_dir, obj_dir = ensure_datasets(rig, obj, modality, preset, root, progress)
+        cfg = _config(preset, modality)
+        pipeline.train_segmenters(obj_dir, eef_dir, mdir, config=cfg, progress=progress)
+        pipeline.train_alignment(obj_dir, mdir, config=cfg, progress=progress)
+    if not (mdir / CONFIDENCE).exists():
+        _calibrate(rig, mdir, obj, modality, preset)
+    return mdir
+
+
+def recalibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path) -> None:
+    """The confidence calibration again; the previous ``confidence.json`` is kept as ``confidence.prev.json``."""
+    conf = mdir / CONFIDENCE
+    if conf.exists():
+        os.replace(conf, mdir / PREV_CONFIDENCE)
+    f = getattr(rig, "recalibrate", None)
+    if f is not None:
+        f(mdir, obj, modality, preset, root)
+    else:
+        _calibrate(rig, mdir, obj, modality, preset)
+
+
+# --------------------------------------------------------------------------------------------
+# the commands
+# --------------------------------------------------------------------------------------------
+
+
+def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
+    """The core flags of one of the four commands (the rig adds its own)."""
+    p.add_argument(
+        "--object",
+        default="hammer",
+        help="the object held: a name the rig knows (default hammer; the simulator also takes a tool file)",
+    )
+    p.add_argument("--modality", default="rgb", choices=MODALITIES, help="the camera stream the models use")
+    p.add_argument(
+        "--preset",
+        default="default",
+        choices=sorted(pipeline.PRESETS),
+        help="tiny: a seconds-long smoke run; default: the demo's models; "
+        "wide: grasps up to 90° from the reference (4000 samples)",
+    )
+    p.add_argument(
+        "--models-root",
+        "--artifacts",
+        dest="artifacts",
+        metavar="DIR",
+        type=Path,
+        default=DEFAULT_MODELS_ROOT,
+        help=f"cache of datasets and models (default {DEFAULT_MODELS_ROOT})",
+    )
+    if command in ("train", "align", "calibrate"):
+        p.add_argument(
+            "--device",
+            default="cpu",
+            choices=DEVICES,
+            help="where the networks run: cpu, cuda, or auto (cuda when present)",
+        )
+    if command != "align":
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    if command == "align":
+        p.add_argument("--servo-budget", type=float, default=None, help="servoing budget, seconds of robot time")
+        p.add_argument("--json", type=Path, default=None, help="also write the result to this JSON file")
+
+
+def check_device(device: str) -> str:
+    """The torch device of ``--device``: cpu, or cuda when asked for and present."""
+    if device == "cpu":
+        return "cpu"
+    import torch
+
+    if torch.cuda.is_available():
+        return "cuda"
+    if device == "auto":
+        return "cpu"
+    raise SkillAdaptError("--device cuda: no CUDA device is available (torch.cuda.is_available() is False)")
+
+
+def collect(rig: Rig, args: argparse.Namespace) -> int:
+    from skilladapt.learning.dataset import Dataset
+
+    obj = object_name(rig, args.object)
+    eef_dir, obj_dir = ensure_datasets(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress)
+    for what, d in (("empty gripper", eef_dir), (obj, obj_dir)):
+        ds = Dataset.open(d, require_complete=True)
+        robot_s = float(ds.manifest.extra.get("robot_time_s", 0.0))
+        print(f"{what}: {len(ds)} samples ({ds.modality}) in {d}; {robot_s / 60:.1f} min of robot time")
+    return 0
+
+
+def _timings(mdir: Path) -> dict[str, Any]:
+    p = mdir / "timings.json"
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def train(rig: Rig, args: argparse.Namespace) -> int:
+    check_device(args.device)
+    obj = object_name(rig, args.object)
+    mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress)
+    t = _timings(mdir)
+    steps = ("collect_eef_s", "collect_object_s", "eef_segmenter_s", "segmenters_s", "alignment_s", "calibrate_s")
+    steps += ("collect_eef_robot_s", "collect_object_robot_s")  # the collections' robot time (not compute)
+    print(f"models: {mdir}")
+    if t:
+        print(
+            "time: "
+            + ", ".join(
+                f"{k.removesuffix('_s')} {t[k]:.0f} s"
+                + (" (reused)" if t.get(k.removesuffix("_s") + "_reused") else "")
+                for k in steps
+                if k in t
+            )
+        )
+    conf = json.loads((mdir / CONFIDENCE).read_text())
+    cal = conf.get("calibration", {})
+    print(f"confidence: {conf.get('source')}; servo models: {cal.get('servo_models', 'f->g')}")
+    report = getattr(rig, "train_report", None)
+    for line in report(mdir) if report is not None else []:
+        print(line)
+    return 0
+
+
+def _not_trained(args: argparse.Namespace, obj: str) -> int:
+    print(
+        f"no trained {args.modality} models of the {obj} (preset {args.preset}) under {args.artifacts}; "
+        f"run: skilladapt train --object {obj} --modality {args.modality} --preset {args.preset}"
+        + (f" --scene {args.scene}" if getattr(args, "scene", None) else "")
+    )
+    return 2
+
+
+def align(rig: Rig, args: argparse.Namespace) -> int:
+    check_device(args.device)
+    obj = object_name(rig, args.object)
+    mdir = model_dir(rig, obj, args.modality, args.preset, args.artifacts)
+    if not models_ready(rig, mdir):
+        return _not_trained(args, obj)
+    aligner = pipeline.load_aligner(mdir)
+    if args.servo_budget is not None:
+        aligner.config = replace(aligner.config, time_budget_s=float(args.servo_budget))
+    with rig.station(obj, args.modality, "align") as st:
+        robot = st.robot
+        t0 = robot.now()
+        try:
+            a = aligner.align(robot, st.camera)
+        except SkillAdaptError as e:
+            print(f"alignment refused: {type(e).__name__}: {e}")
+            return 2
+        robot_s = robot.now() - t0
+        truth = st.truth_X
+    print_alignment(a, aligner, robot_s, truth, obj, args)
+    return 0
+
+
+def print_alignment(a: Any, aligner: Any, robot_s: float, truth: Any, obj: str, args: argparse.Namespace) -> None:
+    xyz_rot = se3.to_xyz_rotvec(a.X_eef)
+    out: dict[str, Any] = {
+        "object": obj,
+        "modality": args.modality,
+        "X_eef": a.X_eef.tolist(),
+        "X_xyz_mm": (xyz_rot[:3] * 1000).tolist(),
+        "X_rotvec_deg": np.degrees(xyz_rot[3:]).tolist(),
+        "confidence": a.confidence,
+        "flags": list(a.info.get("flags", [])),
+        "servo_models": "f->g" if aligner.fine is not None else "f",
+        "robot_seconds": robot_s,
+    }
+    if truth is not None:
+        out["error_mm"], out["error_deg"] = transform_error(a.X_eef, truth)
+    t_mm, r_deg = np.round(out["X_xyz_mm"], 2).tolist(), np.round(out["X_rotvec_deg"], 2).tolist()
+    print(
+        f"X: translation {t_mm} mm, rotation {r_deg}° (rotation vector, EEF frame); confidence {a.confidence:.2f}"
+        + (f", flags {out['flags']}" if out["flags"] else "")
+    )
+    print(f"servo: {out['servo_models']}; {robot_s:.2f} s of robot time, the move to the reference pose included")
+    if truth is not None:
+        print(
+            f"error against the simulator's truth (evaluation only): {out['error_mm']:.2f} mm / {out['error_deg']:.2f}°"
+        )
+    if args.json is not None:
+        from skilladapt.io import atomic_write_json
+
+        atomic_write_json(args.json, out)
+
+
+def _calibration_summary(path: Path) -> str:
+    if not path.exists():
+        return "-"
+    c = json.loads(path.read_text()).get("calibration", {})
+    right = (
+        "UNCALIBRATED" if c.get("failed") else f"{c.get('n_good')}/{c.get('n')} right ({c.get('judged', 'absolute')})"
+    )
+    return f"{right}, servo {c.get('servo_models', '?')}"
+
+
+def calibrate(rig: Rig, args: argparse.Namespace) -> int:
+    check_device(args.device)
+    obj = object_name(rig, args.object)
+    mdir = model_dir(rig, obj, args.modality, args.preset, args.artifacts)
+    if not models_ready(rig, mdir):
+        return _not_trained(args, obj)
+    recalibrate(rig, mdir, obj, args.modality, args.preset, args.artifacts)
+    before, after = _calibration_summary(mdir / PREV_CONFIDENCE), _calibration_summary(mdir / CONFIDENCE)
+    print(f"{obj} {args.modality}: before: {before}  after: {after}")
+    print(f"models: {mdir} (the previous calibration kept as {PREV_CONFIDENCE})")
+    return 0
+
+
+COMMANDS = {
+    "collect": ("collect the self-supervised datasets (Algorithm 1) on the rig", collect),
+    "train": ("collect what is missing, segment, train f and g, calibrate the confidence", train),
+    "align": ("align the grasp held now with the trained models; print X and its confidence", align),
+    "calibrate": ("calibrate the confidence of trained models again; print before and after", calibrate),
+}

@@ -1,0 +1,251 @@
+"""``skilladapt models list | show | export``: the trained model sets under a models root.
+
+A model set is a directory holding a ``bundle.json`` (:mod:`skilladapt.learning.bundle`); ``list``
+finds every one under ``--models-root`` (any layout: the simulator's ``<object>/<modality>-<preset>-<hash>/models``
+or the core's ``<object>/<modality>-<preset>/models``) and prints its object, modality, preset and
+whether it is complete (every model trained to its planned steps, the confidence calibrated).
+``show`` prints one bundle; ``export`` copies one set's files (checkpoints and temporary files
+left out) into a folder or a ``.tar.gz`` archive to copy to a robot, where
+:func:`skilladapt.learning.pipeline.load_aligner` reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import tarfile
+from dataclasses import asdict, dataclass, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from skilladapt.errors import InvalidInputError, SkillAdaptError
+from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
+
+#: files a model set does not need on the robot (training checkpoints, superseded files, partial writes)
+_LEFT_OUT = (".ckpt.", ".prev", ".tmp", ".part")
+
+
+def _as_dict(bundle: Any) -> dict[str, Any]:
+    """The bundle as a JSON object (whatever type the bundle reader returns)."""
+    if isinstance(bundle, dict):
+        return bundle
+    for name in ("to_json", "as_dict", "to_dict"):
+        f = getattr(bundle, name, None)
+        if callable(f):
+            return dict(f())
+    if is_dataclass(bundle) and not isinstance(bundle, type):
+        return asdict(bundle)
+    return dict(vars(bundle))
+
+
+@dataclass
+class ModelSet:
+    path: Path
+    object: str
+    modality: str
+    preset: str
+    complete: bool
+    calibrated: bool
+    bytes: int
+    error: str | None = None
+
+    def selector(self) -> str:
+        return f"{self.object}:{self.modality}:{self.preset}"
+
+
+def _preset_of(path: Path, modality: str) -> str:
+    """``<modality>-<preset>[-<hash>]`` of the folder above ``models`` (the folder itself otherwise)."""
+    name = (path.parent if path.name == "models" else path).name
+    rest = name.removeprefix(f"{modality}-")
+    parts = rest.split("-")
+    if len(parts) > 1 and len(parts[-1]) == 8 and all(c in "0123456789abcdef" for c in parts[-1]):
+        parts = parts[:-1]  # the simulator's config hash
+    return "-".join(parts) or "?"
+
+
+def _size(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.iterdir() if f.is_file() and not f.is_symlink())
+
+
+def describe(path: Path) -> ModelSet:
+    path = Path(path)
+    try:
+        b = _as_dict(read_bundle(path))
+    except SkillAdaptError as exc:
+        return ModelSet(path, "?", "?", "?", False, False, 0, error=str(exc))
+    modality = str(b.get("modality", "?"))
+    calibrated = (path / CONFIDENCE).exists()
+    return ModelSet(
+        path,
+        str(b.get("object", "?")),
+        modality,
+        _preset_of(path, modality),
+        bundle_complete(b) and calibrated,
+        calibrated,
+        _size(path),
+    )
+
+
+def find(root: Path) -> list[ModelSet]:
+    """Every model set under ``root`` (sorted by object, modality, preset, path)."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    found = [describe(b.parent) for b in root.rglob(BUNDLE) if ".tmp" not in b.parent.as_posix()]
+    return sorted(found, key=lambda m: (m.object, m.modality, m.preset, str(m.path)))
+
+
+def select(root: Path, model: str) -> ModelSet:
+    """A model set by path, or by ``OBJECT[:MODALITY[:PRESET]]`` (the one complete match under ``root``)."""
+    p = Path(model)
+    if (p / BUNDLE).exists():
+        return describe(p)
+    if (p / "models" / BUNDLE).exists():
+        return describe(p / "models")
+    want = model.split(":")
+    if len(want) > 3:
+        raise InvalidInputError(f"{model!r}: expected a model directory or OBJECT[:MODALITY[:PRESET]]")
+    keys = ("object", "modality", "preset")
+    hits = [m for m in find(root) if all(getattr(m, k) == v for k, v in zip(keys, want, strict=False) if v)]
+    complete = [m for m in hits if m.complete]
+    hits = complete or hits
+    if not hits:
+        raise InvalidInputError(
+            f"no model set {model!r} under {root}; see: skilladapt models list --models-root {root}"
+        )
+    if len(hits) > 1:
+        listing = "\n".join(f"  {m.selector()}  {m.path}" for m in hits)
+        raise InvalidInputError(f"{model!r} matches {len(hits)} model sets under {root}; name one:\n{listing}")
+    return hits[0]
+
+
+def _fmt_bytes(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.0f} kB"
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    sets = find(args.models_root)
+    if args.json:
+        print(json.dumps([asdict(m) | {"path": str(m.path)} for m in sets], indent=1))
+        return 0
+    if not sets:
+        print(f"no model sets under {args.models_root}")
+        return 0
+    print(f"{'object':14s} {'modality':8s} {'preset':8s} {'state':12s} {'size':>9s}  path")
+    for m in sets:
+        state = (
+            "unreadable"
+            if m.error
+            else "complete"
+            if m.complete
+            else "uncalibrated"
+            if not m.calibrated
+            else "incomplete"
+        )
+        print(f"{m.object:14s} {m.modality:8s} {m.preset:8s} {state:12s} {_fmt_bytes(m.bytes):>9s}  {m.path}")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    m = select(args.models_root, args.model)
+    if m.error:
+        print(f"{m.path}: {m.error}")
+        return 2
+    b = _as_dict(read_bundle(m.path))
+    if args.json:
+        print(json.dumps({"path": str(m.path), "complete": m.complete, "bundle": b}, indent=1, default=str))
+        return 0
+    print(f"{m.path}")
+    print(f"object {m.object}, modality {m.modality}, preset {m.preset}; complete: {'yes' if m.complete else 'no'}")
+    for key in ("segmenter", "eef_segmenter", "coarse", "fine", "use_fine", "symmetry", "servo"):
+        if key in b:
+            print(f"  {key}: {json.dumps(b[key], default=str)}")
+    conf = m.path / CONFIDENCE
+    if conf.exists():
+        c = json.loads(conf.read_text())
+        cal = c.get("calibration", {})
+        print(f"  confidence: {c.get('source')}; servo models {cal.get('servo_models', 'f->g')}")
+    print("files:")
+    for f in sorted(m.path.iterdir()):
+        if f.is_file():
+            print(f"  {f.name:40s} {_fmt_bytes(f.stat().st_size):>9s}")
+    return 0
+
+
+def _files(path: Path) -> list[Path]:
+    return [
+        f
+        for f in sorted(path.iterdir())
+        if f.is_file() and not f.is_symlink() and not any(s in f.name for s in _LEFT_OUT)
+    ]
+
+
+def export(m: ModelSet, dest: Path, *, force: bool = False) -> Path:
+    """Copy a model set to ``dest``: a folder, or an archive when ``dest`` ends in ``.tar.gz`` / ``.tgz``."""
+    if m.error:
+        raise InvalidInputError(f"{m.path}: {m.error}")
+    if not m.complete and not force:
+        raise InvalidInputError(f"{m.path} is not complete (training cut short or not calibrated); --force exports it")
+    dest = Path(dest)
+    if dest.exists() and not force:
+        raise InvalidInputError(f"{dest} exists; remove it or pass --force")
+    files = _files(m.path)
+    name = f"{m.object}-{m.modality}-{m.preset}"
+    if dest.name.endswith((".tar.gz", ".tgz")):
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dest.with_name(dest.name + ".part")
+        with tarfile.open(tmp, "w:gz") as tar:
+            for f in files:
+                tar.add(f, arcname=f"{name}/{f.name}", recursive=False)
+        tmp.replace(dest)
+        return dest
+    if dest.exists():
+        shutil.rmtree(dest)
+    tmp = dest.with_name(dest.name + ".part")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for f in files:
+        shutil.copy2(f, tmp / f.name)
+    tmp.rename(dest)
+    return dest
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    m = select(args.models_root, args.model)
+    out = export(m, args.to, force=args.force)
+    print(f"exported {m.selector()} ({m.path}) to {out}: load it with skilladapt.learning.pipeline.load_aligner")
+    return 0
+
+
+def register(sub: Any, default_root: Path) -> None:
+    p = sub.add_parser("models", help="list, show or export trained model sets", description=__doc__.splitlines()[0])
+    ms = p.add_subparsers(dest="models_cmd", metavar="ACTION", required=True)
+
+    def root(q: argparse.ArgumentParser) -> None:
+        q.add_argument(
+            "--models-root",
+            "--artifacts",
+            dest="models_root",
+            metavar="DIR",
+            type=Path,
+            default=default_root,
+            help=f"where the model sets are (default {default_root})",
+        )
+
+    q = ms.add_parser("list", help="every model set under the models root: object, modality, preset, state")
+    root(q)
+    q.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    q.set_defaults(func=cmd_list)
+    model_help = "a model directory, or OBJECT[:MODALITY[:PRESET]] of one listed by: skilladapt models list"
+    q = ms.add_parser("show", help="one model set: its bundle, calibration and files")
+    q.add_argument("model", help=model_help)
+    root(q)
+    q.add_argument("--json", action="store_true", help="print the bundle as JSON")
+    q.set_defaults(func=cmd_show)
+    q = ms.add_parser("export", help="copy one model set to a folder or a .tar.gz archive (for a robot)")
+    q.add_argument("model", help=model_help)
+    q.add_argument("--to", type=Path, required=True, help="destination folder, or an archive path ending in .tar.gz")
+    root(q)
+    q.add_argument("--force", action="store_true", help="overwrite the destination; export an incomplete set")
+    q.set_defaults(func=cmd_export)
