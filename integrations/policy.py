@@ -19,22 +19,29 @@ from typing import Any
 
 import numpy as np
 
-from skilladapt.adaptation.adapter import COMMAND_KINDS, AdaptedPolicy, CommandKind, GraspAdapter
+from skilladapt.adaptation.adapter import AdaptedPolicy, GraspAdapter
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
+from skilladapt.geometry.commands import COMMAND_KINDS, CommandKind, command_kind
 from skilladapt.safety import DEFAULT_GUARD, MissingActionKeyError
 
 Policy = Callable[[Mapping[str, Any]], Any]
 
 
+#: ``pose_layout`` names: the observation's pose as a command kind of :mod:`skilladapt.geometry.commands`
+#: (``"matrix"`` is this decorator's older name for ``"pose"``).
+_POSE_KINDS = {"matrix": "pose", "pose": "pose", "xyz_rotvec": "xyz_rotvec"}
+
+
 def _pose_from_obs(value: Any, layout: str, key: str) -> np.ndarray:
-    if layout == "matrix":
+    kind = command_kind(_POSE_KINDS[layout])
+    if kind.shape == (4, 4):
         return se3.check_rigid(value, f"observation[{key!r}]")
-    return se3.from_xyz_rotvec(se3.check_vector(value, 6, f"observation[{key!r}]"))
+    return kind.to_pose(se3.check_vector(value, 6, f"observation[{key!r}]"))
 
 
 def _pose_to_obs(T: np.ndarray, layout: str) -> np.ndarray:
-    return T if layout == "matrix" else se3.to_xyz_rotvec(T)
+    return command_kind(_POSE_KINDS[layout]).from_pose(T)
 
 
 def grasp_adapted(
@@ -49,17 +56,17 @@ def grasp_adapted(
 ) -> Callable[[Policy], Policy]:
     """Decorator: adapt a dict-observation policy to the grasp held now.
 
-    ``pose_key``: where the measured EEF pose is in the observation; ``pose_layout``: ``"matrix"``
-    (4x4) or ``"xyz_rotvec"`` (6-vector). ``action_key``: the EEF command inside an action dict
-    (``None``: the policy returns the command itself). ``command``: the command's kind (see
-    :data:`skilladapt.adaptation.adapter.COMMAND_KINDS`); chunks with a leading dimension are mapped whole.
+    ``pose_key``: where the measured EEF pose is in the observation; ``pose_layout``: its command
+    kind, ``"matrix"`` (4x4, the kind ``"pose"``) or ``"xyz_rotvec"`` (6-vector). ``action_key``: the EEF
+    command inside an action dict (``None``: the policy returns the command itself). ``command``: the
+    command's kind (:mod:`skilladapt.geometry.commands`, :data:`~skilladapt.geometry.commands.COMMAND_KINDS`);
+    chunks with a leading dimension are mapped whole.
     ``guard``: as :class:`skilladapt.adaptation.adapter.AdaptedPolicy` (a guard by default; ``None`` disables it, with
     a warning). A missing observation or action key is a refusal: it raises and latches the guard.
     """
-    if pose_layout not in ("matrix", "xyz_rotvec"):
+    if pose_layout not in _POSE_KINDS:
         raise InvalidInputError(f"pose_layout must be 'matrix' or 'xyz_rotvec'; got {pose_layout!r}")
-    if command not in COMMAND_KINDS:
-        raise InvalidInputError(f"unknown command kind {command!r}; expected one of {', '.join(COMMAND_KINDS)}")
+    command_kind(command, allowed=COMMAND_KINDS)  # an unknown kind is refused here
 
     def deco(policy: Policy) -> Policy:
         rest: dict[str, Any] = {}  # the non-EEF part of the last action, passed through

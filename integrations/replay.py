@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
+from skilladapt.geometry.commands import resolve_correction
 from skilladapt.protocols import Robot
 from skilladapt.safety import (
     DEFAULT_GUARD,
@@ -129,32 +130,42 @@ def _resolve_C(C_eef: Any, robot: Robot, guard: Any, expect: Expect | None = Non
     max_age = guard.limits.max_correction_age_s if guard is not None else SafetyLimits().max_correction_age_s
     if e.max_age_s is not None:
         max_age = min(max_age, float(e.max_age_s))
-    try:
-        if hasattr(C_eef, "C_eef") and callable(getattr(C_eef, "stamp", None)):  # an adapter Correction
-            C_eef.check(now=robot.now())
-            C_eef = C_eef.stamp()
-            max_age = min(max_age, float(getattr(C_eef, "max_age_s", max_age)))
-        if isinstance(C_eef, CorrectionStamp):
-            return validate_correction(
-                C_eef,
-                expected_object=C_eef.object if e.object is None else e.object,
-                expected_grasp_id=C_eef.grasp_id if e.grasp_id is None else e.grasp_id,
-                now=robot.now(),
-                max_age_s=max_age,
-                bounds=e.bounds,
-                min_confidence=e.min_confidence,
-            )
+
+    def check(c: Any) -> F64 | None:
+        """A Correction (checked, then stamped) or a stamp: validated as a stamp; other objects: as matrices."""
+        age = max_age
+        if callable(getattr(c, "stamp", None)):  # an adapter Correction
+            c.check(now=robot.now())
+            c = c.stamp()
+            age = min(age, float(getattr(c, "max_age_s", age)))
+        if not isinstance(c, CorrectionStamp):
+            return validate(c)
+        return validate_correction(
+            c,
+            expected_object=c.object if e.object is None else e.object,
+            expected_grasp_id=c.grasp_id if e.grasp_id is None else e.grasp_id,
+            now=robot.now(),
+            max_age_s=age,
+            bounds=e.bounds,
+            min_confidence=e.min_confidence,
+        )
+
+    def validate(c: Any) -> F64:
+        """A bare matrix: rigid, in range; it carries no object, grasp, time or confidence to check."""
         if e.object is not None or e.grasp_id is not None or e.min_confidence is not None:
             raise MissingCorrectionError(
-                f"a bare {type(C_eef).__name__} carries no object, grasp, time or confidence; expected a Correction "
+                f"a bare {type(c).__name__} carries no object, grasp, time or confidence; expected a Correction "
                 "or a CorrectionStamp for these checks"
             )
-        C = validate_pose(C_eef, "C_eef (corrective transform)")
+        C = validate_pose(c, "C_eef (corrective transform)")
         if e.bounds is not None:
             why = e.bounds.violation(C)
             if why is not None:
                 raise CorrectionOutOfRangeError(f"C_eef is outside the trained range: {why}")
         return C
+
+    try:
+        return resolve_correction(C_eef, check=check, validate=validate, call=False)
     except UnsafeCommandError as exc:
         if guard is not None:
             guard.refuse(exc)

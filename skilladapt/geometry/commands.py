@@ -258,18 +258,22 @@ def untorch(x: object) -> object:
 def resolve_correction(
     source: CorrectionSource,
     *,
-    check: Callable[[Any], None] | None = None,
+    check: Callable[[Any], F64 | None] | None = None,
+    validate: Callable[[Any], F64] | None = None,
     call: bool = True,
 ) -> F64:
-    """The current ``C_eef`` (a checked rigid 4x4 float64) from a correction source.
+    """The current ``C_eef`` (a checked rigid 4x4 float64) from a correction source: the one resolver of
+    the replays and the LeRobot steps.
 
     ``source``: a 4x4 (numpy, list or torch tensor), an object with ``C_eef`` (an adapter
-    :class:`~skilladapt.adaptation.adapter.Correction`), or — with ``call`` — a zero-argument callable
-    returning either. An object with ``C_eef`` is checked before use: by ``check(obj)`` when given,
-    else by its own ``check()`` (confidence, age, trained range). Raises
-    :class:`~skilladapt.errors.NoSkillGraspError` when there is none (``None``, or a callable returning
-    ``None``) and :class:`~skilladapt.errors.InvalidTransformError` / :class:`~skilladapt.errors.ShapeError`
-    if it is not a rigid 4x4 transform.
+    :class:`~skilladapt.adaptation.adapter.Correction`, a :class:`~skilladapt.safety.CorrectionStamp`),
+    or — with ``call`` — a zero-argument callable returning either. An object with ``C_eef`` is checked
+    before use: by ``check(obj)`` when given (which may return the validated ``C`` itself), else by its
+    own ``check()`` (confidence, age, trained range). The matrix is then validated by ``validate``
+    (default :func:`skilladapt.geometry.se3.check_rigid`). Raises :class:`~skilladapt.errors.NoSkillGraspError`
+    when there is none (``None``, or a callable returning ``None``) and, by default,
+    :class:`~skilladapt.errors.InvalidTransformError` / :class:`~skilladapt.errors.ShapeError` if it is
+    not a rigid 4x4 transform.
     """
     if source is None:
         raise NoSkillGraspError(
@@ -277,9 +281,11 @@ def resolve_correction(
             "correction=<4x4 C_eef or a zero-argument callable returning it>"
         )
     C = source() if call and callable(source) else source
-    if hasattr(C, "C_eef"):  # an adapter Correction: checked (confidence, age, range) before use
+    if hasattr(C, "C_eef"):  # a Correction: checked (confidence, age, range) before use
         if check is not None:
-            check(C)
+            checked = check(C)
+            if checked is not None:
+                return checked
         else:
             own = getattr(C, "check", None)
             if not callable(own):
@@ -293,4 +299,7 @@ def resolve_correction(
             "the correction source returned None: the skill grasp or the deployment grasp has not been "
             "recorded yet, so there is no corrective transform C to adapt commands with"
         )
-    return se3.check_rigid(cast(ArrayLike, untorch(C)), "C_eef (corrective transform)")
+    C = untorch(C)
+    if validate is not None:
+        return validate(C)
+    return se3.check_rigid(cast(ArrayLike, C), "C_eef (corrective transform)")

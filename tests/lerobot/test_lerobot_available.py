@@ -23,4 +23,6 @@ def test_lerobot_is_0_4_x() -> None:
 
     import skilladapt.integrations.lerobot as integration
 
-    assert integration.EEFActionCorrectionStep.__module__ == "skilladapt.integrations.lerobot"
+    assert integration.EEFActionCorrectionStep.__module__ == "skilladapt.integrations.lerobot.steps"
+    assert integration.adapt_policy.__module__ == "skilladapt.integrations.lerobot.wrapper"
+    assert integration.map_eef_actions.__module__ == "skilladapt.integrations.lerobot.mapping"

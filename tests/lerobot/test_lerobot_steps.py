@@ -149,7 +149,7 @@ def test_steps_are_registered_by_name(name: str, cls: type) -> None:
 def test_reimporting_the_module_keeps_one_registration() -> None:
     import importlib
 
-    import skilladapt.integrations.lerobot as mod
+    import skilladapt.integrations.lerobot.steps as mod
 
     names_before = sorted(n for n in ProcessorStepRegistry.list() if n.startswith("skilladapt_"))
     importlib.reload(mod)
