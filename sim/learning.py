@@ -27,18 +27,19 @@ import os
 import shutil
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
+from skilladapt.errors import InvalidInputError, SegmentationQualityError
 from skilladapt.geometry import se3
 from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.io import atomic_write_json
 from skilladapt.learning import pipeline
+from skilladapt.learning.bundle import BUNDLE, bundle_member, read_bundle, write_bundle
 from skilladapt.protocols import Frame
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
@@ -238,13 +239,12 @@ def _timed(timings: dict[str, float], key: str, fn: Callable[[], Any]) -> Any:
     return out
 
 
-def _update_servo(bundle: Path, cfg: pipeline.PipelineConfig) -> None:
+def _update_servo(model_dir: Path, cfg: pipeline.PipelineConfig) -> None:
     """The servo settings are not learned: a cached bundle takes the preset's current ones."""
-    b = json.loads(bundle.read_text())
+    b = read_bundle(model_dir)
     servo = json.loads(json.dumps(asdict(cfg.servo)))
-    if b.get("servo") != servo:
-        b["servo"] = servo
-        atomic_write_json(bundle, b)
+    if b.servo != servo:
+        write_bundle(model_dir, replace(b, servo=servo))
 
 
 def torch_threads_for_load() -> int:
@@ -264,8 +264,8 @@ def torch_threads_for_load() -> int:
 
 def models_ready(paths: ModelPaths) -> bool:
     """A finished model dir: a bundle, and nothing in it cut short by an opt-in training budget."""
-    b = paths.models / pipeline.BUNDLE
-    return b.exists() and pipeline.bundle_complete(pipeline.read_bundle(paths.models)) and _complete(paths.models)
+    b = paths.models / BUNDLE
+    return b.exists() and read_bundle(paths.models).complete and _complete(paths.models)
 
 
 def _complete(folder: Path, names: Iterable[str] = ()) -> bool:
@@ -319,7 +319,7 @@ def ensure_models(
     scene = scene or SceneConfig()
     cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     if models_ready(paths):
-        _update_servo(paths.models / pipeline.BUNDLE, cfg)
+        _update_servo(paths.models, cfg)
         _finish(paths, object_name, modality, scene, cfg)  # models made before these steps existed
         return paths.models
     import torch
@@ -374,7 +374,7 @@ def _ensure(
             robot, camera = protocol_rig(
                 SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
             )
-            common = {
+            common: dict[str, Any] = {
                 "config": cfg.collect,
                 "R_world_eef": world.T_world_ref,
                 "move": robot.teleport_eef_to,
@@ -563,11 +563,10 @@ def object_segmenter(model_dir: Path) -> Callable[[Frame], NDArray[np.bool_]]:
     from skilladapt.learning.segment.train import Segmenter
 
     model_dir = Path(model_dir)
-    try:
-        b = json.loads((model_dir / pipeline.BUNDLE).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CorruptStateError(f"{model_dir} has no readable {pipeline.BUNDLE}: {exc}") from exc
-    seg = Segmenter.load(model_dir / b["segmenter"], role="object", object_name=b["object"], modality=b["modality"])
+    b = read_bundle(model_dir)
+    seg = Segmenter.load(
+        bundle_member(model_dir, b.segmenter, "segmenter"), role="object", object_name=b.object, modality=b.modality
+    )
     return seg.predict
 
 

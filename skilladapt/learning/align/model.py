@@ -25,6 +25,7 @@ from torch.nn import functional as F  # noqa: N812
 
 from skilladapt.errors import CorruptStateError, InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
+from skilladapt.learning.device import resolve_device
 from skilladapt.learning.modelio import InputSpec, load_model, save_model
 from skilladapt.learning.nn import ConvBlock
 from skilladapt.learning.ranges import Ranges
@@ -41,8 +42,8 @@ class CoordConvBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         n, _, h, w = x.shape
-        ys = torch.linspace(-1, 1, h, dtype=x.dtype).view(1, 1, h, 1).expand(n, 1, h, w)
-        xs = torch.linspace(-1, 1, w, dtype=x.dtype).view(1, 1, 1, w).expand(n, 1, h, w)
+        ys = torch.linspace(-1, 1, h, dtype=x.dtype, device=x.device).view(1, 1, h, 1).expand(n, 1, h, w)
+        xs = torch.linspace(-1, 1, w, dtype=x.dtype, device=x.device).view(1, 1, 1, w).expand(n, 1, h, w)
         return self.block(torch.cat([x, ys, xs], dim=1))
 
 
@@ -179,6 +180,7 @@ class AlignmentModel:
         stats: dict[str, Any] | None = None,
     ) -> None:
         self.net = net.eval()
+        self.device = next(net.parameters()).device  # where it runs (load(device=...), the training's)
         self.spec = spec
         self.ranges = ranges
         self.scales = label_scales(ranges)
@@ -194,7 +196,7 @@ class AlignmentModel:
             raise InvalidInputError(
                 f"alignment input must be (n, {self.spec.channels}, {self.spec.size}, {self.spec.size}); got {x.shape}"
             )
-        y = self.net(torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))).numpy()
+        y = self.net(torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(self.device)).cpu().numpy()
         return outputs_to_alignment(y, self.scales)
 
     def predict(self, frame: Frame, object_mask: NDArray[np.bool_]) -> F64:
@@ -226,13 +228,18 @@ class AlignmentModel:
         modality: str | None = None,
         role: str | None = None,
         input_spec: InputSpec | None = None,
+        device: str | torch.device | None = None,
     ) -> AlignmentModel:
+        """A saved alignment model, verified (:func:`~skilladapt.learning.modelio.load_model`), on
+        ``device`` (:func:`~skilladapt.learning.device.resolve_device`; default the CPU)."""
+        dev = resolve_device(device)
         state, m = load_model(path, kind="align", object_name=object_name, modality=modality, input_spec=input_spec)
         if role is not None and m.get("role") != role:
             raise InvalidInputError(f"alignment model {path} is the {m.get('role')!r} model, not {role!r}")
         try:
             net = AlignNet(AlignArch.from_json(m["arch"]))
             net.load_state_dict(state)
+            net.to(dev)
             return AlignmentModel(
                 net,
                 InputSpec.from_json(m["input"]),

@@ -56,6 +56,7 @@ from skilladapt.learning.checkpoint import (
     with_prefix,
 )
 from skilladapt.learning.dataset import Samples
+from skilladapt.learning.device import resolve_device
 from skilladapt.learning.modelio import InputSpec
 from skilladapt.learning.ranges import Ranges
 from skilladapt.types import F64
@@ -201,6 +202,7 @@ def train_alignment_model(
     config: AlignTrainConfig,
     checkpoint: Path | None = None,
     progress: bool = True,
+    device: str | torch.device | None = None,
 ) -> AlignmentModel:
     """Train one alignment model (f or g) on a :class:`TrainingSet`; resumes from ``checkpoint``.
 
@@ -209,7 +211,10 @@ def train_alignment_model(
     ending in ``.ckpt`` is an old pickled checkpoint and is deleted unread. A checkpoint of another
     configuration or a damaged one is ignored (with a warning): training starts afresh.
     ``config.budget_s`` (opt-in) stops training after that many seconds; the model's stats then say
-    ``complete: False``."""
+    ``complete: False``. ``device``: where the network trains
+    (:func:`~skilladapt.learning.device.resolve_device`; default the CPU); the batches are drawn and
+    augmented on the CPU either way, so the random draws do not depend on the device."""
+    dev = resolve_device(device)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     n = len(ts.x)
@@ -225,7 +230,7 @@ def train_alignment_model(
     EEF = torch.from_numpy(ts.eef_ref)
     n_rgb = 3 if ts.spec.modality in ("rgb", "rgbd") else 0
     arch = AlignArch(ts.spec.channels, config.size, tuple(config.widths), config.hidden, config.separate)
-    net = AlignNet(arch)
+    net = AlignNet(arch).to(dev)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     bgs = _backgrounds(config) if n_rgb else None
     g = torch.Generator().manual_seed(config.seed)
@@ -266,12 +271,12 @@ def train_alignment_model(
         }
         save_checkpoint(Path(checkpoint), tensors, meta)
 
-    Xv = test_time_input(X[val].float(), OBJ[val], EEF)
+    Xv = test_time_input(X[val].float(), OBJ[val], EEF).to(dev)
 
     def validate() -> tuple[float, F64]:
         net.eval()
         with torch.no_grad():
-            out = torch.cat([net(Xv[i : i + 128]) for i in range(0, len(Xv), 128)]).numpy()
+            out = torch.cat([net(Xv[i : i + 128]) for i in range(0, len(Xv), 128)]).cpu().numpy()
         net.train()
         return float(np.abs(out - Y[val].numpy()).mean()), out
 
@@ -294,7 +299,7 @@ def train_alignment_model(
                 pg["lr"] = config.lr * _lr_factor(prog)
             idx = torch.from_numpy(order[b * config.batch : (b + 1) * config.batch])
             xb = augment_batch(X[idx].float(), OBJ[idx], EEF, bgs, n_rgb, config.augment, g)
-            loss = F.smooth_l1_loss(net(xb), Y[idx], beta=config.smooth_l1_beta)
+            loss = F.smooth_l1_loss(net(xb.to(dev)), Y[idx].to(dev), beta=config.smooth_l1_beta)
             opt.zero_grad()
             loss.backward()
             opt.step()

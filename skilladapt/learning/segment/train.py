@@ -44,6 +44,7 @@ from tqdm.auto import tqdm
 
 from skilladapt.errors import CorruptStateError, InvalidInputError, SegmentationQualityError
 from skilladapt.learning.dataset import Dataset, Samples
+from skilladapt.learning.device import resolve_device
 from skilladapt.learning.modelio import InputSpec, load_model, save_model
 from skilladapt.learning.segment.flow import changed, clean_mask, dataset_masks, iou
 from skilladapt.learning.segment.unet import UNet
@@ -77,6 +78,7 @@ class Segmenter:
 
     def __init__(self, net: UNet, spec: InputSpec, role: str, object_name: str, stats: dict[str, Any] | None = None):
         self.net = net.eval()
+        self.device = next(net.parameters()).device  # where it runs (load(device=...), the training's)
         self.spec = spec
         self.role = role
         self.object_name = object_name
@@ -88,7 +90,8 @@ class Segmenter:
         """Probabilities (n, size, size) for prepared inputs (n, C, size, size)."""
         out = []
         for i in range(0, len(x), 64):
-            out.append(torch.sigmoid(self.net(torch.from_numpy(np.ascontiguousarray(x[i : i + 64]))))[:, 0].numpy())
+            xb = torch.from_numpy(np.ascontiguousarray(x[i : i + 64])).to(self.device)
+            out.append(torch.sigmoid(self.net(xb))[:, 0].cpu().numpy())
         return np.concatenate(out, 0)
 
     def predict(self, frame: Frame) -> Mask:
@@ -113,8 +116,16 @@ class Segmenter:
 
     @staticmethod
     def load(
-        path: Path, *, role: str | None = None, object_name: str | None = None, modality: str | None = None
+        path: Path,
+        *,
+        role: str | None = None,
+        object_name: str | None = None,
+        modality: str | None = None,
+        device: str | torch.device | None = None,
     ) -> Segmenter:
+        """A saved segmenter, verified (:func:`~skilladapt.learning.modelio.load_model`), on ``device``
+        (:func:`~skilladapt.learning.device.resolve_device`; default the CPU)."""
+        dev = resolve_device(device)
         state, m = load_model(path, kind="segmenter", object_name=object_name, modality=modality)
         if role is not None and m.get("role") != role:
             raise InvalidInputError(f"segmenter {path} is a {m.get('role')!r} segmenter, not {role!r}")
@@ -122,6 +133,7 @@ class Segmenter:
             arch = m["arch"]
             net = UNet(int(arch["in_channels"]), tuple(int(w) for w in arch["widths"]))
             net.load_state_dict(state)
+            net.to(dev)
             spec = InputSpec.from_json(m["input"])
             return Segmenter(net, spec, str(m["role"]), str(m["object"]), m.get("training"))
         except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
@@ -165,16 +177,24 @@ def _jitter(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
 
 
 def fit_unet(
-    x: NDArray[np.float32], y: Mask, config: SegmenterConfig, desc: str = "segmenter", progress: bool = True
+    x: NDArray[np.float32],
+    y: Mask,
+    config: SegmenterConfig,
+    desc: str = "segmenter",
+    progress: bool = True,
+    device: str | torch.device | None = None,
 ) -> tuple[UNet, dict[str, Any]]:
-    """Train a UNet on prepared inputs ``x`` (n, C, s, s) and targets ``y`` (n, s, s)."""
+    """Train a UNet on prepared inputs ``x`` (n, C, s, s) and targets ``y`` (n, s, s), on ``device``
+    (:func:`~skilladapt.learning.device.resolve_device`; default the CPU). The batches are drawn and
+    augmented on the CPU either way, so the random draws do not depend on the device."""
+    dev = resolve_device(device)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     n = len(x)
     n_val = max(1, round(config.val_fraction * n)) if n >= 10 else 0
     perm = rng.permutation(n)
     val, tr = perm[:n_val], perm[n_val:]
-    net = UNet(x.shape[1], config.widths)
+    net = UNet(x.shape[1], config.widths).to(dev)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=config.lr, total_steps=config.steps, pct_start=0.1)
     X = torch.from_numpy(x)
@@ -190,6 +210,7 @@ def fit_unet(
         xb, yb = _jitter(X[idx], g), Y[idx]
         if rng.random() < 0.5:
             xb, yb = xb.flip(-1), yb.flip(-1)
+        xb, yb = xb.to(dev), yb.to(dev)
         logits = net(xb)
         p = torch.sigmoid(logits)
         dice = 1 - (2 * (p * yb).sum((1, 2, 3)) + 1) / (p.sum((1, 2, 3)) + yb.sum((1, 2, 3)) + 1)
@@ -227,7 +248,7 @@ def fit_unet(
     }
     if n_val:
         with torch.no_grad():
-            pv = torch.sigmoid(net(X[torch.from_numpy(val)]))[:, 0].numpy() > 0.5
+            pv = torch.sigmoid(net(X[torch.from_numpy(val)].to(dev)))[:, 0].cpu().numpy() > 0.5
         stats["val_iou_vs_targets"] = float(np.mean([iou(pv[i], y[val[i]]) for i in range(n_val)]))
     return net, stats
 
@@ -242,9 +263,12 @@ def _small_masks(masks: Mask, spec: InputSpec) -> Mask:
 
 
 def train_eef_segmenter(
-    eef_dataset: Dataset, config: SegmenterConfig | None = None, progress: bool = True
+    eef_dataset: Dataset,
+    config: SegmenterConfig | None = None,
+    progress: bool = True,
+    device: str | torch.device | None = None,
 ) -> Segmenter:
-    """EEF segmenter from an EEF-only dataset (no object in the gripper)."""
+    """EEF segmenter from an EEF-only dataset (no object in the gripper), trained on ``device``."""
     config = config or SegmenterConfig()
     if eef_dataset.manifest.kind != "eef":
         raise InvalidInputError(
@@ -253,7 +277,8 @@ def train_eef_segmenter(
     samples = eef_dataset.load()
     masks = dataset_masks(primary_images(samples), n_partners=config.n_partners, seed=config.seed)
     spec = _spec(eef_dataset, samples, config)
-    net, stats = fit_unet(prepare_all(samples, spec), _small_masks(masks, spec), config, "EEF segmenter", progress)
+    x, y = prepare_all(samples, spec), _small_masks(masks, spec)
+    net, stats = fit_unet(x, y, config, "EEF segmenter", progress, device)
     stats["dataset"] = str(eef_dataset.root)
     return Segmenter(net, spec, "eef", "eef", stats)
 
@@ -377,12 +402,14 @@ def train_object_segmenter(
     config: SegmenterConfig | None = None,
     progress: bool = True,
     eef_dataset: Dataset | None = None,
+    device: str | torch.device | None = None,
 ) -> tuple[Segmenter, Mask]:
     """Object segmenter; also returns the (camera-sized) target masks it was trained on.
 
     With ``eef_dataset`` (the EEF-only collection of the same displacement sequence) the targets
     are paired differences; samples without a partner fall back on subtracting ``eef``'s masks.
-    Raises :class:`SegmentationQualityError` when the result is unusable (:func:`check_segmentation`)."""
+    Raises :class:`SegmentationQualityError` when the result is unusable (:func:`check_segmentation`).
+    ``device``: where it trains (:func:`~skilladapt.learning.device.resolve_device`; default the CPU)."""
     config = config or SegmenterConfig()
     if object_dataset.manifest.kind != "object":
         raise InvalidInputError(f"{object_dataset.root} is a {object_dataset.manifest.kind!r} dataset, not 'object'")
@@ -403,7 +430,8 @@ def train_object_segmenter(
     samples = object_dataset.load()
     targets, info = object_masks(samples, eef, config, eef_samples)
     spec = _spec(object_dataset, samples, config)
-    net, stats = fit_unet(prepare_all(samples, spec), _small_masks(targets, spec), config, "object segmenter", progress)
+    x, y = prepare_all(samples, spec), _small_masks(targets, spec)
+    net, stats = fit_unet(x, y, config, "object segmenter", progress, device)
     stats["dataset"] = str(object_dataset.root)
     stats["targets"] = info
     check_segmentation(stats, config, f"object segmenter of {object_dataset.manifest.object!r}")

@@ -1,0 +1,79 @@
+"""The last pipeline step: the confidence calibration and the choice of f alone or f then g.
+
+Also importable from :mod:`skilladapt.learning.pipeline`; the statistics themselves are in
+:mod:`skilladapt.learning.align.calibrate`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+
+from skilladapt.errors import AlignmentError, CorruptStateError
+from skilladapt.geometry.symmetry import Symmetry
+from skilladapt.learning.align.calibrate import emulated_alignments, fit_confidence, selection_score
+from skilladapt.learning.align.servo import ServoModels
+from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, write_bundle
+from skilladapt.learning.confidence import ConfidenceModel
+from skilladapt.learning.loader import load_aligner
+from skilladapt.protocols import Camera, Robot
+
+log = logging.getLogger(__name__)
+
+
+def calibrate_confidence(
+    model_dir: Path,
+    robot: Robot,
+    camera: Camera,
+    *,
+    n: int = 24,
+    seed: int = 0,
+    strict: bool = False,
+    device: str | None = None,
+) -> ConfidenceModel:
+    """Calibrate the aligner's confidence thresholds (:mod:`skilladapt.learning.align.calibrate`) with the
+    object held at its reference grasp; writes ``confidence.json`` that :func:`load_aligner` uses.
+
+    It also chooses, on the same self-supervised alignments, whether the servo ends with the fine
+    model g or uses f alone: both run on the same ``n`` emulated grasps and the lower
+    :func:`~skilladapt.learning.align.calibrate.selection_score` wins (measured: with depth centred on the
+    object, f alone is clearly the more accurate; with RGB the two are close). The choice is the
+    bundle's ``use_fine``; :func:`load_aligner` follows it.
+
+    When too few calibration alignments are right, the models cannot be trusted: the file then
+    keeps the uncalibrated defaults, says so in ``source`` (the aligner reports it with every
+    alignment) and the warning is logged; the error is re-raised with ``strict``. ``device``: where
+    the networks run (:func:`skilladapt.learning.device.resolve_device`; default the CPU)."""
+    model_dir = Path(model_dir)
+    bpath = model_dir / BUNDLE
+    bundle = read_bundle(model_dir)
+    try:
+        symmetry = Symmetry.from_json(bundle.symmetry)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CorruptStateError(f"{bpath}: malformed symmetry ({type(e).__name__}: {e})") from e
+    full = load_aligner(model_dir, fine=True, device=device)
+    variants = (
+        {ServoModels.F_G: full, ServoModels.F: load_aligner(model_dir, fine=False, device=device)}
+        if full.fine is not None
+        else {ServoModels.F: full}
+    )
+    runs = {k: emulated_alignments(a, robot, camera, n=n, seed=seed, symmetry=symmetry) for k, a in variants.items()}
+    scores = {k.value: selection_score(r) for k, r in runs.items()}
+    chosen = min(runs, key=lambda k: (scores[k.value], k is not ServoModels.F_G))  # a tie keeps g
+    if bundle.fine:
+        write_bundle(model_dir, dataclasses.replace(bundle, use_fine=chosen is ServoModels.F_G))
+    records = runs[chosen]
+    try:
+        model = fit_confidence(records)
+        model.calibration["records"] = records
+    except AlignmentError as e:
+        if strict:
+            raise
+        log.warning("confidence calibration of %s failed: %s", model_dir, e)
+        model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
+    model.calibration["servo_models"] = chosen.value
+    model.calibration["n_per_variant"] = n
+    model.calibration["selection_scores"] = scores
+    model.save(model_dir / CONFIDENCE)
+    return model

@@ -1,0 +1,112 @@
+"""Loading a trained model directory as an aligner (:func:`load_aligner`), verifying every file.
+
+What the directory holds and how each file is checked: :mod:`skilladapt.learning.bundle`. Also
+importable from :mod:`skilladapt.learning.pipeline`.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.io import MAX_JSON_BYTES, read_json
+from skilladapt.learning.align.model import AlignmentModel
+from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
+from skilladapt.learning.bundle import (
+    BUNDLE,
+    CAMERA_REFERENCE,
+    CONFIDENCE,
+    EEF_REFERENCE_MASK,
+    OBJECT_REFERENCE_MASK,
+    bundle_member,
+    checked_settings,
+    load_mask,
+    read_bundle,
+)
+from skilladapt.learning.confidence import ConfidenceModel
+from skilladapt.learning.device import resolve_device
+from skilladapt.learning.segment.train import Segmenter
+
+log = logging.getLogger(__name__)
+
+
+def load_aligner(
+    model_dir: Path,
+    *,
+    object_name: str | None = None,
+    modality: str | None = None,
+    servo: ServoConfig | None = None,
+    fine: bool | None = None,
+    device: str | torch.device | None = None,
+) -> VisualServoAligner:
+    """The :class:`VisualServoAligner` of a trained model directory (verifies every file).
+
+    ``fine``: end the servo with the fine model g (True) or use f alone (False); None follows the
+    bundle's ``use_fine``, chosen at calibration (:func:`calibrate_confidence`), g when unset.
+    ``device``: where the networks run (:func:`skilladapt.learning.device.resolve_device`: ``"cpu"``,
+    the default, ``"cuda"``, ``"auto"`` for CUDA when present)."""
+    model_dir = Path(model_dir)
+    dev = resolve_device(device)
+    bpath = model_dir / BUNDLE
+    b = read_bundle(model_dir)
+    name, mod = b.object, b.modality
+    if not b.complete:
+        log.warning("%s: a training budget cut these models short (bundle complete=false)", model_dir)
+    if object_name is not None and name != object_name:
+        raise InvalidInputError(f"models in {model_dir} are for object {name!r}, not {object_name!r}")
+    if modality is not None and mod != modality:
+        raise InvalidInputError(f"models in {model_dir} are for modality {mod!r}, not {modality!r}")
+    seg = Segmenter.load(
+        bundle_member(model_dir, b.segmenter, "segmenter"), role="object", object_name=name, modality=mod, device=dev
+    )
+    f = AlignmentModel.load(
+        bundle_member(model_dir, b.coarse, "coarse model"), object_name=name, modality=mod, role="coarse", device=dev
+    )
+    use_fine = (b.use_fine is not False) if fine is None else fine
+    g = (
+        AlignmentModel.load(
+            bundle_member(model_dir, b.fine, "fine model"), object_name=name, modality=mod, role="fine", device=dev
+        )
+        if b.fine and use_fine
+        else None
+    )
+    if b.R_world_eef is None:
+        raise CorruptStateError(f"{bpath}: malformed R_world_eef (it lacks 'R_world_eef')")
+    same = np.allclose(f.R_world_eef, b.R_world_eef) and (g is None or np.allclose(g.R_world_eef, f.R_world_eef))
+    if not same:
+        raise CorruptStateError(f"{model_dir}: the models disagree on the reference pose")
+    if servo is None:
+        servo = ServoConfig(**checked_settings(b.servo, ServoConfig, f"{bpath}: servo"))
+    se3.check_rigid(f.R_world_eef, "R_world_eef")
+    eef_ref = load_mask(model_dir / EEF_REFERENCE_MASK, seg.spec.resolution)
+    obj_ref = load_mask(model_dir / OBJECT_REFERENCE_MASK, seg.spec.resolution)
+    conf = None
+    cpath = model_dir / CONFIDENCE
+    if cpath.exists() or cpath.is_symlink():
+        d = read_json(cpath, MAX_JSON_BYTES, "confidence model")
+        if not isinstance(d, dict):
+            raise CorruptStateError(f"{cpath} is not a confidence model (not a JSON object)")
+        conf = ConfidenceModel.from_json(d, str(cpath))
+    aligner = VisualServoAligner(
+        seg,
+        f,
+        g,
+        servo,
+        reference_area_px=b.reference_area_px,
+        eef_reference_mask=eef_ref,
+        object_reference_mask=obj_ref,
+        confidence_model=conf,
+        reference_depth_m=b.reference_depth_m,
+    )
+    # a reference view stored with the models (CameraReference.save(model_dir / "camera_reference")):
+    # GraspAdapter then checks the camera has not moved before every alignment
+    if (model_dir / f"{CAMERA_REFERENCE}.json").is_file():
+        from skilladapt.adaptation.camera_check import CameraReference
+
+        aligner.camera_reference = CameraReference.load(model_dir / CAMERA_REFERENCE)
+    return aligner
