@@ -130,7 +130,7 @@ def _check_attributes(tree: ast.AST, names: dict[str, object], where: str) -> No
         for k, attr in enumerate(c[1:], 1):
             if not hasattr(obj, attr):
                 sub = f"{getattr(obj, '__name__', '')}.{attr}"
-                if isinstance(obj, type(importlib)) and importlib.util.find_spec(sub) is not None:
+                if hasattr(obj, "__path__") and importlib.util.find_spec(sub) is not None:  # a package's submodule
                     obj = importlib.import_module(sub)
                     continue
                 raise AssertionError(f"{where}: {'.'.join(c[: k + 1])} does not exist")
