@@ -72,6 +72,8 @@ def test_confidence_model_round_trips_and_refuses_corrupt_files(tmp_path):
 class _Restartable:
     """Low confidence from the reference start; from any other start pose, ``later``."""
 
+    accepts_start_offset = True  # declared: RestartableAligner
+
     def __init__(self, later: float) -> None:
         self.later = later
         self.starts: list[object] = []

@@ -12,30 +12,33 @@ Typical use (paper, Algorithms 2 and 3)::
 ``S_X`` (skill-grasp alignment) is stored per skill; ``D_X`` (deployment-grasp alignment) per
 object, since the robot holds one grasp of an object at a time; ``C = S_X⁻¹ · D_X`` per skill.
 The adapter never needs the reference pose or the camera calibration.
+
+:class:`~skilladapt.adaptation.correction.Correction` (the gate every use of ``C`` goes through) and
+the saved state (:mod:`skilladapt.adaptation.state`) live in their own modules; both are importable
+from here. The aligners' optional capabilities are declared in :mod:`skilladapt.adaptation.aligner`.
 """
 
 from __future__ import annotations
 
-import inspect
-import json
 import logging
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from numpy.typing import ArrayLike
 
-from skilladapt.adaptation.aligner import Aligner, Alignment
+from skilladapt.adaptation.aligner import Aligner, Alignment, capabilities
+from skilladapt.adaptation.correction import DEFAULT_MAX_CORRECTION_AGE_S as DEFAULT_MAX_CORRECTION_AGE_S
+from skilladapt.adaptation.correction import Correction as Correction
 from skilladapt.adaptation.policy import COMMAND_KINDS as COMMAND_KINDS  # re-exported: callers import them from here
 from skilladapt.adaptation.policy import AdaptedPolicy as AdaptedPolicy
 from skilladapt.adaptation.policy import CommandKind as CommandKind
 from skilladapt.adaptation.skills import Skill, adapt
+from skilladapt.adaptation.state import STATE_FORMAT as STATE_FORMAT
+from skilladapt.adaptation.state import AlignmentRecord, read_state, write_state
 from skilladapt.errors import (
-    CorruptStateError,
     InvalidInputError,
     LowConfidenceError,
     NoSkillGraspError,
@@ -45,17 +48,8 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.correction import (
     corrective_transform,
 )
-from skilladapt.io import atomic_write_json, sha256_bytes
 from skilladapt.protocols import Camera, Robot
-from skilladapt.safety import (
-    DEFAULT_GUARD,
-    CorrectionBounds,
-    CorrectionStamp,
-    SafetyLimits,
-    check_confidence,
-    validate_correction,
-)
-from skilladapt.types import F64
+from skilladapt.safety import DEFAULT_GUARD, CorrectionBounds, check_confidence
 
 log = logging.getLogger(__name__)
 
@@ -66,125 +60,16 @@ REALIGN_OFFSETS = (
     (0.0, 0.005, 0.015, -0.09, -0.09, 0.0),
 )
 
-
-STATE_FORMAT = 1
-
 #: ``min_confidence`` when none is given: a :class:`skilladapt.learning.confidence.ConfidenceModel` (calibrated
 #: or its documented defaults) scores exactly 0.5 at its thresholds, so 0.5 refuses any alignment with
 #: a signal beyond its calibrated threshold; aligners without a confidence model report 1.0 and pass.
 DEFAULT_MIN_CONFIDENCE = 0.5
-#: How old a correction may be (s of robot time) before adapt() / the routes refuse it.
-DEFAULT_MAX_CORRECTION_AGE_S = SafetyLimits().max_correction_age_s
-
-
-@dataclass(frozen=True)
-class Correction:
-    """The corrective transform of one skill for the grasp held now.
-
-    ``C_eef`` rewrites EEF commands (``T · C``); ``S_X`` and ``D_X`` are the alignments it came
-    from; ``grasp_id`` counts deployments of the object so a correction for an earlier grasp can
-    be told apart; ``created_at`` is robot time (s, :meth:`skilladapt.protocols.Robot.now` of the robot
-    that aligned the deployment grasp, or the adapter's ``clock``). :meth:`check` refuses it (typed
-    :class:`~skilladapt.errors.UnsafeCommandError`) when its confidence is not finite or below
-    ``min_confidence``, when it is older than ``max_age_s`` or outside ``bounds`` (the trained range the
-    object's aligner exposes as ``correction_bounds``).
-    """
-
-    skill: str
-    object: str
-    C_eef: F64
-    S_X: F64
-    D_X: F64
-    grasp_id: int
-    confidence: float
-    created_at: float
-    min_confidence: float = 0.0
-    bounds: CorrectionBounds | None = None
-    max_age_s: float = DEFAULT_MAX_CORRECTION_AGE_S
-    clock: Callable[[], float] | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def translation_m(self) -> float:
-        return float(np.linalg.norm(self.C_eef[:3, 3]))
-
-    @property
-    def rotation_rad(self) -> float:
-        return float(se3.geodesic_angle(self.C_eef))
-
-    def stamp(self) -> CorrectionStamp:
-        """This correction as a :class:`skilladapt.safety.CorrectionStamp` (grasp id as a string)."""
-        return CorrectionStamp(self.C_eef, self.object, str(self.grasp_id), self.created_at, self.confidence)
-
-    def check(self, now: float | None = None) -> F64:
-        """``C_eef`` if it may be applied at robot time ``now`` (default: its adapter's clock), else raise."""
-        if now is None:
-            if self.clock is None:
-                raise InvalidInputError("Correction.check needs now= (robot time): this correction has no clock")
-            now = self.clock()
-        return validate_correction(
-            self.stamp(),
-            expected_object=self.object,
-            expected_grasp_id=str(self.grasp_id),
-            now=now,
-            max_age_s=self.max_age_s,
-            bounds=self.bounds,
-            min_confidence=self.min_confidence,
-        )
-
-
-@dataclass
-class _AlignmentRecord:
-    object: str
-    X_eef: F64
-    confidence: float
-    created_at: float
-    info: dict[str, Any] = field(default_factory=dict)
-    grasp_id: int = 0
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "object": self.object,
-            "X_eef": self.X_eef.tolist(),
-            "confidence": self.confidence,
-            "created_at": self.created_at,
-            "grasp_id": self.grasp_id,
-            "info": _jsonable(self.info),
-        }
-
-    @classmethod
-    def from_json(cls, d: Mapping[str, Any], where: str) -> _AlignmentRecord:
-        try:
-            X = se3.check_rigid(np.asarray(d["X_eef"], dtype=np.float64), f"{where}.X_eef")
-            return cls(
-                object=str(d["object"]),
-                X_eef=X,
-                confidence=float(d["confidence"]),
-                created_at=float(d["created_at"]),
-                info=dict(d.get("info", {})),
-                grasp_id=int(d.get("grasp_id", 0)),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CorruptStateError(f"adapter state entry {where} is malformed: {exc}") from exc
 
 
 def _min_confidence_of(*values: float) -> float:
     """The smaller confidence, NaN if either is not finite (``min(1.0, nan)`` is 1.0: never fail open)."""
     vals = [float(v) for v in values]
     return min(vals) if all(math.isfinite(v) for v in vals) else math.nan
-
-
-def _jsonable(info: Mapping[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in info.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.tolist()
-        elif isinstance(v, np.generic):
-            out[k] = v.item()
-        elif isinstance(v, str | int | float | bool | type(None) | list | dict):
-            out[k] = v
-        else:
-            out[k] = repr(v)
-    return out
 
 
 class GraspAdapter:
@@ -196,7 +81,8 @@ class GraspAdapter:
     0.5 at its calibrated thresholds. A confidence that is not a finite number in [0, 1] (NaN, None, a
     string) is refused with :class:`skilladapt.safety.UntrustedCorrectionError`, never read as trusted.
     ``realign_attempts``: before refusing, ask the aligner again that many times from other EEF
-    start poses (:data:`REALIGN_OFFSETS`; only aligners whose ``align`` takes ``start_offset``);
+    start poses (:data:`REALIGN_OFFSETS`; only aligners that declare
+    :class:`~skilladapt.adaptation.aligner.RestartableAligner`: ``accepts_start_offset = True``);
     the most confident answer is kept. Every decision is logged with its confidence and signals.
     ``camera_reference``: a :class:`skilladapt.adaptation.camera_check.CameraReference` captured when the
     models were trained (default: the aligner's own ``camera_reference`` when its model carries a
@@ -234,8 +120,8 @@ class GraspAdapter:
         self.robot: Any = None  # the robot last used to align: its clock is the adapter's time
         self.realign_attempts = int(realign_attempts)
         self._aligners: dict[str, Aligner] = {}
-        self._skills: dict[str, _AlignmentRecord] = {}
-        self._deployments: dict[str, _AlignmentRecord] = {}
+        self._skills: dict[str, AlignmentRecord] = {}
+        self._deployments: dict[str, AlignmentRecord] = {}
         self._grasp_counter: dict[str, int] = {}
         self.min_confidence = float(min_confidence)
         self.camera_reference = camera_reference
@@ -256,7 +142,7 @@ class GraspAdapter:
 
     def correction_bounds(self, obj: str) -> CorrectionBounds | None:
         """The range the object's aligner was trained on (its optional ``correction_bounds``)."""
-        b = getattr(self.aligner(obj), "correction_bounds", None)
+        b = capabilities(self.aligner(obj)).correction_bounds
         if b is not None and not isinstance(b, CorrectionBounds):
             raise InvalidInputError(
                 f"aligner of {obj!r} exposes correction_bounds of type {type(b).__name__}; expected CorrectionBounds"
@@ -268,7 +154,7 @@ class GraspAdapter:
         """Register (or replace) the aligner of an object."""
         if not isinstance(name, str) or not name:
             raise InvalidInputError(f"object name must be a non-empty string; got {name!r}")
-        if not callable(getattr(aligner, "align", None)):
+        if not (isinstance(aligner, Aligner) and callable(aligner.align)):
             raise InvalidInputError(
                 f"aligner for {name!r} must implement align(robot, camera) -> Alignment; got {type(aligner).__name__}"
             )
@@ -295,22 +181,23 @@ class GraspAdapter:
     # ---------------------------------------------------------------- alignments
     def _run_aligner(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
         self.robot = robot
-        reference = self.camera_reference or getattr(self.aligner(obj), "camera_reference", None)
+        aligner = self.aligner(obj)
+        caps = capabilities(aligner)
+        reference = self.camera_reference or caps.camera_reference
         if reference is not None and self.camera_check:
-            R = getattr(self.aligner(obj), "R_world_eef", None)
-            if R is not None:  # view the scene as the reference view did: the robot at the reference pose
-                robot.move_eef_to(np.asarray(R, dtype=np.float64))
+            if caps.reference_pose is not None:  # view the scene as the reference view did: the robot there
+                robot.move_eef_to(caps.reference_pose)
             try:
                 check = reference.check(camera)
             except LowConfidenceError:
                 log.error("alignment of %s refused: the camera moved since collection", obj)
                 raise
             log.info("camera check before aligning %s: %s", obj, check.describe())
-        aligner = self.aligner(obj)
         result = self._checked(obj, aligner.align(robot, camera))
         tried = [result]
-        can_restart = "start_offset" in inspect.signature(aligner.align).parameters
-        while result.confidence < self.min_confidence and can_restart and len(tried) <= self.realign_attempts:
+        if result.confidence < self.min_confidence and self.realign_attempts and not caps.restartable:
+            log.info("%s: its aligner does not declare accepts_start_offset: not asked again", obj)
+        while result.confidence < self.min_confidence and caps.restartable and len(tried) <= self.realign_attempts:
             offset = REALIGN_OFFSETS[(len(tried) - 1) % len(REALIGN_OFFSETS)]
             log.warning(
                 "alignment of %s not trusted (confidence %.3f < %.3f, flags %s): asking again from another EEF pose",
@@ -373,7 +260,7 @@ class GraspAdapter:
         self.aligner(obj)
         X = se3.check_rigid(S_X, f"S_X of skill {skill!r}")
         conf = check_confidence(confidence, 0.0, f"skill alignment of {skill!r}")
-        self._skills[skill] = _AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}))
+        self._skills[skill] = AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}))
         log.info("skill %s: skill grasp of %s recorded", skill, obj)
 
     def deploy(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
@@ -392,7 +279,7 @@ class GraspAdapter:
         conf = check_confidence(confidence, 0.0, f"deployment alignment of {obj!r}")
         gid = self._grasp_counter.get(obj, 0) + 1
         self._grasp_counter[obj] = gid
-        self._deployments[obj] = _AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}), gid)
+        self._deployments[obj] = AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}), gid)
         log.info("object %s: deployment grasp %d recorded", obj, gid)
         return gid
 
@@ -400,7 +287,7 @@ class GraspAdapter:
         """Forget the deployment grasp of ``obj`` (the robot released it)."""
         self._deployments.pop(obj, None)
 
-    def _skill_record(self, skill: str) -> _AlignmentRecord:
+    def _skill_record(self, skill: str) -> AlignmentRecord:
         try:
             return self._skills[skill]
         except KeyError:
@@ -483,29 +370,14 @@ class GraspAdapter:
         }
 
     def save(self, path: str | Path) -> Path:
-        """Write the skill grasps and deployment grasps (not the aligners) as checksummed JSON."""
-        body = self.state_dict()
-        payload = json.dumps(body, sort_keys=True)
-        return atomic_write_json(Path(path), {"sha256": sha256_bytes(payload.encode()), "state": body})
+        """Write the skill grasps and deployment grasps (not the aligners) as checksummed JSON
+        (:mod:`skilladapt.adaptation.state`)."""
+        return write_state(Path(path), self.state_dict())
 
     def load(self, path: str | Path) -> None:
         """Restore state written by :meth:`save`. Objects named in it must already have aligners."""
-        path = Path(path)
-        try:
-            doc = json.loads(path.read_text())
-            body = doc["state"]
-            digest = doc["sha256"]
-        except FileNotFoundError:
-            raise
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise CorruptStateError(f"{path} is not an adapter state file: {exc}") from exc
-        if sha256_bytes(json.dumps(body, sort_keys=True).encode()) != digest:
-            raise CorruptStateError(f"{path}: checksum mismatch; the adapter state was modified or truncated")
-        if body.get("format") != STATE_FORMAT:
-            raise CorruptStateError(f"{path}: state format {body.get('format')!r}, expected {STATE_FORMAT}")
-        skills = {k: _AlignmentRecord.from_json(v, f"skills[{k!r}]") for k, v in body.get("skills", {}).items()}
-        deps = {k: _AlignmentRecord.from_json(v, f"deployments[{k!r}]") for k, v in body.get("deployments", {}).items()}
+        skills, deps, counter = read_state(Path(path))
         for rec in [*skills.values(), *deps.values()]:
             self.aligner(rec.object)
         self._skills, self._deployments = skills, deps
-        self._grasp_counter = {str(k): int(v) for k, v in body.get("grasp_counter", {}).items()}
+        self._grasp_counter = counter

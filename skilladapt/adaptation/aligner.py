@@ -5,17 +5,32 @@ and returns the EEF displacement ``X`` (EEF frame) that would bring the object, 
 to the pose it has under the reference grasp: ``X = R_eef_obj · current_eef_obj⁻¹``. The learned
 visual-servoing aligner, the ICP and correspondence baselines and the simulator's evaluation
 oracle are all aligners; :class:`skilladapt.adaptation.adapter.GraspAdapter` uses one per object.
+
+Besides ``align`` an aligner may offer optional capabilities, each declared by a runtime-checkable
+protocol below (an attribute of that name) and read through :func:`capabilities`, never probed:
+
+* :class:`HasReferencePose` — ``R_world_eef``, the EEF pose its models were collected at (the
+  camera check views the scene from there);
+* :class:`HasCorrectionBounds` — ``correction_bounds``, the range of corrections it can produce;
+* :class:`HasCameraReference` — ``camera_reference``, the camera's view at collection;
+* :class:`RestartableAligner` — ``accepts_start_offset = True`` and
+  ``align(robot, camera, *, start_offset=None)``: it can be asked again from another EEF start pose
+  (the adapter's ``realign_attempts``). An aligner whose ``align`` takes ``start_offset`` but does
+  not declare the flag is not asked again.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt.protocols import Camera, Robot
+
+if TYPE_CHECKING:
+    from skilladapt.safety import CorrectionBounds
 
 
 @dataclass(frozen=True)
@@ -37,20 +52,73 @@ class Alignment:
 class Aligner(Protocol):
     """Computes the alignment of the currently held grasp to the reference grasp.
 
-    Optional attributes the adapter and the motion-safety routes read when present:
-
-    ``correction_bounds`` (:class:`skilladapt.safety.CorrectionBounds`)
-        the range of corrective transforms ``C = S_X⁻¹ · D_X`` its models can produce from alignments
-        inside their trained range: a ``C`` outside it is refused before use (the learned
-        :class:`skilladapt.learning.align.servo.VisualServoAligner` exposes it).
-    ``camera_reference`` (:class:`skilladapt.adaptation.camera_check.CameraReference`)
-        the view its models were trained from: when present the adapter checks the camera has not
-        moved before every alignment.
+    Optional capabilities the adapter and the motion-safety routes use when an aligner has them:
+    :class:`HasReferencePose`, :class:`HasCorrectionBounds`, :class:`HasCameraReference`,
+    :class:`RestartableAligner` (read with :func:`capabilities`).
     """
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
         """Align the grasp the robot holds now. May move the robot; leaves it wherever it ends."""
         ...
+
+
+@runtime_checkable
+class HasReferencePose(Protocol):
+    """``R_world_eef`` (4x4): the EEF pose the aligner's models were collected at. Before the camera
+    check the adapter moves the robot there, so the live view is taken as the reference view was."""
+
+    R_world_eef: NDArray[np.float64]
+
+
+@runtime_checkable
+class HasCorrectionBounds(Protocol):
+    """``correction_bounds`` (:class:`skilladapt.safety.CorrectionBounds`, or None): the range of
+    corrective transforms ``C = S_X⁻¹ · D_X`` its models can produce from alignments inside their
+    trained range; a ``C`` outside it is refused before use (the learned
+    :class:`skilladapt.learning.align.servo.VisualServoAligner` exposes it)."""
+
+    @property
+    def correction_bounds(self) -> CorrectionBounds | None: ...
+
+
+@runtime_checkable
+class HasCameraReference(Protocol):
+    """``camera_reference`` (:class:`skilladapt.adaptation.camera_check.CameraReference`, or None):
+    the view its models were trained from; when set, the adapter checks the camera has not moved
+    before every alignment."""
+
+    camera_reference: Any
+
+
+@runtime_checkable
+class RestartableAligner(Protocol):
+    """An aligner that can start again from another EEF pose: ``accepts_start_offset`` is True and
+    ``align`` takes ``start_offset`` (x, y, z m, rotation vector rad in the EEF frame, or a 4x4)."""
+
+    accepts_start_offset: bool
+
+    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None) -> Alignment: ...
+
+
+@dataclass(frozen=True)
+class AlignerCapabilities:
+    """What an aligner offers beyond ``align`` (:func:`capabilities`); None / False where it does not."""
+
+    reference_pose: NDArray[np.float64] | None = None
+    correction_bounds: Any = None
+    camera_reference: Any = None
+    restartable: bool = False
+
+
+def capabilities(aligner: object) -> AlignerCapabilities:
+    """The optional capabilities ``aligner`` declares (the protocols above), read as they are now."""
+    R = aligner.R_world_eef if isinstance(aligner, HasReferencePose) else None
+    return AlignerCapabilities(
+        reference_pose=None if R is None else np.asarray(R, dtype=np.float64),
+        correction_bounds=aligner.correction_bounds if isinstance(aligner, HasCorrectionBounds) else None,
+        camera_reference=aligner.camera_reference if isinstance(aligner, HasCameraReference) else None,
+        restartable=isinstance(aligner, RestartableAligner) and aligner.accepts_start_offset is True,
+    )
 
 
 class FixedAligner:

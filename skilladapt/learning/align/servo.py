@@ -130,7 +130,14 @@ def _mean_pose(Ts: list[F64]) -> F64:
 
 
 class VisualServoAligner:
-    """:class:`skilladapt.adaptation.aligner.Aligner` from a segmenter and the f / g alignment models."""
+    """:class:`skilladapt.adaptation.aligner.Aligner` from a segmenter and the f / g alignment models.
+
+    It has every optional capability of :mod:`skilladapt.adaptation.aligner`: ``R_world_eef``,
+    ``correction_bounds``, ``camera_reference`` (set by ``load_aligner`` when the models carry a
+    reference view) and ``align(..., start_offset=...)`` (``accepts_start_offset``)."""
+
+    #: :class:`skilladapt.adaptation.aligner.RestartableAligner`: ``align`` takes ``start_offset``
+    accepts_start_offset = True
 
     def __init__(
         self,
@@ -161,6 +168,11 @@ class VisualServoAligner:
             tuple(max(v, fm) for v in ws.translation_m),  # type: ignore[arg-type]
             tuple(max(v, fr) for v in ws.rotation_rad),  # type: ignore[arg-type]
         )
+
+    @property
+    def servo_models(self) -> ServoModels:
+        """The models it servos with: f then g, or f alone."""
+        return ServoModels.F_G if self.fine is not None else ServoModels.F
 
     @property
     def correction_bounds(self) -> Any:
