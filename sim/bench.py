@@ -25,6 +25,7 @@ import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -36,6 +37,7 @@ from skilladapt.geometry import se3
 from skilladapt.sim.camera import SimCamera
 from skilladapt.sim.robot import SimRobot, time_ik
 from skilladapt.sim.scene import CameraConfig, SceneConfig, build_world
+from skilladapt.types import F64
 
 #: the shadow set-ups :func:`shadow_table` measures: map sizes (texels per side) and shadow casters
 SHADOW_MAP_SIZES = (256, 512, 1024, 2048, 4096)
@@ -48,10 +50,10 @@ class _Stick:
     """Benchmark tool: an 18 cm handle with a head."""
 
     name: str = "bench_tool"
-    surface: str = "matte"
+    surface: Literal["matte", "specular", "transparent"] = "matte"
     grasp_half_width_m: float = 0.01
     grasp_slide_range_m: float = 0.06
-    symmetry_axis: None = None
+    symmetry_axis: F64 | None = None
 
     def add_to_body(self, body: mujoco.MjsBody) -> None:
         mat = {"matte": "sa_matte", "specular": "sa_metal", "transparent": "sa_glass"}[self.surface]

@@ -29,7 +29,7 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -45,7 +45,7 @@ from skilladapt.learning.emulate import DisplacedRobot
 from skilladapt.learning.pipeline import load_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim import splits
-from skilladapt.sim.camera import SimCamera, stream_seed
+from skilladapt.sim.camera import Modality, SimCamera, stream_seed
 from skilladapt.sim.experiments.accuracy import GRASP_RANGE, M_ROTATION_RAD, M_TRANSLATION_M
 from skilladapt.sim.experiments.accuracy import sample_near_reference as _sample_grasp
 from skilladapt.sim.learning import (
@@ -221,7 +221,7 @@ def run(
     world = world_with(object_name, R_grasp)
     try:
         robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence", object_name, modality, seed))
-        camera = SimCamera(world, modality, seed=stream_seed("confidence", object_name, modality, seed))
+        camera = SimCamera(world, cast(Modality, modality), seed=stream_seed("confidence", object_name, modality, seed))
         bot = DisplacedRobot(robot)
         rng = np.random.default_rng(seed)
         # the reference grasp's own alignment plays the skill grasp (X_ref; truth I)
@@ -263,7 +263,9 @@ def run(
         world = world_with(other, reference_grasp(other))
         try:
             robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence unseen", other, modality, seed))
-            camera = SimCamera(world, modality, seed=stream_seed("confidence unseen", other, modality, seed))
+            camera = SimCamera(
+                world, cast(Modality, modality), seed=stream_seed("confidence unseen", other, modality, seed)
+            )
             bot = DisplacedRobot(robot)
             rows[f"unseen:{other}"] = _displaced(aligner, bot, camera, rng, max(3, n // 2), None, known=False)
         finally:
@@ -276,7 +278,9 @@ def run(
         world = world_with(object_name, R_grasp)
         try:
             robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence wrong", other_mod, modality, seed))
-            camera = SimCamera(world, modality, seed=stream_seed("confidence wrong", other_mod, modality, seed))
+            camera = SimCamera(
+                world, cast(Modality, modality), seed=stream_seed("confidence wrong", other_mod, modality, seed)
+            )
             rows[f"wrong modality ({other_mod} models)"] = [_align(wrong, robot, camera, np.eye(4)) for _ in range(2)]
         finally:
             world.close()

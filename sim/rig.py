@@ -23,6 +23,7 @@ from typing import Any, cast
 import numpy as np
 
 from skilladapt.commands.rig import Station
+from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.types import F64
 
@@ -115,14 +116,23 @@ class SimRig:
 
         return ensure_datasets(obj, modality, preset=preset, root=root, scene=self.scene, progress=progress)
 
-    def ensure_models(self, obj: str, modality: str, preset: str, root: Path, progress: bool) -> Path:
+    def ensure_models(
+        self, obj: str, modality: str, preset: str, root: Path, progress: bool, device: str | None = None
+    ) -> Path:
         from skilladapt.sim.learning import ensure_models
 
+        if device is not None:  # the simulator's training cache trains on the CPU
+            raise InvalidInputError(
+                f"--device {device}: the simulator's cached training (skilladapt.sim.learning) runs on the CPU; "
+                "align takes --device"
+            )
         return ensure_models(obj, modality, preset=preset, root=root, scene=self.scene, progress=progress)
 
-    def recalibrate(self, model_dir: Path, obj: str, modality: str, preset: str, root: Path) -> None:
+    def recalibrate(
+        self, model_dir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
+    ) -> None:
         # ensure_models calibrates when confidence.json is missing (the choice of servo models included)
-        self.ensure_models(obj, modality, preset, root, False)
+        self.ensure_models(obj, modality, preset, root, False, device)
 
     def train_report(self, model_dir: Path) -> list[str]:
         from skilladapt.sim.learning import segmentation_eval

@@ -101,6 +101,12 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
     )
     p.add_argument("--models-root", type=Path, default=None, help="model cache root for skilladapt.sim.learning")
     p.add_argument(
+        "--device",
+        default="cpu",
+        help="where the learned aligners' networks run: cpu (default), cuda, cuda:N or auto (cuda when present); "
+        "training stays on the CPU",
+    )
+    p.add_argument(
         "--scene",
         type=Path,
         default=None,
@@ -233,11 +239,12 @@ def _run(args: argparse.Namespace) -> int:
     if scene is not None:  # another rig: other models, other trials (the label keys the cache)
         labels = {m: f"{lab}@scene-{scene_fingerprint(scene)}" for m, lab in labels.items()}
     run_seed = splits.run_seed_of(args)
+    device = _device(args.device)
     needs_models = any(m in LEARNED for m in methods) or (
         any(m in BASELINES for m in methods) and not args.oracle_masks
     )
     provider = (
-        (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root, scene))
+        (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root, scene, device))
         if needs_models
         else None
     )
@@ -367,6 +374,14 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _device(name: str) -> str | None:
+    """``--device`` checked here, before any worker starts; None for the CPU (the default code path)."""
+    from skilladapt.learning.device import resolve_device
+
+    dev = resolve_device(name)
+    return None if dev.type == "cpu" else str(dev)
+
+
 def _import_provider(spec: str) -> Any:
     import importlib
 
@@ -407,6 +422,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         a += ["--provider", args.provider]
     if args.scene is not None:
         a += ["--scene", str(args.scene)]
+    if args.device != "cpu":
+        a += ["--device", args.device]
     a += ["--workers", str(args.workers), "--out", str(args.out)]
     return a
 

@@ -41,7 +41,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -124,11 +124,14 @@ def learned_provider(
     preset: str = "default",
     root: str | Path | None = None,
     scene: Any = None,
+    device: str | None = None,
 ) -> tuple[Aligner, SegmentFn]:
     """The learned aligner and object segmenter from :mod:`skilladapt.sim.learning` (trains and caches),
-    trained on ``scene`` (a :class:`~skilladapt.sim.scene.SceneConfig`; default the default rig)."""
+    trained on ``scene`` (a :class:`~skilladapt.sim.scene.SceneConfig`; default the default rig);
+    ``device``: where the aligner's networks run (:func:`skilladapt.learning.device.resolve_device`;
+    None: the CPU). Training stays on the CPU."""
     try:
-        from skilladapt.sim import learning  # type: ignore[attr-defined]
+        from skilladapt.sim import learning
     except ImportError as exc:
         raise InvalidInputError(
             f"the learned methods (rgb, depth, rgbd) and the baselines' learned segmenter need "
@@ -141,13 +144,17 @@ def learned_provider(
     if root is not None:
         kw["root"] = Path(root)
     model_dir = learning.ensure_models(object_name, modality, **kw)
-    return load_aligner(model_dir), learning.object_segmenter(model_dir)
+    aligner = load_aligner(model_dir) if device is None else load_aligner(model_dir, device=device)
+    return aligner, learning.object_segmenter(model_dir)
 
 
-def make_provider(preset: str = "default", root: str | Path | None = None, scene: Any = None) -> ModelProvider:
-    return functools.partial(
-        learned_provider, preset=preset, root=None if root is None else str(root), scene=scene
-    )
+def make_provider(
+    preset: str = "default", root: str | Path | None = None, scene: Any = None, device: str | None = None
+) -> ModelProvider:
+    kw: dict[str, Any] = {"preset": preset, "root": None if root is None else str(root), "scene": scene}
+    if device is not None:
+        kw["device"] = device
+    return functools.partial(learned_provider, **kw)
 
 
 # --------------------------------------------------------------------------------------------
@@ -188,9 +195,11 @@ def build_aligner(method: str, world: Any, camera: Any, ctx: MethodContext, *, s
         return ctx.models(obj, method)[0]
     if method in BASELINES:
         from skilladapt.baselines import RegistrationAligner
+        from skilladapt.baselines.aligners import Method as RegistrationMethod
         from skilladapt.sim.oracle import Oracle
 
         oracle = Oracle(world, camera)
+        segment: SegmentFn
         if ctx.mask_source == "oracle":
 
             def segment(frame: Frame) -> NDArray[np.bool_]:
@@ -198,10 +207,10 @@ def build_aligner(method: str, world: Any, camera: Any, ctx: MethodContext, *, s
         else:
             segment = ctx.models(obj, "rgb")[1]
         return RegistrationAligner(
-            method,
+            cast(RegistrationMethod, method),
             K=oracle.K(),
             T_world_cam=oracle.T_world_cam(),
-            segment=segment,  # type: ignore[arg-type]
+            segment=segment,
             R_world_eef=world.T_world_ref,
             budget_s=BUDGET_S,
             seed=seed,

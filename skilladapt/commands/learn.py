@@ -34,7 +34,6 @@ from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read
 from skilladapt.protocols import MODALITIES
 
 DEFAULT_MODELS_ROOT = Path("artifacts/models")
-DEVICES = ("cpu", "cuda", "auto")
 PREV_CONFIDENCE = "confidence.prev.json"
 
 
@@ -97,36 +96,43 @@ def ensure_datasets(rig: Rig, obj: str, modality: str, preset: str, root: Path, 
     return eef_dir, obj_dir
 
 
-def _calibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str) -> None:
+def _calibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str, device: str | None) -> None:
+    n = _config(preset, modality).calibration_n
     with rig.station(obj, modality, "calibrate") as st:
-        pipeline.calibrate_confidence(mdir, st.robot, st.camera, n=_config(preset, modality).calibration_n)
+        pipeline.calibrate_confidence(mdir, st.robot, st.camera, n=n, **_device_kw(device))
 
 
-def ensure_models(rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool) -> Path:
+def ensure_models(
+    rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool, device: str | None = None
+) -> Path:
+    """``device`` (None: the CPU) reaches a rig's own ``ensure_models`` as ``device=`` only when given."""
     f = getattr(rig, "ensure_models", None)
     if f is not None:
-        return Path(f(obj, modality, preset, root, progress))
+        return Path(f(obj, modality, preset, root, progress, **_device_kw(device)))
     mdir = model_dir(rig, obj, modality, preset, root)
     if not models_ready(rig, mdir):
         eef_dir, obj_dir = ensure_datasets(rig, obj, modality, preset, root, progress)
         cfg = _config(preset, modality)
-        pipeline.train_segmenters(obj_dir, eef_dir, mdir, config=cfg, progress=progress)
-        pipeline.train_alignment(obj_dir, mdir, config=cfg, progress=progress)
+        kw = _device_kw(device)
+        pipeline.train_segmenters(obj_dir, eef_dir, mdir, config=cfg, progress=progress, **kw)
+        pipeline.train_alignment(obj_dir, mdir, config=cfg, progress=progress, **kw)
     if not (mdir / CONFIDENCE).exists():
-        _calibrate(rig, mdir, obj, modality, preset)
+        _calibrate(rig, mdir, obj, modality, preset, device)
     return mdir
 
 
-def recalibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path) -> None:
+def recalibrate(
+    rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
+) -> None:
     """The confidence calibration again; the previous ``confidence.json`` is kept as ``confidence.prev.json``."""
     conf = mdir / CONFIDENCE
     if conf.exists():
         os.replace(conf, mdir / PREV_CONFIDENCE)
     f = getattr(rig, "recalibrate", None)
     if f is not None:
-        f(mdir, obj, modality, preset, root)
+        f(mdir, obj, modality, preset, root, **_device_kw(device))
     else:
-        _calibrate(rig, mdir, obj, modality, preset)
+        _calibrate(rig, mdir, obj, modality, preset, device)
 
 
 # --------------------------------------------------------------------------------------------
@@ -162,8 +168,7 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
         p.add_argument(
             "--device",
             default="cpu",
-            choices=DEVICES,
-            help="where the networks run: cpu, cuda, or auto (cuda when present)",
+            help="where the networks train and run: cpu (default), cuda, cuda:N or auto (cuda when present)",
         )
     if command != "align":
         p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -172,17 +177,17 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
         p.add_argument("--json", type=Path, default=None, help="also write the result to this JSON file")
 
 
-def check_device(device: str) -> str:
-    """The torch device of ``--device``: cpu, or cuda when asked for and present."""
-    if device == "cpu":
-        return "cpu"
-    import torch
+def check_device(name: str) -> str | None:
+    """``--device`` resolved (:func:`skilladapt.learning.device.resolve_device`): None for the CPU
+    (the default code path, bit-identical to the presets' measurements), else the torch device name."""
+    from skilladapt.learning.device import resolve_device
 
-    if torch.cuda.is_available():
-        return "cuda"
-    if device == "auto":
-        return "cpu"
-    raise SkillAdaptError("--device cuda: no CUDA device is available (torch.cuda.is_available() is False)")
+    dev = resolve_device(name)
+    return None if dev.type == "cpu" else str(dev)
+
+
+def _device_kw(device: str | None) -> dict[str, Any]:
+    return {} if device is None else {"device": device}
 
 
 def collect(rig: Rig, args: argparse.Namespace) -> int:
@@ -203,9 +208,9 @@ def _timings(mdir: Path) -> dict[str, Any]:
 
 
 def train(rig: Rig, args: argparse.Namespace) -> int:
-    check_device(args.device)
+    device = check_device(args.device)
     obj = object_name(rig, args.object)
-    mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress)
+    mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress, device)
     t = _timings(mdir)
     steps = ("collect_eef_s", "collect_object_s", "eef_segmenter_s", "segmenters_s", "alignment_s", "calibrate_s")
     steps += ("collect_eef_robot_s", "collect_object_robot_s")  # the collections' robot time (not compute)
@@ -239,12 +244,12 @@ def _not_trained(args: argparse.Namespace, obj: str) -> int:
 
 
 def align(rig: Rig, args: argparse.Namespace) -> int:
-    check_device(args.device)
+    device = check_device(args.device)
     obj = object_name(rig, args.object)
     mdir = model_dir(rig, obj, args.modality, args.preset, args.artifacts)
     if not models_ready(rig, mdir):
         return _not_trained(args, obj)
-    aligner = pipeline.load_aligner(mdir)
+    aligner = pipeline.load_aligner(mdir, **_device_kw(device))
     if args.servo_budget is not None:
         aligner.config = replace(aligner.config, time_budget_s=float(args.servo_budget))
     with rig.station(obj, args.modality, "align") as st:
@@ -303,12 +308,12 @@ def _calibration_summary(path: Path) -> str:
 
 
 def calibrate(rig: Rig, args: argparse.Namespace) -> int:
-    check_device(args.device)
+    device = check_device(args.device)
     obj = object_name(rig, args.object)
     mdir = model_dir(rig, obj, args.modality, args.preset, args.artifacts)
     if not models_ready(rig, mdir):
         return _not_trained(args, obj)
-    recalibrate(rig, mdir, obj, args.modality, args.preset, args.artifacts)
+    recalibrate(rig, mdir, obj, args.modality, args.preset, args.artifacts, device)
     before, after = _calibration_summary(mdir / PREV_CONFIDENCE), _calibration_summary(mdir / CONFIDENCE)
     print(f"{obj} {args.modality}: before: {before}  after: {after}")
     print(f"models: {mdir} (the previous calibration kept as {PREV_CONFIDENCE})")

@@ -15,7 +15,7 @@ import argparse
 import json
 import shutil
 import tarfile
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,19 +24,6 @@ from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read
 
 #: files a model set does not need on the robot (training checkpoints, superseded files, partial writes)
 _LEFT_OUT = (".ckpt.", ".prev", ".tmp", ".part")
-
-
-def _as_dict(bundle: Any) -> dict[str, Any]:
-    """The bundle as a JSON object (whatever type the bundle reader returns)."""
-    if isinstance(bundle, dict):
-        return bundle
-    for name in ("to_json", "as_dict", "to_dict"):
-        f = getattr(bundle, name, None)
-        if callable(f):
-            return dict(f())
-    if is_dataclass(bundle) and not isinstance(bundle, type):
-        return asdict(bundle)
-    return dict(vars(bundle))
 
 
 @dataclass
@@ -71,16 +58,15 @@ def _size(path: Path) -> int:
 def describe(path: Path) -> ModelSet:
     path = Path(path)
     try:
-        b = _as_dict(read_bundle(path))
+        b = read_bundle(path)
     except SkillAdaptError as exc:
         return ModelSet(path, "?", "?", "?", False, False, 0, error=str(exc))
-    modality = str(b.get("modality", "?"))
     calibrated = (path / CONFIDENCE).exists()
     return ModelSet(
         path,
-        str(b.get("object", "?")),
-        modality,
-        _preset_of(path, modality),
+        b.object,
+        b.modality,
+        _preset_of(path, b.modality),
         bundle_complete(b) and calibrated,
         calibrated,
         _size(path),
@@ -152,14 +138,16 @@ def cmd_show(args: argparse.Namespace) -> int:
     if m.error:
         print(f"{m.path}: {m.error}")
         return 2
-    b = _as_dict(read_bundle(m.path))
+    bundle = read_bundle(m.path)
+    b = bundle.to_json()
     if args.json:
         print(json.dumps({"path": str(m.path), "complete": m.complete, "bundle": b}, indent=1, default=str))
         return 0
     print(f"{m.path}")
     print(f"object {m.object}, modality {m.modality}, preset {m.preset}; complete: {'yes' if m.complete else 'no'}")
-    for key in ("segmenter", "eef_segmenter", "coarse", "fine", "use_fine", "symmetry", "servo"):
-        if key in b:
+    print(f"  bundle version {bundle.version}; servo models: {bundle.servo_models.value}")
+    for key in ("segmenter", "coarse", "fine", "use_fine", "symmetry", "servo"):
+        if b.get(key) is not None:
             print(f"  {key}: {json.dumps(b[key], default=str)}")
     conf = m.path / CONFIDENCE
     if conf.exists():

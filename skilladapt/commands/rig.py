@@ -23,6 +23,9 @@ caches datasets and models by content hash and scores every alignment against it
     collect what is missing, train and calibrate (default: the pipeline's functions);
 ``recalibrate(model_dir, object_name, modality, preset, root) -> None``
     the confidence calibration again (default: ``calibrate_confidence`` through a station);
+With ``--device`` other than the CPU, ``ensure_models`` and ``recalibrate`` are called with a
+``device=`` keyword too (a torch device name, :func:`skilladapt.learning.device.resolve_device`).
+
 ``train_report(model_dir) -> list[str]``
     extra lines ``skilladapt train`` prints (the simulator's segmentation score, for instance).
 
@@ -188,7 +191,10 @@ def make_rig(spec: str, options: dict[str, Any]) -> Rig:
     factory = getattr(_module_of(spec), fn, None)
     if not callable(factory):
         raise InvalidInputError(f"--rig {spec!r}: {mod!r} has no function {fn!r}")
-    rig = factory(**options)
+    try:
+        rig = factory(**options)
+    except TypeError as exc:  # options the factory does not take
+        raise InvalidInputError(f"--rig {spec!r}: {fn}({', '.join(options)}) failed: {exc}") from exc
     if not isinstance(rig, Rig):
         raise InvalidInputError(
             f"--rig {spec!r} returned {type(rig).__name__}, which has no station() (see docs/cli.md)"
