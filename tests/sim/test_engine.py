@@ -1,0 +1,118 @@
+"""The experiments on Ray (skilladapt.sim.experiments.engine, docs/ray.md): a tiny sweep on a local
+cluster of 2 worker processes gives the records of the in-process path, resumes after an interruption
+and re-renders without running; the per-object training fan-out trains the shared EEF steps first."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray", reason="ray is not installed (the [ray] extra)")
+
+from skilladapt import fanout  # noqa: E402
+from skilladapt.sim.experiments import engine  # noqa: E402
+from skilladapt.sim.experiments.runner import ResultStore, TrialSpec, run_trials  # noqa: E402
+
+# the workers cannot import this test module by name (pytest imports it by path): pickle its functions by value
+ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+def cheap_trial(spec: TrialSpec) -> dict[str, Any]:
+    """A trial without a simulator: draws from the trial's own seed and does a little torch arithmetic
+    (its thread count must not change the record)."""
+    import torch
+
+    rng = np.random.default_rng(spec.rng_seed("cheap"))
+    x = torch.from_numpy(rng.normal(size=(64, 64)))
+    if spec.options.get("fail_at") == spec.index:
+        raise RuntimeError(f"interrupted at {spec.index}")
+    return {
+        "value": float((x @ x.T).sum()),
+        "draw": rng.normal(size=3),
+        "align_wall_s": float(rng.random()),  # stands for a timing field
+        "marker": spec.options.get("marker", "first"),
+    }
+
+
+def same(records: list[dict[str, Any]], **override: Any) -> list[dict[str, Any]]:
+    """The records without ``code``: each process fingerprints the sources it reads, and a working tree
+    edited while the test runs gives two fingerprints (not what these tests are about)."""
+    return [{k: v for k, v in {**r, **override}.items() if k != "code"} for r in records]
+
+
+def specs(n: int = 10, **options: Any) -> list[TrialSpec]:
+    return [
+        TrialSpec("accuracy", "emulated", "hammer", m, m, 0, (k % 2, k // 2), options)
+        for m in ("none", "oracle")
+        for k in range(n // 2)
+    ]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One local Ray instance with 2 CPUs (2 worker processes) for the whole module."""
+    if ray.is_initialized():
+        ray.shutdown()
+    assert fanout._start_ray(None, 2)
+    yield
+    ray.shutdown()
+
+
+def test_sweep_matches_the_in_process_path(cluster, tmp_path):
+    run_trials(specs(), cheap_trial, ResultStore(tmp_path / "a.jsonl"), workers=1, progress=False)
+    got = engine.run_trials_ray(specs(), cheap_trial, ResultStore(tmp_path / "b.jsonl"), workers=2)
+    assert [r["key"] for r in got] == [s.key for s in specs()]
+    a, b = (ResultStore(tmp_path / f"{x}.jsonl").get(specs()) for x in "ab")
+    assert len(b) == len(specs())
+    assert same(a) == same(b)  # bit-identical as written, timing field included: nothing here depends on the clock
+
+
+def test_interrupted_sweep_resumes(cluster, tmp_path):
+    path = tmp_path / "trials.jsonl"
+    with pytest.raises(fanout.FanoutError, match="interrupted") as info:
+        engine.run_trials_ray(specs(fail_at=(0, 2)), cheap_trial, ResultStore(path), workers=2, progress=False)
+    assert isinstance(info.value.item, TrialSpec) and info.value.item.index == (0, 2)
+    first = ResultStore(path)
+    assert 0 < len(first) < len(specs())  # what finished before the failure is kept
+    got = engine.run_trials_ray(specs(marker="second"), cheap_trial, ResultStore(path), workers=2, progress=False)
+    markers = {r["key"]: r["marker"] for r in got}
+    assert all(markers[k] == "first" for k in first.records)  # not rerun
+    assert sum(m == "second" for m in markers.values()) == len(specs()) - len(first)
+    lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    assert len(lines) == len(specs())  # each trial ran once
+    # finished: re-renders without running anything (a failing trial would raise)
+    again = engine.run_trials_ray(specs(fail_at=(0, 0)), cheap_trial, ResultStore(path), workers=2, progress=False)
+    assert [r["key"] for r in again] == [s.key for s in specs()]
+    run_trials(specs(), cheap_trial, ResultStore(tmp_path / "ref.jsonl"), workers=1, progress=False)
+    ref = ResultStore(tmp_path / "ref.jsonl").get(specs())
+    resumed = ResultStore(path).get(specs())
+    assert same(resumed, marker=0) == same(ref, marker=0)
+
+
+def test_strip_timing_drops_only_timing_fields():
+    rec = {"align_wall_s": 1.0, "deploy_robot_s": 0.8, "info": {"servo_wall_s": 2, "iterations": 3}}
+    assert engine.strip_timing(rec) == {"deploy_robot_s": 0.8, "info": {"iterations": 3}}
+
+
+def test_train_objects_trains_the_shared_steps_first(monkeypatch, tmp_path):
+    """In-process (workers=1): with the EEF steps not cached, one object per modality goes first."""
+    calls: list[tuple[str, str]] = []
+
+    def fake_train(job: tuple[str, str, str, str, Any]) -> dict[str, Any]:
+        obj, mod, _preset, root, _scene = job
+        calls.append((obj, mod))
+        return {"object": obj, "modality": mod, "models": str(Path(root) / obj), "seconds": 0.0, "threads": 2}
+
+    monkeypatch.setattr(engine, "_train_one", fake_train)
+    monkeypatch.setattr(engine, "_eef_ready", lambda mod, *_: mod == "depth")
+    out = engine.train_objects(
+        ["hammer", "wrench"], ["rgb", "depth"], "tiny", workers=1, models_root=tmp_path, progress=False
+    )
+    assert calls[0] == ("hammer", "rgb")  # the rgb EEF steps are made by the first rgb training alone
+    assert sorted(calls[1:]) == [("hammer", "depth"), ("wrench", "depth"), ("wrench", "rgb")]
+    assert out[("wrench", "rgb")] == tmp_path.resolve() / "wrench"
