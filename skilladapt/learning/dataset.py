@@ -9,6 +9,10 @@ Layout of a dataset directory::
                            label (n,4,4) = N⁻¹, N (n,4,4), T_world_eef (n,4,4) measured, index (n,), timestamp (n,)
     journal/s_00000123.npz samples completed but not yet in a chunk (one file each)
 
+Chunks and the reference frame are deflated .npz files (lossless; measured ratio and the choice of
+level: :mod:`skilladapt.learning.dataset_files`); journal files are stored uncompressed (one sample,
+soon folded). Files written uncompressed by earlier versions are read as they are.
+
 Every file is written atomically (temporary file + rename), so an interruption loses at most the
 sample in flight: each captured sample goes to the journal at once; every ``chunk_size`` samples the
 journal is folded into a chunk, the manifest (with the chunk's sha256) is replaced, and only then
@@ -53,7 +57,7 @@ from skilladapt.io import (
     sha256_file,
 )
 from skilladapt.learning.dataset_files import check_entry as _check_entry
-from skilladapt.learning.dataset_files import check_samples, npz_cap
+from skilladapt.learning.dataset_files import check_samples, npz_cap, npz_compressed_bytes
 from skilladapt.learning.dataset_files import load_npz as _load_npz
 from skilladapt.learning.ranges import Ranges as Ranges  # re-exported: callers import it from here
 from skilladapt.protocols import MODALITIES as MODALITIES  # re-exported
@@ -325,7 +329,7 @@ class DatasetWriter:
     def set_reference(self, frame: Frame, T_world_eef: F64) -> None:
         arrays = self._frame_arrays(frame)
         arrays["T_world_eef"] = np.asarray(T_world_eef, float)[None]
-        data = npz_bytes(arrays)
+        data = npz_compressed_bytes(arrays)
         atomic_write_bytes(self.root / "reference.npz", data)
         doc = self.manifest.to_json()
         doc["reference"] = {"file": "reference.npz", "sha256": sha256_bytes(data)}
@@ -359,7 +363,7 @@ class DatasetWriter:
         parts = [_load_npz(p, max_bytes=cap) for p in self._journal]
         arrays = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
         name = f"chunk_{len(self.manifest.chunks):05d}.npz"
-        data = npz_bytes(arrays)
+        data = npz_compressed_bytes(arrays)
         atomic_write_bytes(self.root / name, data)  # not named by the manifest yet: removed on reopen
         entry = {"file": name, "count": len(parts), "sha256": sha256_bytes(data)}
         doc = self.manifest.to_json()

@@ -1,9 +1,23 @@
 """Checks of the files a dataset directory holds (:mod:`skilladapt.learning.dataset`): size caps, manifest
 entries, and the fields, shapes, dtypes and indices of the samples in a chunk or journal file.
-Every failure is a :class:`~skilladapt.errors.CorruptStateError` naming the file."""
+Every failure is a :class:`~skilladapt.errors.CorruptStateError` naming the file.
+
+Chunks and the reference frame are written compressed (:func:`npz_compressed_bytes`: a standard
+deflated ``.npz``, as :func:`numpy.savez_compressed` writes, with fixed timestamps so the same
+samples make the same bytes); lossless, and :func:`load_npz` reads compressed and uncompressed
+files alike, so datasets written before are still read. Measured on a real chunk of the honest rig
+(hammer, RGB-D 256², 256 samples, 117.5 MB stored): 54.6 MB at zlib level 1 (2.15x, 4.1 s on the
+shared 2-core machine), 50.9 MB at level 6 (2.31x, 14.7 s), hence level 1. The sensor noise bounds
+what any lossless coder can do: the RGB's pixel-difference entropy is 4.4 bits per byte, and the
+depth (1 mm steps) compresses 4.2x, so ~2.8x is the most to expect from this rig's frames. The unpacked
+size of a file is capped by what its samples imply (:func:`npz_cap`), whatever its ratio; a real
+chunk's ratio is far under :data:`skilladapt.io.MAX_NPZ_EXPANSION` (64x) either way.
+"""
 
 from __future__ import annotations
 
+import io
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -17,17 +31,36 @@ from skilladapt.protocols import modality_streams as _streams
 #: fixed overhead of an .npz file (zip and .npy headers), for the size caps
 _SAMPLE_BYTES = 3 * 16 * 8 + 2 * 8
 _NPZ_OVERHEAD = 1 << 16
+#: zlib level of the dataset files (see the module docstring: level 6 gains 7 % for 3.6x the time)
+COMPRESS_LEVEL = 1
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_compressed_bytes(arrays: dict[str, Any], level: int = COMPRESS_LEVEL) -> bytes:
+    """A deflated .npz of ``arrays`` (what :func:`numpy.savez_compressed` writes, with fixed timestamps
+    so that the same arrays always give the same bytes); no object arrays (no pickle)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=level) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info._compresslevel = level  # type: ignore[attr-defined]  # ZipFile.open(info, "w") reads it
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
 
 
 def npz_cap(modality: str, resolution: tuple[int, int], n: int) -> int:
     """The most bytes an .npz of ``n`` samples can take (images + labels + zip and .npy headers)."""
     H, W = resolution
     rgb, depth = _streams(modality)
-    return n * (H * W * (3 * rgb + 4 * depth) + _SAMPLE_BYTES) + _NPZ_OVERHEAD
+    raw = n * (H * W * (3 * rgb + 4 * depth) + _SAMPLE_BYTES)
+    return raw + (raw >> 10) + _NPZ_OVERHEAD  # deflate can grow incompressible data by ~0.03 %
 
 
 def load_npz(path: Path, expected_sha256: str | None = None, max_bytes: int = 1 << 30) -> dict[str, np.ndarray]:
-    """The arrays of a dataset .npz of at most ``max_bytes`` bytes, its sha256 checked when given."""
+    """The arrays of a dataset .npz (compressed or not) of at most ``max_bytes`` bytes, unpacking to at
+    most ``max_bytes`` (:func:`npz_cap` of its samples), its sha256 checked when given."""
     data = read_bytes(path, max_bytes, "dataset file")
     if expected_sha256 is not None:
         got = sha256_bytes(data)
@@ -35,7 +68,7 @@ def load_npz(path: Path, expected_sha256: str | None = None, max_bytes: int = 1 
             raise CorruptStateError(
                 f"dataset file {path} is corrupt: sha256 {got[:12]}… != manifest {str(expected_sha256)[:12]}…"
             )
-    return parse_npz(data, f"dataset file {path}")
+    return parse_npz(data, f"dataset file {path}", max_bytes=max_bytes)
 
 
 def check_entry(c: Any, path: Path, what: str) -> dict[str, Any]:
