@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import numbers
 from collections.abc import Sequence
-from typing import Literal
+from typing import Literal, cast
 
 import mujoco
 import numpy as np
@@ -72,7 +72,7 @@ class SimCamera:
     def __init__(
         self,
         world: SimWorld,
-        modality: Modality = "rgb",
+        modality: str = "rgb",  # a Modality, checked here (callers pass the command line's strings)
         *,
         resolution: tuple[int, int] | None = None,
         depth_model: ToFDepthModel | None = _DEFAULT_TOF,
@@ -91,7 +91,7 @@ class SimCamera:
                 "SceneConfig.camera.resolution to it so build_world sizes the buffer"
             )
         self.world = world
-        self.modality: Modality = modality
+        self.modality: Modality = cast(Modality, modality)
         self._res = (int(H), int(W))
         self.depth_model = depth_model
         if isinstance(rgb_model, str) and rgb_model != "scene":

@@ -79,7 +79,7 @@ def _task_view(world: SimWorld, T_world_fixture: F64, size: tuple[int, int] = (2
 def _servo_time(info: dict[str, Any]) -> float:
     for key in ("robot_time_s", "time_s"):
         if key in info:
-            return float(info[key])  # type: ignore[arg-type]
+            return float(info[key])
     hist = info.get("history")
     return float(hist[-1]["t"]) if isinstance(hist, list) and hist else float("nan")
 
@@ -304,7 +304,7 @@ def _gif(frames: dict[str, list[NDArray[np.uint8]]], path: Path) -> None:
     import cv2
     import imageio.v2 as imageio
 
-    seq: list[NDArray[np.uint8]] = []
+    seq: list[Any] = []  # imageio's stubs take a list of ArrayLike (a list is invariant)
     for label, fr in frames.items():
         for f in fr:
             f = f.copy()

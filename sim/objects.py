@@ -312,7 +312,7 @@ def _peg() -> ObjectModel:
         grasp_half_width_m=h,
         grasp_slide_range_m=0.025,
         symmetry_axis=None,
-        points={"tip": (0.09, 0.0, 0.0), "top": (-0.03, 0.0, 0.0)},
+        points=_freeze_points({"tip": (0.09, 0.0, 0.0), "top": (-0.03, 0.0, 0.0)}),
         description="30 mm square plastic peg, 120 mm long (peg-in-hole)",
     )
 
@@ -377,7 +377,9 @@ def _hammer() -> ObjectModel:
         grasp_half_width_m=0.014,
         grasp_slide_range_m=0.08,
         symmetry_axis=None,
-        points={"head_face": (head_x, 0.0, 0.045), "head": (head_x, 0.0, 0.0), "handle_end": (-0.13, 0.0, 0.0)},
+        points=_freeze_points(
+            {"head_face": (head_x, 0.0, 0.045), "head": (head_x, 0.0, 0.0), "handle_end": (-0.13, 0.0, 0.0)}
+        ),
         description="hammer: 280 mm wooden handle, plastic head with a yellow striking face (+z)",
     )
 
@@ -433,7 +435,7 @@ def _screwdriver() -> ObjectModel:
         grasp_half_width_m=0.014,
         grasp_slide_range_m=0.04,
         symmetry_axis=None,
-        points={"tip": (0.178, 0.0, 0.0), "handle_end": (-0.05, 0.0, 0.0)},
+        points=_freeze_points({"tip": (0.178, 0.0, 0.0), "handle_end": (-0.05, 0.0, 0.0)}),
         description="flat-head screwdriver, red handle with a yellow stripe on +z, 0.8 mm blade",
     )
 
@@ -500,12 +502,14 @@ def _bread() -> ObjectModel:
         grasp_half_width_m=0.008,
         grasp_slide_range_m=0.015,
         symmetry_axis=None,
-        points={
-            "far_end": (0.085, 0.0, zc),
-            "far_corner_pos": (0.085, 0.0, zc + 0.05),
-            "far_corner_neg": (0.085, 0.0, zc - 0.05),
-            "near_end": (-0.025, 0.0, zc),
-        },
+        points=_freeze_points(
+            {
+                "far_end": (0.085, 0.0, zc),
+                "far_corner_pos": (0.085, 0.0, zc + 0.05),
+                "far_corner_neg": (0.085, 0.0, zc - 0.05),
+                "near_end": (-0.025, 0.0, zc),
+            }
+        ),
         description="slice of plastic bread 110 x 100 x 16 mm held near a corner, dark top crust at the grasp end",
     )
 
@@ -548,7 +552,9 @@ def _spoon() -> ObjectModel:
         grasp_half_width_m=0.008,
         grasp_slide_range_m=0.04,
         symmetry_axis=None,
-        points={"bowl": (0.1, 0.0, -0.004), "bowl_tip": (0.128, 0.0, -0.004), "handle_end": (-0.07, 0.0, 0.0)},
+        points=_freeze_points(
+            {"bowl": (0.1, 0.0, -0.004), "bowl_tip": (0.128, 0.0, -0.004), "handle_end": (-0.07, 0.0, 0.0)}
+        ),
         description="metal spoon, 200 mm, bowl at +x (specular: poor depth)",
     )
 
@@ -616,7 +622,9 @@ def _wrench() -> ObjectModel:
         grasp_half_width_m=0.01,
         grasp_slide_range_m=0.06,
         symmetry_axis=None,
-        points={"jaw_centre": (root_x + 0.016, 0.0, 0.0), "jaw_root": (root_x, 0.0, 0.0), "jaw_tips": (0.137, 0, 0)},
+        points=_freeze_points(
+            {"jaw_centre": (root_x + 0.016, 0.0, 0.0), "jaw_root": (root_x, 0.0, 0.0), "jaw_tips": (0.137, 0, 0)}
+        ),
         description="open-end plastic wrench, 27 mm jaw gap, blue handle with a white label on +z",
     )
 
@@ -663,8 +671,8 @@ def _glass() -> ObjectModel:
         surface="transparent",
         grasp_half_width_m=0.008,
         grasp_slide_range_m=0.025,
-        symmetry_axis=(1.0, 0.0, 0.0),
-        points={"foot": (-0.05, 0.0, 0.0), "rim": (0.15, 0.0, 0.0), "bowl": (0.095, 0.0, 0.0)},
+        symmetry_axis=np.array((1.0, 0.0, 0.0)),
+        points=_freeze_points({"foot": (-0.05, 0.0, 0.0), "rim": (0.15, 0.0, 0.0), "bowl": (0.095, 0.0, 0.0)}),
         description="semi-transparent wine glass, 200 mm, symmetric about its stem (O x)",
     )
 

@@ -115,7 +115,9 @@ def evaluate(
             t_iou.append(iou(targets[i], oracle.masks()["object"]))
         # 2. both segmenters on fresh frames at new displacements
         R = ds.R_world_eef
-        o_iou, e_iou, obj_as_eef = [], [], []
+        o_iou: list[float] = []
+        e_iou: list[float] = []
+        obj_as_eef: list[float] = []
         i = 0
         while len(o_iou) < n:
             N = sample_displacement(seed, i, ds.manifest.ranges, ds.manifest.fine_ranges, 0.35)
@@ -202,7 +204,7 @@ def compare_one(samples: Samples, eef_samples: Samples, truth_object: np.ndarray
     truth_moving = truth_moving & ~truth_moving[use].all(axis=0)  # what never moves is no motion to find
     out: dict[str, dict[str, Any]] = {}
 
-    def score(name: str, masks: dict[int, np.ndarray], seconds: float, moving: dict[int, np.ndarray] | None = None):
+    def score(name: str, masks: dict[Any, np.ndarray], seconds: float, moving: dict[Any, np.ndarray] | None = None):
         v = [iou(masks[i], truth_object[i]) for i in use]
         out[name] = {"object_iou": _stats(v), "ms_per_frame": 1e3 * seconds / max(len(use), 1)}
         if moving is not None:

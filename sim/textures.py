@@ -424,7 +424,7 @@ def cluttered_backdrop(seed: int, rgb: tuple[float, ...], size_px: int = 2048, s
         )
         cv2.circle(img, (px + pw // 2, py + 2 * ph // 3), pw // 4, palette[rng.integers(len(palette))].tolist(), 3)
     a = words[..., None]
-    img[:] = img * (1 - a) + a * np.float32([0.7, 0.1, 0.1])
+    img[:] = img * (1 - a) + a * np.array([0.7, 0.1, 0.1], dtype=np.float32)
     out = (_match_mean(img, base) * 255.0 + 0.5).astype(np.uint8)
     out.setflags(write=False)
     return out

@@ -28,7 +28,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
@@ -102,7 +102,7 @@ class PathBuilder:
         return np.stack(self.poses)
 
 
-def pose_at_point(R_fixture_obj: F64, p_obj: F64, target_fixture: F64) -> F64:
+def pose_at_point(R_fixture_obj: ArrayLike, p_obj: ArrayLike, target_fixture: ArrayLike) -> F64:
     """``T_fixture_obj`` with orientation ``R`` that puts the object point ``p_obj`` at ``target``."""
     R = np.asarray(R_fixture_obj, float)
     return se3.make(R, np.asarray(target_fixture, float) - R @ np.asarray(p_obj, float))

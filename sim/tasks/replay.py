@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import mujoco
 import numpy as np
@@ -285,7 +285,8 @@ def replay_on_robot(
         if guard is not None:
             guard.start(robot.eef_pose())
             if start_pose is not None:
-                transition = plan_transition(guard.last_emitted, poses[0], lim)[1:]
+                # set by guard.start just above
+                transition = plan_transition(cast(F64, guard.last_emitted), poses[0], lim)[1:]
                 for T in transition:
                     send(T)
                 rec["transition_steps"] = len(transition)
