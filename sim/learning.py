@@ -308,11 +308,14 @@ def ensure_models(
     scene: SceneConfig | None = None,
     config: pipeline.PipelineConfig | None = None,
     progress: bool = True,
+    device: str | None = None,
 ) -> Path:
     """Collect, segment and train what ``object_name`` needs (skipping what is done); returns the model dir.
 
     ``object_name``: a known object's name, a tool file (``.toml`` / ``.json``) or an
-    :class:`~skilladapt.sim.objects.ObjectModel` (registered under its name)."""
+    :class:`~skilladapt.sim.objects.ObjectModel` (registered under its name). ``device``: where the
+    networks train and run (:func:`skilladapt.learning.device.resolve_device`; default the CPU; not
+    part of the cache key: what is learned is the same)."""
     from skilladapt.sim.descriptions import resolve_object
 
     object_name = resolve_object(object_name)
@@ -320,14 +323,14 @@ def ensure_models(
     cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     if models_ready(paths):
         _update_servo(paths.models, cfg)
-        _finish(paths, object_name, modality, scene, cfg)  # models made before these steps existed
+        _finish(paths, object_name, modality, scene, cfg, device)  # models made before these steps existed
         return paths.models
     import torch
 
     threads = torch.get_num_threads()
     torch.set_num_threads(min(threads, torch_threads_for_load()))
     try:
-        return _ensure(paths, object_name, modality, cfg, scene, progress)
+        return _ensure(paths, object_name, modality, cfg, scene, progress, device=device)
     finally:
         torch.set_num_threads(threads)
 
@@ -361,6 +364,7 @@ def _ensure(
     scene: SceneConfig,
     progress: bool,
     collect_only: bool = False,
+    device: str | None = None,
 ) -> Path:
     timings: dict[str, float] = json.loads(paths.timings.read_text()) if paths.timings.exists() else {}
 
@@ -432,7 +436,7 @@ def _ensure(
 
         def train(tmp: Path) -> None:
             eef_ds = Dataset.open(paths.eef_data, require_complete=True)
-            train_eef_segmenter(eef_ds, cfg.segmenter, progress).save(tmp / pipeline.EEF_SEGMENTER)
+            train_eef_segmenter(eef_ds, cfg.segmenter, progress, device=device).save(tmp / pipeline.EEF_SEGMENTER)
 
         _publish(cache, train)
 
@@ -448,7 +452,13 @@ def _ensure(
                 _publish(
                     cache,
                     lambda tmp: pipeline.train_segmenters(
-                        paths.data, paths.eef_data, tmp, config=cfg, progress=progress, eef_segmenter=eef
+                        paths.data,
+                        paths.eef_data,
+                        tmp,
+                        config=cfg,
+                        progress=progress,
+                        eef_segmenter=eef,
+                        device=device,
                     ),
                 )
             except SegmentationQualityError as e:
@@ -465,7 +475,12 @@ def _ensure(
         timings,
         "alignment_s",
         lambda: pipeline.train_alignment(
-            paths.data, paths.models, config=cfg, progress=progress, symmetry=object_symmetry(object_name)
+            paths.data,
+            paths.models,
+            config=cfg,
+            progress=progress,
+            symmetry=object_symmetry(object_name),
+            device=device,
         ),
     )
     timings["total_s"] = _total_s(timings)
@@ -474,7 +489,7 @@ def _ensure(
     atomic_write_json(paths.timings, timings)
     atomic_write_json(paths.models / "train_stats.json", json.loads(json.dumps(stats, default=str)))
     atomic_write_json(paths.models / RIG_FILE, rig_description(scene, object_name))  # the rig the models know
-    _finish(paths, object_name, modality, scene, cfg)
+    _finish(paths, object_name, modality, scene, cfg, device)
     return paths.models
 
 
@@ -508,7 +523,12 @@ def _publish(cache: Path, make: Callable[[Path], Any]) -> None:
 
 
 def _finish(
-    paths: ModelPaths, object_name: str, modality: str, scene: SceneConfig, cfg: pipeline.PipelineConfig
+    paths: ModelPaths,
+    object_name: str,
+    modality: str,
+    scene: SceneConfig,
+    cfg: pipeline.PipelineConfig,
+    device: str | None = None,
 ) -> None:
     """The steps after training: the object's reference mask, the self-supervised confidence
     calibration (timed: part of the pipeline) and the segmentation evaluation (not timed: evaluation only)."""
@@ -517,7 +537,7 @@ def _finish(
         from skilladapt.learning.dataset import Dataset
         from skilladapt.learning.segment.train import Segmenter
 
-        seg = Segmenter.load(m / pipeline.OBJECT_SEGMENTER, role="object", object_name=object_name)
+        seg = Segmenter.load(m / pipeline.OBJECT_SEGMENTER, role="object", object_name=object_name, device=device)
         ref = seg.predict(Dataset.open(paths.data).reference_frame())
         np.save(m / pipeline.OBJECT_REFERENCE_MASK, ref)
     if not (m / pipeline.CONFIDENCE).exists():
@@ -529,7 +549,11 @@ def _finish(
             robot, camera = protocol_rig(
                 SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
             )
-            _timed(t, "calibrate_s", lambda: pipeline.calibrate_confidence(m, robot, camera, n=cfg.calibration_n))
+            _timed(
+                t,
+                "calibrate_s",
+                lambda: pipeline.calibrate_confidence(m, robot, camera, n=cfg.calibration_n, device=device),
+            )
         finally:
             world.close()
         t["total_s"] = _total_s(t)

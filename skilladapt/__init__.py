@@ -13,8 +13,9 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from skilladapt.adaptation.adapter import AdaptedPolicy, Correction, GraspAdapter
+from skilladapt.adaptation.adapter import AdaptedPolicy, GraspAdapter
 from skilladapt.adaptation.aligner import Aligner, Alignment, FixedAligner
+from skilladapt.adaptation.correction import Correction
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
 from skilladapt.errors import SkillAdaptError
 from skilladapt.geometry import se3
