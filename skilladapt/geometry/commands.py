@@ -212,9 +212,9 @@ def registered() -> tuple[str, ...]:
 def command_kind(name: object, *, allowed: tuple[str, ...] | None = None) -> CommandSpec:
     """The registered kind called ``name`` (only one of ``allowed``, if given), else
     :class:`~skilladapt.errors.InvalidInputError` naming the known ones."""
-    names = registered() if allowed is None else allowed
-    spec = _REGISTRY.get(name) if isinstance(name, str) and name in names else None
-    if spec is None:
+    spec = _REGISTRY.get(name) if isinstance(name, str) else None
+    if spec is None or (allowed is not None and name not in allowed):
+        names = registered() if allowed is None else allowed
         raise InvalidInputError(f"unknown command kind {name!r}; expected one of {', '.join(names)}")
     return spec
 

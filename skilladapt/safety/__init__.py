@@ -9,18 +9,23 @@ sent at all. It is numpy only, float64 throughout, and imports neither ``sim`` n
 * :mod:`~skilladapt.safety.errors` — the typed refusals (all :class:`skilladapt.errors.UnsafeCommandError`).
 * :mod:`~skilladapt.safety.limits` — :class:`SafetyLimits` (speed, acceleration, jerk per second of robot
   time, stale-command timeout, tracking error, tool point), :class:`WorkspaceBox`, :class:`CorrectionBounds`.
-* :mod:`~skilladapt.safety.validation` — :func:`validate_command`, :func:`validate_correction`,
-  :func:`check_confidence`, :class:`CorrectionStamp`; one rigidity rule and tolerance, :mod:`skilladapt.geometry.se3`'s.
+* :mod:`~skilladapt.safety.validation` — :func:`validate_command`, :func:`command_to_pose` (any command kind
+  of :mod:`skilladapt.geometry.commands`, the one registry), :func:`validate_correction`,
+  :func:`check_confidence`, :class:`CorrectionStamp`; one rigidity rule and tolerance, :mod:`skilladapt.geometry.se3`'s;
+  one finiteness check.
 * :mod:`~skilladapt.safety.rate` — the speed / acceleration / jerk limiter of one streamed command.
 * :mod:`~skilladapt.safety.clock` — checks against the robot's clock and measured pose (stale
   commands, cycle time, tracking error).
-* :mod:`~skilladapt.safety.guard` — :class:`CommandGuard` (thread-safe check-and-emit, latching halts).
+* :mod:`~skilladapt.safety.guard` — :class:`CommandGuard` (thread-safe check-and-emit, latching halts);
+  :mod:`~skilladapt.safety.checks` — its first-command and jump rules, :class:`GuardResult`, :class:`GuardStats`.
 * :mod:`~skilladapt.safety.routes` — :data:`DEFAULT_GUARD` and :func:`resolve_guard` (every route is
   guarded unless ``guard=None``, which warns once).
 * :mod:`~skilladapt.safety.actions` — :class:`~skilladapt.safety.actions.ActionGuard`, the dict-action
   check of the LeRobot safety step.
-* :mod:`~skilladapt.safety.transitions` — :func:`plan_transition`, :func:`measure_profile`.
-* :mod:`~skilladapt.safety.fuzz` — ``python -m skilladapt.safety``: a fuzz benchmark per route.
+* :mod:`~skilladapt.safety.transitions` — :func:`plan_transition` (the minimum-jerk profile of
+  :mod:`skilladapt.geometry.timing`), :func:`measure_profile`.
+* :mod:`~skilladapt.safety.fuzz` — ``python -m skilladapt.safety``: a fuzz benchmark per route (cases in
+  :mod:`~skilladapt.safety.fuzz_cases`, the thread and timing checks in :mod:`~skilladapt.safety.fuzz_threads`).
 
 Every decision is logged on the ``skilladapt.safety`` logger: accepted commands at DEBUG, clamped
 ones at INFO, rejections at WARNING, halts at ERROR.

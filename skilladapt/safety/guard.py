@@ -14,8 +14,8 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,6 +23,10 @@ from numpy.typing import ArrayLike
 from skilladapt.errors import InvalidInputError, SkillAdaptError, UnsafeCommandError
 from skilladapt.geometry import se3
 from skilladapt.geometry.se3 import pose_distance
+from skilladapt.safety.checks import GuardResult as GuardResult
+from skilladapt.safety.checks import GuardStats as GuardStats
+from skilladapt.safety.checks import Status as Status
+from skilladapt.safety.checks import check_first_command, check_jump
 from skilladapt.safety.clock import check_cycle, check_stale, check_tracking, robot_time
 from skilladapt.safety.errors import (
     AccelerationLimitExceededError,
@@ -31,7 +35,6 @@ from skilladapt.safety.errors import (
     FirstCommandJumpError,
     GuardHaltedError,
     JerkLimitExceededError,
-    JumpLimitExceededError,
     MeasurementFailedError,
     NoFeasibleCommandError,
     StaleCommandError,
@@ -47,8 +50,6 @@ from skilladapt.safety.transitions import plan_transition
 from skilladapt.safety.validation import command_to_pose, validate_command, validate_correction, validate_pose
 from skilladapt.types import F64
 
-Status = Literal["ok", "clamped"]
-
 logger = logging.getLogger("skilladapt.safety")
 logger.addHandler(logging.NullHandler())  # a library: the application configures where records go
 
@@ -57,49 +58,6 @@ _BY_KIND: dict[str, type[StepLimitExceededError]] = {
     "accel": AccelerationLimitExceededError,
     "jerk": JerkLimitExceededError,
 }
-
-
-def check_first_command(lim: SafetyLimits, dp: float, dth: float) -> None:
-    """The first command after (re)arming must be within the first-command tolerance of the measured pose."""
-    if dp > lim.first_command_tol_m or dth > lim.first_command_tol_rad:
-        raise FirstCommandJumpError(
-            f"first command after start is {dp * 1e3:.3f} mm / {dth:.5f} rad from the measured pose; expected "
-            f"within {lim.first_command_tol_m * 1e3:g} mm / {lim.first_command_tol_rad:g} rad "
-            "(use plan_transition to reach an adapted start pose)"
-        )
-
-
-def check_jump(lim: SafetyLimits, dp: float, dth: float) -> None:
-    """A target farther than the jump limit from the last emitted one is a discontinuity: always rejected."""
-    if dp > lim.max_jump_m or dth > lim.max_jump_rad:
-        raise JumpLimitExceededError(
-            f"target is {dp * 1e3:.2f} mm / {dth:.4f} rad from the last emitted command; expected within the "
-            f"jump limit {lim.max_jump_m * 1e3:g} mm / {lim.max_jump_rad:g} rad (plan a transition instead)"
-        )
-
-
-@dataclass(frozen=True, eq=False)
-class GuardResult:
-    """What the guard sent: ``T_out`` (4x4 world target), ``status`` and why it was reduced.
-
-    ``step_m`` / ``step_rad``: the emitted step from the previous emitted target (or the measured pose).
-    """
-
-    T_out: F64
-    status: Status
-    reasons: tuple[str, ...] = ()
-    cycle: int = 0
-    step_m: float = 0.0
-    step_rad: float = 0.0
-
-
-@dataclass
-class GuardStats:
-    ok: int = 0
-    clamped: int = 0
-    rejected: int = 0
-    halts: int = 0
-    rejected_by: dict[str, int] = field(default_factory=dict)
 
 
 class CommandGuard:
@@ -481,28 +439,28 @@ class CommandGuard:
                 self._commit(res, st, None if now is None else now + k * self.limits.control_dt)
             return tuple(r for r, _ in out)
 
-    def validate_incoming(self, command: ArrayLike, layout: str, *, frame: str | None = None) -> F64:
+    def validate_incoming(self, command: ArrayLike, kind: str, *, frame: str | None = None) -> F64:
         """:func:`validate_command` for a command *received* at the adapter's boundary (before it is
         rewritten with ``C``), counted and logged by this guard: a malformed one is rejected like a
         filtered command (and halts, with ``limits.halt_on_reject``); a halted guard refuses every one."""
         with self._lock:
             try:
                 self._check_running()
-                return validate_command(command, layout, frame=frame)
+                return validate_command(command, kind, frame=frame)
             except UnsafeCommandError as exc:
                 self._reject(exc, halt=self.limits.halt_on_reject)
                 raise
 
-    def filter_command(self, command: ArrayLike, layout: str) -> GuardResult:
-        """Any single command layout, made absolute against the last emitted target (twists held for
-        ``control_dt``), then :meth:`filter`."""
+    def filter_command(self, command: ArrayLike, kind: str) -> GuardResult:
+        """One command of any kind (:mod:`skilladapt.geometry.commands`), made absolute against the last
+        emitted target (twists held for ``control_dt``), then :meth:`filter`."""
         with self._lock:
             try:
                 state = self._check_running()
-                T = command_to_pose(command, layout, state.T, self.limits.control_dt)
+                T = command_to_pose(command, kind, state.T, self.limits.control_dt)
                 if T.ndim != 2:
                     raise CommandShapeError(
-                        f"filter_command takes one {layout} command, not a chunk of {len(T)}"
+                        f"filter_command takes one {kind} command, not a chunk of {len(T)}"
                     )
             except UnsafeCommandError as exc:
                 self._reject(exc, halt=self.limits.halt_on_reject)

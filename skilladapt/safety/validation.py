@@ -1,9 +1,10 @@
 """Validation of commands and corrections at the safety boundary.
 
 :func:`validate_command`: no NaN (quiet or signalling, any sign) and no ±inf anywhere, numeric real
-dtype only (a torch tensor is detached first), a known command layout and frame, plausible
-magnitudes, and for 4x4 layouts a rigid transform by the package's one rule and tolerance,
-:func:`skilladapt.geometry.se3.rigidity_residual` ≤ :data:`skilladapt.geometry.se3.RIGID_ATOL` (libfranka rejects
+dtype only (a torch tensor is detached first), a known command kind (:mod:`skilladapt.geometry.commands`;
+``layout`` is this module's older name for it) and frame, plausible magnitudes, and for 4x4 kinds a
+rigid transform by the package's one rule and tolerance, :func:`skilladapt.geometry.se3.rigidity_residual`
+≤ :data:`skilladapt.geometry.se3.RIGID_ATOL` (libfranka rejects
 non-finite values and non-homogeneous poses the same way; MoveIt Servo rejects NaN commands).
 :func:`validate_correction`: a corrective transform is only applied while it is fresh (robot time),
 for the expected object and grasp, inside the trained range and with a finite confidence.
@@ -55,12 +56,17 @@ LAYOUTS: dict[str, CommandSpec] = {name: command_kind(name) for name in COMMAND_
 FRAMES = ("world", "eef")
 
 
-def _layout(layout: object) -> CommandSpec:
+def _layout(kind: object, layout: object = None) -> CommandSpec:
+    """The registered kind ``kind`` (or, by its older keyword, ``layout``)."""
+    if layout is not None:
+        if kind is not None and kind != layout:
+            raise InvalidInputError(f"give the command kind once; got kind={kind!r} and layout={layout!r}")
+        kind = layout
     try:
-        return command_kind(layout)
+        return command_kind(kind)
     except InvalidInputError:
         raise UnknownCommandLayoutError(
-            f"unknown command kind {layout!r}; expected one of {sorted(registered())}"
+            f"unknown command kind {kind!r}; expected one of {sorted(registered())}"
         ) from None
 
 
@@ -155,7 +161,7 @@ def _check_rotvec(arr: F64, what: str) -> None:
         raise ImplausibleCommandError(f"{what} has a rotation vector of angle {angle:.6g} rad; expected at most 2π")
 
 
-def _check_frame(spec: CommandLayout, frame: object) -> None:
+def _check_frame(spec: CommandSpec, frame: object) -> None:
     if frame is None:
         return
     if frame not in FRAMES:
@@ -166,7 +172,7 @@ def _check_frame(spec: CommandLayout, frame: object) -> None:
         )
 
 
-def _check_shape(arr: F64, spec: CommandLayout, what: str, allow_chunk: bool) -> None:
+def _check_shape(arr: F64, spec: CommandSpec, what: str, allow_chunk: bool) -> None:
     n = len(spec.shape)
     single = arr.shape == spec.shape
     chunk = allow_chunk and arr.ndim == n + 1 and arr.shape[1:] == spec.shape and arr.shape[0] >= 1
@@ -177,22 +183,24 @@ def _check_shape(arr: F64, spec: CommandLayout, what: str, allow_chunk: bool) ->
 
 def validate_command(
     command: ArrayLike,
-    layout: str,
+    kind: str | None = None,
     *,
     frame: str | None = None,
     max_abs: float = MAX_ABS_VALUE,
     allow_chunk: bool = True,
+    layout: str | None = None,
 ) -> F64:
     """Validate one command, or a chunk ``(K, …)`` of ``K >= 1``, and return it as a float64 copy.
 
-    ``layout`` is one of :data:`LAYOUTS` (``"pose"``, ``"delta_eef"`` (4x4), ``"twist_eef"``,
-    ``"twist_world"``, ``"xyz_rotvec"`` (6)); ``frame``, if given, must be ``"world"`` or ``"eef"`` and
-    match the layout's frame. Raises (all :class:`UnsafeCommandError`): :class:`UnknownCommandLayoutError`
-    (unknown layout, non-real dtype), :class:`UnknownFrameError`, :class:`CommandShapeError`,
+    ``kind`` (``layout=`` is its older keyword) is a command kind of :mod:`skilladapt.geometry.commands`:
+    one of :data:`LAYOUTS` (``"pose"``, ``"delta_eef"`` (4x4), ``"twist_eef"``, ``"twist_world"``,
+    ``"xyz_rotvec"`` (6)) or one an integration registered; ``frame``, if given, must be ``"world"`` or
+    ``"eef"`` and match the kind's frame. Raises (all :class:`UnsafeCommandError`): :class:`UnknownCommandLayoutError`
+    (unknown kind, non-real dtype), :class:`UnknownFrameError`, :class:`CommandShapeError`,
     :class:`NonFiniteCommandError` (NaN, signalling NaN, ±inf), :class:`ImplausibleCommandError`
-    (``|entry| > max_abs``, rotation vector angle > 2π), :class:`NonRigidCommandError` (4x4 layouts).
+    (``|entry| > max_abs``, rotation vector angle > 2π), :class:`NonRigidCommandError` (4x4 kinds).
     """
-    spec = _layout(layout)
+    spec = _layout(kind, layout)
     _check_frame(spec, frame)
     what = f"{spec.name} command"
     arr = _real_array(command, what)
@@ -215,10 +223,15 @@ def validate_pose(T: ArrayLike, name: str = "pose") -> F64:
 
 
 def command_to_pose(
-    command: ArrayLike, layout: str, T_world_eef_ref: ArrayLike | None = None, dt: float | None = None
+    command: ArrayLike,
+    kind: str | None = None,
+    T_world_eef_ref: ArrayLike | None = None,
+    dt: float | None = None,
+    *,
+    layout: str | None = None,
 ) -> F64:
-    """Validate a command of any kind (``layout``: a registered command kind,
-    :mod:`skilladapt.geometry.commands`) and turn it into absolute ``T_world_eef`` target(s).
+    """Validate a command of any kind (a registered command kind of :mod:`skilladapt.geometry.commands`;
+    ``layout=`` is its older keyword) and turn it into absolute ``T_world_eef`` target(s).
 
     ``pose`` / ``xyz_rotvec`` are absolute. ``delta_eef`` is applied as ``T_ref · Δ``, ``twist_eef`` as
     ``T_ref · exp(ξ dt)`` and ``twist_world`` (linear velocity of the EEF origin and angular velocity,
@@ -226,8 +239,8 @@ def command_to_pose(
     one after the other (:meth:`~skilladapt.geometry.commands.CommandSpec.to_pose`). Returns ``(4, 4)``
     or ``(K, 4, 4)``, validated again.
     """
-    spec = _layout(layout)
-    arr = validate_command(command, layout)
+    spec = _layout(kind, layout)
+    arr = validate_command(command, spec.name)
     single = arr.shape == spec.shape
     chunk = arr[None] if single else arr
     T: F64 | None = None

@@ -132,8 +132,22 @@ def test_hypothesis_emitted_stream_respects_step_and_box(
         try:
             g.filter(target)
         except (sf.StepLimitExceededError, sf.WorkspaceViolationError) as exc:
-            # in clamp mode an over-limit target is reduced, never refused, unless it is a jump (always refused)
-            assert mode == "reject" or isinstance(exc, sf.JumpLimitExceededError), exc
+            # every refusal names a real violation against the last emitted target. In clamp mode an
+            # over-limit target is reduced, not refused, except a jump (always refused) and a target for
+            # which no reduced command meets every limit (NoFeasibleCommandError, which halts)
+            dp, dth = sf.pose_distance(sent[-1], target)
+            over_step = dp > lim.step_m or dth > lim.step_rad
+            outside = not BOX.allows(sent[-1][:3, 3], target[:3, 3])
+            if isinstance(exc, sf.JumpLimitExceededError):
+                assert dp > lim.max_jump_m or dth > lim.max_jump_rad, exc
+            elif mode == "clamp":
+                assert isinstance(exc, sf.NoFeasibleCommandError) and (over_step or outside), exc
+                assert isinstance(exc, sf.WorkspaceUnreachableError) == outside, exc
+                break  # it halted the guard
+            elif isinstance(exc, sf.WorkspaceViolationError):
+                assert outside, exc
+            else:
+                assert over_step, exc
             target = sent[-1]  # the caller re-plans from what was sent
     prev = T_HOME
     for T in sent:
