@@ -366,11 +366,19 @@ def _print(res: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m skilladapt.sim.bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--resolution", type=int, nargs=2, default=(256, 256), metavar=("H", "W"))
-    ap.add_argument("--samples", type=int, default=60)
-    ap.add_argument("--frames", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=0)
+    from skilladapt.cli import HelpFormatter
+
+    ap = argparse.ArgumentParser(
+        prog="skilladapt sim-bench",
+        description="Simulation speed: render, physics, IK and collection rates (also python -m skilladapt.sim.bench).",
+        formatter_class=HelpFormatter,
+    )
+    ap.add_argument(
+        "--resolution", type=int, nargs=2, default=(256, 256), metavar=("H", "W"), help="image size (default 256 256)"
+    )
+    ap.add_argument("--samples", type=int, default=60, help="collection samples to time (default 60)")
+    ap.add_argument("--frames", type=int, default=20, help="frames rendered per setting (default 20)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the poses (default 0)")
     ap.add_argument(
         "--json", default=str(DEFAULT_JSON), help=f"write the results here (default {DEFAULT_JSON}; '' = nowhere)"
     )

@@ -378,21 +378,35 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["table"]:
         print(table(argv[1:]))
         return 0
+    from skilladapt.cli import HelpFormatter
+
     p = argparse.ArgumentParser(
-        prog="python -m skilladapt.sim.confidence",
-        description=__doc__.split("\n")[0] + " ('table FILES...' prints the Markdown table of saved runs)",
+        prog="skilladapt bench confidence",
+        description=__doc__.split("\n")[0]
+        + " ('table FILES...' prints the Markdown table of saved runs; also python -m skilladapt.sim.confidence)",
+        formatter_class=HelpFormatter,
     )
-    p.add_argument("--object", default="hammer")
-    p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"))
-    p.add_argument("--preset", default="default")
+    p.add_argument("--object", default="hammer", help="the object held (default hammer)")
+    p.add_argument("--modality", default="rgb", choices=("rgb", "depth", "rgbd"), help="camera stream of the models")
+    p.add_argument("--preset", default="default", help="model preset: tiny, default or wide (default default)")
     p.add_argument("--n", type=int, default=12, help="alignments per condition (half for unseen / moved camera)")
     p.add_argument(
         "--unseen", nargs="*", default=None, help=f"other objects to hold (default: two of {' '.join(DEFAULT_UNSEEN)})"
     )
     p.add_argument("--occlusion", type=float, default=0.45, help="fraction of the object's box hidden")
     splits.add_split_arguments(p, default_seed=1)
-    p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT)
-    p.add_argument("--out", type=Path, default=None)
+    p.add_argument(
+        "--artifacts",
+        "--models-root",
+        dest="artifacts",
+        metavar="DIR",
+        type=Path,
+        default=DEFAULT_ROOT,
+        help=f"cache of datasets and models (default {DEFAULT_ROOT})",
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help="JSON path (default out/confidence/<object>-<modality>-<preset>.json)"
+    )
     a = p.parse_args(argv)
     s = run(
         a.object,

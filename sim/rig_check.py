@@ -96,15 +96,21 @@ def run(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m skilladapt.sim.rig_check", description=__doc__.splitlines()[0])
+    from skilladapt.cli import HelpFormatter
+
+    p = argparse.ArgumentParser(
+        prog="skilladapt bench rig-check",
+        description=__doc__.splitlines()[0] + " (also python -m skilladapt.sim.rig_check)",
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--object", default="hammer", help="a built-in object's name or a tool file (.toml / .json)")
     p.add_argument("--scene", type=Path, default=None, help="the scene deployed in (default: the collection's)")
     p.add_argument("--collect-scene", type=Path, default=None, help="the scene collected in (default: the default)")
     p.add_argument("--model-dir", type=Path, default=None, help="use these trained models' stored reference view")
-    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--trials", type=int, default=20, help="deployments to check (default 20)")
     splits.add_split_arguments(p)
-    p.add_argument("--out", type=Path, default=None)
-    p.add_argument("--publish", type=Path, default=None, metavar="DIR")
+    p.add_argument("--out", type=Path, default=None, help="JSON path (default out/rig_check/<object>-<scene>.json)")
+    p.add_argument("--publish", type=Path, default=None, metavar="DIR", help="also write DIR/rig_check.json")
     a = p.parse_args(argv)
     try:
         name = resolve_object(a.object)
