@@ -30,8 +30,8 @@ from skilladapt.errors import InvalidInputError, SkillAdaptError
 T = TypeVar("T")
 R = TypeVar("R")
 
-#: environment variables forwarded from the driver to every task (a remote cluster's workers do not
-#: inherit the driver's environment; a local one's do, and get them again harmlessly)
+#: environment variables forwarded from the driver to the workers of a cluster (``runtime_env``; a
+#: local instance's workers inherit the driver's environment) and, where a task finds them unset, to it
 FORWARDED_ENV = ("MUJOCO_GL", "PYTHONHASHSEED", "SKILLADAPT_ROBOSUITE_ASSETS", "SKILLADAPT_TORCH_THREADS")
 #: tasks in flight per concurrent slot: enough to keep every worker busy, few enough that an
 #: interrupted run loses little
@@ -86,7 +86,8 @@ def _driver_env() -> dict[str, str]:
 def _local_pythonpath() -> str:
     """The driver's ``sys.path`` folders, for the workers of a local instance (the editable install
     resolves the package itself; this carries what a caller added, such as test helper folders)."""
-    entries = [p for p in sys.path if p and os.path.isdir(p) and "site-packages" not in p]
+    prefixes = tuple({sys.prefix, sys.base_prefix, sys.exec_prefix})  # the interpreter's own folders
+    entries = [p for p in sys.path if p and os.path.isdir(p) and not p.startswith(prefixes)]
     old = os.environ.get("PYTHONPATH", "")
     return os.pathsep.join(dict.fromkeys([*entries, *([old] if old else [])]))
 
@@ -106,11 +107,20 @@ def _start_ray(address: str | None, workers: int | None) -> bool:
         "logging_level": "WARNING",
     }
     if address is None:
-        env = {**env, "PYTHONPATH": _local_pythonpath()}
+        # the local instance's processes inherit the driver's environment as ray.init starts them: a
+        # runtime_env would make Ray start another set of workers for it (seconds, measured ~2.5 s)
         kw.update(num_cpus=int(workers or os.cpu_count() or 1), object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+        old = os.environ.get("PYTHONPATH")
+        os.environ["PYTHONPATH"] = _local_pythonpath()
+        try:
+            ray.init(**kw)
+        finally:
+            if old is None:
+                os.environ.pop("PYTHONPATH", None)
+            else:
+                os.environ["PYTHONPATH"] = old
     else:
-        kw["address"] = address
-    ray.init(runtime_env={"env_vars": env}, **kw)
+        ray.init(address=address, runtime_env={"env_vars": env}, **kw)
     return True
 
 

@@ -14,7 +14,8 @@ tasks of ``threads_per_task`` CPUs each (its torch threads), writing into one sh
 ``python -m skilladapt.sim.experiments.engine --quick [bench accuracy options]`` measures the engine:
 the same sweep once through the process pool (``runner.run_trials``, the reference) and once through
 :func:`run_trials_ray`, into two fresh stores; it prints both wall times, whether the records are
-identical (every field but the timing ones) and writes ``docs/results/ray_engine.json``. It never
+identical (every field but the timing ones and ``code``, the sources' hash, reported apart) and writes
+``docs/results/ray_engine.json``; ``--warm`` adds a third run on a Ray instance started beforehand. It never
 trains: methods whose models are not cached are left out, with a message.
 """
 
@@ -259,7 +260,13 @@ def _missing_models(
 
 
 def benchmark(
-    argv: Sequence[str], *, out: Path, publish: Path | None, workers: int = 2, address: str | None = None
+    argv: Sequence[str],
+    *,
+    out: Path,
+    publish: Path | None,
+    workers: int = 2,
+    address: str | None = None,
+    warm: bool = False,
 ) -> dict[str, Any]:
     """The process pool and Ray, side by side on the same sweep; returns (and publishes) the figures."""
     args, specs, fn, notes = _bench_specs(argv)
@@ -270,20 +277,34 @@ def benchmark(
         return {"skipped": True, "notes": notes}
     runs: dict[str, Any] = {}
     records: dict[str, list[dict[str, Any]]] = {}
-    for name, engine in (("process_pool", run_trials), ("ray", run_trials_ray)):
+    engines: list[tuple[str, Any]] = [("process_pool", run_trials), ("ray", run_trials_ray)]
+    if warm:
+        engines.append(("ray_warm", run_trials_ray))
+    for name, engine in engines:
         folder = out / name
         shutil.rmtree(folder, ignore_errors=True)  # a fresh store: every trial runs
         store = ResultStore(folder / "trials.jsonl")
         kw: dict[str, Any] = {"address": address} if engine is run_trials_ray else {}
+        started = name == "ray_warm" and fanout._start_ray(address, workers)  # outside the timing
         t0 = time.perf_counter()
         recs = engine(specs, fn, store, workers=workers, progress=not args.no_progress, desc=name, **kw)
         wall = time.perf_counter() - t0
-        records[name] = recs
+        if started:
+            import ray
+
+            ray.shutdown()
+        records[name] = ResultStore(store.path).get(specs)  # as written (JSON), as a later run reads them
         runs[name] = {"wall_s": round(wall, 2), "trials": len(recs), "workers": workers}
         print(f"[engine] {name}: {len(recs)} trials in {wall:.1f} s", file=sys.stderr, flush=True)
-    a, b = ([strip_timing(r) for r in records[k]] for k in ("process_pool", "ray"))
-    identical = a == b
-    differing = sorted({k for x, y in zip(a, b, strict=False) for k in set(x) | set(y) if x.get(k) != y.get(k)})
+    # ``code`` is the hash of the sources each worker read when it started: it differs only when the
+    # working tree was edited between the two runs, which says nothing about the engines; reported apart
+    codes = {k: sorted({str(r.get("code")) for r in records[k]}) for k in records}
+    same = {k: [{f: v for f, v in strip_timing(r).items() if f != "code"} for r in recs] for k, recs in records.items()}
+    a = same["process_pool"]
+    identical = all(len(x) == len(specs) and x == a for x in same.values())
+    differing = sorted(
+        {f for x in same.values() for r, q in zip(a, x, strict=False) for f in set(r) | set(q) if r.get(f) != q.get(f)}
+    )
     ratio = runs["ray"]["wall_s"] / max(runs["process_pool"]["wall_s"], 1e-9)
     import ray
 
@@ -301,6 +322,8 @@ def benchmark(
         "records_identical": identical,
         "fields_differing": differing,
         "timing_fields_ignored": [*sorted(TIMING_FIELDS), "*wall*"],
+        "code": codes,
+        "same_code": codes["process_pool"] == codes["ray"],
         "ray_version": ray.__version__,
         "cpus": os.cpu_count(),
         "load_1min_after": round(os.getloadavg()[0], 2),
@@ -308,7 +331,9 @@ def benchmark(
         "notes": notes,
     }
     print(
-        json.dumps({k: result[k] for k in ("runs", "ray_over_pool", "records_identical", "fields_differing")}, indent=1)
+        json.dumps(
+            {k: result[k] for k in ("runs", "ray_over_pool", "records_identical", "fields_differing", "code")}, indent=1
+        )
     )
     if publish is not None:
         from skilladapt.io import atomic_write_json
@@ -330,6 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--bench-out", type=Path, default=Path("out/engine"), help="the two stores (default out/engine)")
     ap.add_argument("--publish", type=Path, default=Path("docs/results/ray_engine.json"), help="where the figures go")
     ap.add_argument("--no-publish", action="store_true")
+    ap.add_argument("--warm", action="store_true", help="also time Ray on an instance started beforehand")
     ours, rest = ap.parse_known_args(sys.argv[1:] if argv is None else argv)
     if not any(a == "--objects" for a in rest):
         rest = [*rest, "--objects", "hammer"]  # one object: the quick sweep's first
@@ -339,6 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         publish=None if ours.no_publish else ours.publish,
         workers=ours.workers,
         address=ours.ray_address,
+        warm=ours.warm,
     )
     return 0
 
