@@ -147,11 +147,14 @@ def test_models_list_show_and_export(tmp_path, capsys):
     root = tmp_path / "models"
     done = _model_set(root)
     _model_set(root, obj="cup", folder="depth-default", modality="depth", calibrated=False)
+    failed = _model_set(root, obj="mug", folder="rgb-wide")
+    (failed / "confidence.json").write_text(json.dumps({"source": "UNCALIBRATED", "calibration": {"failed": True}}))
     assert cli.main(["models", "list", "--models-root", str(root)]) == 0
     out = capsys.readouterr().out
     rows = {ln.split()[0]: ln.split() for ln in out.splitlines()[1:]}
     assert rows["box"][:4] == ["box", "rgb", "tiny", "complete"]
     assert rows["cup"][:4] == ["cup", "depth", "default", "uncalibrated"]
+    assert rows["mug"][:4] == ["mug", "rgb", "wide", "uncalibrated"]  # its calibration failed
     assert cli.main(["models", "show", "box", "--models-root", str(root)]) == 0
     assert "object box, modality rgb, preset tiny; complete: yes" in capsys.readouterr().out
     dest = tmp_path / "robot" / "box"

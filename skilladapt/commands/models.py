@@ -55,13 +55,25 @@ def _size(path: Path) -> int:
     return sum(f.stat().st_size for f in path.iterdir() if f.is_file() and not f.is_symlink())
 
 
+def _calibrated(conf: Path) -> bool:
+    """A ``confidence.json`` whose calibration did not fail (a failed one leaves the models uncalibrated)."""
+    if not conf.exists():
+        return False
+    try:
+        c = json.loads(conf.read_text())
+    except (OSError, ValueError):
+        return False
+    cal = c.get("calibration") if isinstance(c, dict) else None
+    return not (isinstance(cal, dict) and cal.get("failed"))
+
+
 def describe(path: Path) -> ModelSet:
     path = Path(path)
     try:
         b = read_bundle(path)
     except SkillAdaptError as exc:
         return ModelSet(path, "?", "?", "?", False, False, 0, error=str(exc))
-    calibrated = (path / CONFIDENCE).exists()
+    calibrated = _calibrated(path / CONFIDENCE)
     return ModelSet(
         path,
         b.object,
@@ -107,7 +119,7 @@ def select(root: Path, model: str) -> ModelSet:
 
 
 def _fmt_bytes(n: int) -> str:
-    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.0f} kB"
+    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.0f} kB" if n >= 1e3 else f"{n} B"
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -174,7 +186,9 @@ def export(m: ModelSet, dest: Path, *, force: bool = False) -> Path:
     if m.error:
         raise InvalidInputError(f"{m.path}: {m.error}")
     if not m.complete and not force:
-        raise InvalidInputError(f"{m.path} is not complete (training cut short or not calibrated); --force exports it")
+        raise InvalidInputError(
+            f"{m.path} is not complete (a model cut short, or the confidence not calibrated); --force exports it"
+        )
     dest = Path(dest)
     if dest.exists() and not force:
         raise InvalidInputError(f"{dest} exists; remove it or pass --force")
