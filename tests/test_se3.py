@@ -131,3 +131,33 @@ def test_check_rigid_tolerance_is_two_sided():
     over[:3, 0] *= 1 + 2e-5
     with pytest.raises(InvalidTransformError):
         se3.check_rigid(over)
+
+
+def test_so3_lives_in_its_own_module_and_se3_keeps_every_name() -> None:
+    from skilladapt.geometry import so3
+
+    for name in ("skew", "so3_exp", "so3_exp_one", "so3_log", "so3_log_one", "matrix_to_quat", "quat_to_matrix",
+                 "geodesic_angle", "matrix_to_euler_xyz", "euler_xyz_to_matrix", "random_rotation"):
+        assert getattr(se3, name) is getattr(so3, name), name
+    assert set(se3.__all__) >= {"so3_exp", "pose_distance", "rigidity_residual_one", "RIGID_ATOL"}
+
+
+def test_pose_distance_is_the_fast_single_pose_path() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        A, B = se3.random_uniform_box(rng, 0.5, 3.0, size=2)
+        dp, dth = se3.pose_distance(A, B)
+        assert abs(dp - np.linalg.norm(B[:3, 3] - A[:3, 3])) < 1e-12
+        assert abs(dth - float(se3.geodesic_angle(A[:3, :3].T @ B[:3, :3]))) < 1e-9
+
+
+def test_one_min_jerk_profile() -> None:
+    from skilladapt.geometry.timing import MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_VELOCITY, min_jerk
+
+    tau = np.linspace(0.0, 1.0, 20001)
+    s = min_jerk(tau)
+    assert s[0] == 0.0 and s[-1] == 1.0 and np.all(np.diff(s) >= 0)
+    assert np.array_equal(min_jerk(np.array([-1.0, 2.0])), [0.0, 1.0])  # clipped
+    v = np.gradient(s, tau)
+    a = np.gradient(v, tau)
+    assert abs(v.max() - MIN_JERK_PEAK_VELOCITY) < 1e-6 and abs(np.abs(a).max() - MIN_JERK_PEAK_ACCEL) < 1e-3

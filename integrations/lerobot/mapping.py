@@ -13,7 +13,8 @@ configuration; the canonical name of the concept is the *command kind*. The mode
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -124,29 +125,25 @@ def check_mode(mode: str) -> str:
     return mode
 
 
-def _check_correction(c: Any) -> None:
+def _check_correction(c: Any) -> F64 | None:
     """A Correction's own check (confidence, age, range), or at least its confidence."""
     check = getattr(c, "check", None)
     if callable(check):
         check()
     else:
         check_confidence(getattr(c, "confidence", None), what="correction")
+    return None  # then its C_eef, validated as a rigid 4x4
 
 
-def resolve_correction(source: CorrectionSource) -> F64:
-    """Current ``C_eef`` (validated 4x4 float64) from a fixed array (numpy or torch) or a zero-argument
-    callable returning it or an adapter ``Correction``
-    (:func:`skilladapt.geometry.commands.resolve_correction`, the package's one resolver).
-
-    Raises :class:`~skilladapt.errors.NoSkillGraspError` if there is none yet and
-    :class:`~skilladapt.errors.InvalidTransformError` / :class:`~skilladapt.errors.ShapeError` if it is
-    not a rigid 4x4 transform.
-    """
-
-    def check(c: Any) -> None:
-        _check_correction(c)
-
-    return _commands.resolve_correction(source, check=check)
+#: Current ``C_eef`` (validated 4x4 float64) from a fixed array (numpy or torch) or a zero-argument
+#: callable returning it or an adapter ``Correction``: the package's one resolver,
+#: :func:`skilladapt.geometry.commands.resolve_correction`, with a Correction's own check (or, for an
+#: object without one, its confidence). Raises :class:`~skilladapt.errors.NoSkillGraspError` if there is
+#: none yet and :class:`~skilladapt.errors.InvalidTransformError` / :class:`~skilladapt.errors.ShapeError`
+#: if it is not a rigid 4x4 transform.
+resolve_correction: Callable[[CorrectionSource], F64] = functools.partial(
+    _commands.resolve_correction, check=_check_correction
+)
 
 
 def step_scale(ee_step_sizes: Mapping[str, float] | None) -> F64:
