@@ -218,6 +218,9 @@ def _run_ray(
 
     started = _start_ray(address, workers)
     try:
+        cpus = float(ray.cluster_resources().get("CPU", 0))
+        if threads > cpus:  # Ray would wait for a node that large for ever
+            raise InvalidInputError(f"a task of {threads} CPUs (threads_per_task) cannot run on a cluster of {cpus:g}")
         options: dict[str, Any] = {"num_cpus": threads, "max_retries": 0}
         if memory_mb is not None:
             options["memory"] = int(memory_mb) * 1024**2

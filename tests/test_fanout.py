@@ -109,6 +109,11 @@ def test_in_process_gives_the_same_results(cluster):
     assert info.value.item == 2
 
 
+def test_a_task_larger_than_the_cluster_is_refused(cluster):
+    with pytest.raises(InvalidInputError, match="cannot run"):
+        fanout.run(abs, [1], workers=2, threads_per_task=3, progress=False)
+
+
 def test_arguments_are_checked():
     with pytest.raises(InvalidInputError):
         fanout.run(abs, [1], threads_per_task=0)
