@@ -25,6 +25,10 @@ from skilladapt.geometry import commands as _commands
 from skilladapt.geometry import se3
 from skilladapt.geometry.commands import CommandSpec, CorrectionSource, command_kind, register
 from skilladapt.geometry.correction import adapt_pose, virtual_eef
+
+# LeRobot's absolute end-effector pose keys (position + rotation vector), as written by its
+# ``ForwardKinematicsJointsToEE*`` and ``EEReferenceAndDelta`` steps: defined once, by the safety step's check
+from skilladapt.safety.actions import EE_POSE_KEYS as EE_POSE_KEYS
 from skilladapt.safety.validation import check_confidence
 
 # the safety package's one finiteness check (NaN / ±inf in numpy, numbers or torch tensors)
@@ -45,9 +49,6 @@ __all__ = [
     "resolve_correction",
 ]
 
-#: LeRobot's absolute end-effector pose keys (position + rotation vector), as written by its
-#: ``ForwardKinematicsJointsToEE*`` and ``EEReferenceAndDelta`` steps.
-EE_POSE_KEYS: tuple[str, ...] = ("ee.x", "ee.y", "ee.z", "ee.wx", "ee.wy", "ee.wz")
 #: The delta keys ``EEReferenceAndDelta`` consumes.
 EE_TARGET_KEYS: tuple[str, ...] = ("target_x", "target_y", "target_z", "target_wx", "target_wy", "target_wz")
 #: The action kinds the steps understand (the package docstring describes them).

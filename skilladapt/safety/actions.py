@@ -16,12 +16,15 @@ import numpy as np
 
 from skilladapt.errors import InvalidInputError, UnsafeCommandError
 from skilladapt.geometry import se3
+from skilladapt.geometry.commands import command_kind
 from skilladapt.safety.errors import MissingActionKeyError, NonFiniteCommandError, UnknownCommandLayoutError
 from skilladapt.safety.guard import CommandGuard
 from skilladapt.safety.validation import _real_array, validate_pose
 from skilladapt.types import F64
 
 EE_POSE_KEYS: tuple[str, ...] = ("ee.x", "ee.y", "ee.z", "ee.wx", "ee.wy", "ee.wz")
+#: The command kind of the six entries (:mod:`skilladapt.geometry.commands`): an absolute target.
+_ABSOLUTE = command_kind("xyz_rotvec")
 
 
 def _finite_entry(key: str, value: Any) -> None:
@@ -95,10 +98,10 @@ class ActionGuard:
                 self._armed = True
         except UnsafeCommandError as exc:
             raise g.refuse(exc) from None
-        target = g.validate_incoming([_scalar(action[k]) for k in self.keys], "xyz_rotvec")
-        result = g.filter(se3.from_xyz_rotvec(target))
+        target = g.validate_incoming([_scalar(action[k]) for k in self.keys], _ABSOLUTE.name)
+        result = g.filter(_ABSOLUTE.to_pose(target))
         out = dict(action)
-        for k, v in zip(self.keys, se3.to_xyz_rotvec(result.T_out), strict=True):
+        for k, v in zip(self.keys, _ABSOLUTE.from_pose(np.asarray(result.T_out)), strict=True):
             out[k] = float(v)
         return out
 
