@@ -14,13 +14,16 @@ resolved to the module it loads. The rules:
 * no import cycle among the core's modules through module-level imports (those run when a module is
   imported; ``TYPE_CHECKING`` blocks do not). Imports inside functions run later and do not deadlock an
   import, but a cycle closed by one is still a knot in the layering: those are listed by their own test.
+  No module-level cycle in the simulator or the integrations either;
 * the tests import the code under its installed names only, never ``sim.x``, ``integrations.x`` or
-  ``tests.x`` (tests/conftest.py keeps the repository root off ``sys.path`` for the same reason).
+  ``tests.x`` (tests/conftest.py keeps the repository root off ``sys.path`` for the same reason);
+* mypy checks the three packages under those names (pyproject's [tool.mypy] and scripts/mypy_layout/).
 """
 
 from __future__ import annotations
 
 import ast
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -269,6 +272,28 @@ def test_no_cycle_closed_by_a_function_level_import():
     edges = _core_runtime_edges(deferred=True)
     comps = _cycles(edges)
     assert not comps, "import cycles in the core through imports inside functions:\n" + _cycle_report(comps, edges)
+
+
+def test_no_module_level_import_cycle_anywhere():
+    """The simulator and the integrations too (their function-level knots, such as SimWorld.set_grasp
+    importing skilladapt.sim.grasp, which imports the scene, are allowed there)."""
+    edges = [e for e in GRAPH if not e.typing_only and not e.deferred]
+    comps = _cycles(edges)
+    assert not comps, "module-level import cycles:\n" + _cycle_report(comps, edges)
+
+
+def test_mypy_checks_every_package_under_its_installed_name():
+    """pyproject's [tool.mypy] names the three packages; mypy finds sim/ and integrations/ under their
+    installed names through the symlinks in scripts/mypy_layout/skilladapt/ (it cannot follow the
+    editable install's import hook)."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["mypy"]
+    assert set(cfg["packages"]) == set(FOLDERS)
+    assert "$MYPY_CONFIG_FILE_DIR/scripts/mypy_layout" in cfg["mypy_path"]
+    layout = ROOT / "scripts" / "mypy_layout" / "skilladapt"
+    for pkg in OUTSIDE_CORE:
+        link = layout / pkg.rpartition(".")[2]
+        assert link.is_symlink() and link.resolve() == FOLDERS[pkg].resolve(), f"{link} must link to {FOLDERS[pkg]}"
+    assert sorted(p.name for p in layout.iterdir()) == sorted(o.rpartition(".")[2] for o in OUTSIDE_CORE)
 
 
 def test_tests_import_only_installed_names():
