@@ -47,7 +47,7 @@ from skilladapt.io import (
     read_json,
     resolve_inside,
 )
-from skilladapt.learning.align.servo import ServoModels
+from skilladapt.learning.align.variants import ServoModels
 from skilladapt.types import F64
 
 BUNDLE = "bundle.json"

@@ -13,7 +13,7 @@ from pathlib import Path
 from skilladapt.errors import AlignmentError, CorruptStateError
 from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.learning.align.calibrate import emulated_alignments, fit_confidence, selection_score
-from skilladapt.learning.align.servo import ServoModels
+from skilladapt.learning.align.variants import ServoModels
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, write_bundle
 from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.learning.loader import load_aligner

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Any
 
 import cv2
@@ -37,35 +36,13 @@ from skilladapt.adaptation.aligner import Alignment
 from skilladapt.errors import AlignmentError, UnreachablePoseError
 from skilladapt.geometry import se3
 from skilladapt.learning.align.model import AlignmentModel
+from skilladapt.learning.align.variants import ServoModels as ServoModels  # re-exported
+from skilladapt.learning.align.variants import ServoVariant as ServoVariant  # re-exported
 from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.learning.ranges import Ranges
 from skilladapt.learning.segment.train import Segmenter
 from skilladapt.protocols import Camera, Frame, Robot
 from skilladapt.types import F64
-
-
-class ServoModels(StrEnum):
-    """Which models a :class:`VisualServoAligner` servos with: f alone, or f then g (the value is
-    what calibration records as ``servo_models`` and compares; a str, so ``"f->g"`` still equals it)."""
-
-    F = "f"
-    F_G = "f->g"
-
-
-class ServoVariant(StrEnum):
-    """The alignment variants the accuracy benchmarks compare (docs/design.md): no correction, one
-    shot of f, the servo with f alone, the full servo (f then g, eq. 9). The values are the labels
-    cached results and reports carry; a str-Enum, so it equals (and hashes as) its string."""
-
-    NONE = "none"
-    SINGLE_SHOT_F = "single-shot f"
-    F_ONLY = "f-only servo"
-    F_G = "f->g servo"
-
-    @staticmethod
-    def of(models: ServoModels | str) -> ServoVariant:
-        """The servo variant that runs ``models`` (f -> f-only servo, f->g -> f->g servo)."""
-        return ServoVariant.F_G if ServoModels(models) is ServoModels.F_G else ServoVariant.F_ONLY
 
 
 @dataclass
