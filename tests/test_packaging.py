@@ -39,3 +39,28 @@ def test_torch_range_admits_the_cpu_build():
         return tuple(int(x) for x in v.split("."))
 
     assert as_tuple(lo.group(1)) <= (2, 13, 0) < as_tuple(hi.group(1))
+
+
+def test_research_studies_are_not_shipped_nor_imported():
+    """research/ holds one-off studies (research/README.md): no package, and the product never imports it."""
+    import ast
+
+    assert (ROOT / "research" / "README.md").is_file()
+    assert not list((ROOT / "research").rglob("__init__.py"))
+    assert "research" not in MAPPING.values()
+    offenders = []
+    for folder in MAPPING.values():
+        for path in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+                if isinstance(node, ast.ImportFrom) and not node.level:
+                    names = [node.module or ""]
+                offenders += [f"{path.relative_to(ROOT)}: {n}" for n in names if n.split(".")[0] == "research"]
+    assert not offenders, offenders
+
+
+def test_the_lab_scripts_left_scripts():
+    """scripts/ keeps the set-up, test and demo entry points; studies and result readers are gone from it."""
+    assert {p.name for p in (ROOT / "scripts").glob("*.py")} == set()
+    for name in ("setup.sh", "lerobot_env.sh", "demo.sh", "test.sh"):
+        assert (ROOT / "scripts" / name).is_file(), name
