@@ -215,7 +215,8 @@ def _bench_specs(argv: Sequence[str]) -> tuple[Any, list[TrialSpec], Callable[[T
         methods = [m for m in methods if m not in drop]
     labels = cli._labels(methods, preset, args.oracle_masks)
     needs = any(m in LEARNED for m in methods) or (any(m in BASELINES for m in methods) and not args.oracle_masks)
-    provider = make_provider(preset, args.models_root) if needs else None
+    root = None if args.models_root is None else Path(args.models_root).resolve()  # the workers' cwd may differ
+    provider = make_provider(preset, root) if needs else None
     options: dict[str, Any] = {
         "provider": provider,
         "mask_source": "oracle" if args.oracle_masks else "learned",

@@ -116,3 +116,12 @@ def test_train_objects_trains_the_shared_steps_first(monkeypatch, tmp_path):
     assert calls[0] == ("hammer", "rgb")  # the rgb EEF steps are made by the first rgb training alone
     assert sorted(calls[1:]) == [("hammer", "depth"), ("wrench", "depth"), ("wrench", "rgb")]
     assert out[("wrench", "rgb")] == tmp_path.resolve() / "wrench"
+
+
+def test_engine_benchmark_never_trains(tmp_path):
+    """Without cached models the benchmark leaves out the methods that need them (and says so)."""
+    _args, todo, _fn, notes = engine._bench_specs(["--quick", "--objects", "hammer", "--models-root", str(tmp_path)])
+    assert notes and "never trains" in notes[0]
+    assert sorted({s.method for s in todo}) == ["none", "oracle"]
+    assert len(todo) == 2 * 2 * 2  # --quick: 2 trials x 2 protocols x the 2 methods left
+    assert list(tmp_path.iterdir()) == []  # nothing collected, nothing trained
