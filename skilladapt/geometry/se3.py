@@ -11,8 +11,13 @@ Conventions (used everywhere in skilladapt):
 * Quaternions are ``(w, x, y, z)``.
 
 Every function accepts arrays with leading batch dimensions (``(..., 4, 4)``, ``(..., 6)``) and
-returns float64. Near the identity the small-angle branches use Taylor series, so
+returns float64, except the plain-float single-pose fast paths the guard runs every cycle
+(``rigidity_residual_one``, ``pose_distance``, ``so3_exp_one``, ``so3_log_one``: the same rule and the
+same numbers to rounding). Near the identity the small-angle branches use Taylor series, so
 ``exp(log(T)) == T`` to machine precision there too (the tests check this, as jaxlie does).
+
+SO(3) (rotation vectors, quaternions, Euler angles) lives in :mod:`skilladapt.geometry.so3`; every
+name of it is importable from here too (``se3.so3_exp``). :data:`RIGID_ATOL` is the one rigidity tolerance.
 """
 
 from __future__ import annotations
