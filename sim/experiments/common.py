@@ -43,7 +43,7 @@ def camera_for(world: Any, method: str, seed: list[int]) -> Any:
     from skilladapt.sim.camera import SimCamera
 
     # the sensor noise (depth and colour) of this trial, independent of the worker
-    return SimCamera(world, CAMERA_MODALITY[method], seed=seed)  # type: ignore[arg-type]
+    return SimCamera(world, CAMERA_MODALITY[method], seed=seed)
 
 
 def sample_grasp(world: Any, around: F64, seed: list[int], attempts: int = 20, **limits: float) -> F64:
