@@ -176,6 +176,8 @@ def run(
             return []
         in_process = (workers is not None and workers <= 1) or (address is None and not ray_available())
         if in_process:
+            if workers is None or workers > 1:
+                bar.write(f"[fanout] Ray is not installed (the [ray] extra): {desc} run in-process", file=sys.stderr)
             return _run_in_process(fn, todo, threads, on_result, bar)
         if not ray_available():
             raise InvalidInputError(f"--ray-address {address!r} needs Ray: pip install 'skilladapt[ray]'")

@@ -120,3 +120,11 @@ def test_arguments_are_checked():
     with pytest.raises(InvalidInputError):
         fanout.run(abs, [1], memory_mb=0)
     assert fanout.run(abs, [], workers=2) == []
+
+
+def test_without_ray_runs_in_process(monkeypatch, capsys):
+    monkeypatch.setattr(fanout, "ray_available", lambda: False)
+    assert fanout.run(fails_on_two, [1, 3], workers=2, progress=False) == [10, 30]
+    assert "run in-process" in capsys.readouterr().err
+    with pytest.raises(InvalidInputError, match="needs Ray"):
+        fanout.run(fails_on_two, [1], address="auto", progress=False)
