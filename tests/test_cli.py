@@ -171,3 +171,10 @@ def test_models_list_show_and_export(tmp_path, capsys):
     assert cli.main(["models", "show", "nothing", "--models-root", str(root)]) == 2
     assert models.find(tmp_path / "absent") == []
     assert np.isfinite(models.describe(done).bytes)
+
+
+def test_the_preset_choices_are_the_pipelines():
+    from skilladapt.commands.learn import PRESET_NAMES
+    from skilladapt.learning.presets import PRESETS
+
+    assert sorted(PRESET_NAMES) == sorted(PRESETS)

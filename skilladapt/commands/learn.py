@@ -21,7 +21,7 @@ import json
 import os
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,11 +29,16 @@ from skilladapt.commands.rig import Rig
 from skilladapt.errors import SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.geometry.metrics import transform_error
-from skilladapt.learning import pipeline
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
 from skilladapt.protocols import MODALITIES
 
+if TYPE_CHECKING:
+    from skilladapt.learning import pipeline
+
 DEFAULT_MODELS_ROOT = Path("artifacts/models")
+#: the presets of skilladapt.learning.presets (named here so building the parser does not import torch;
+#: tests/test_cli.py keeps the two in step)
+PRESET_NAMES = ("default", "tiny", "wide")
 PREV_CONFIDENCE = "confidence.prev.json"
 
 
@@ -68,12 +73,16 @@ def models_ready(rig: Rig, model_dir: Path) -> bool:
 
 
 def _config(preset: str, modality: str) -> pipeline.PipelineConfig:
+    from skilladapt.learning import pipeline
+
     cfg = pipeline.preset(preset)
     cfg.collect.modality = modality
     return cfg
 
 
 def ensure_datasets(rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool) -> tuple[Path, Path]:
+    from skilladapt.learning import pipeline
+
     f = getattr(rig, "ensure_datasets", None)
     if f is not None:
         eef, data = f(obj, modality, preset, root, progress)
@@ -97,6 +106,8 @@ def ensure_datasets(rig: Rig, obj: str, modality: str, preset: str, root: Path, 
 
 
 def _calibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str, device: str | None) -> None:
+    from skilladapt.learning import pipeline
+
     n = _config(preset, modality).calibration_n
     with rig.station(obj, modality, "calibrate") as st:
         pipeline.calibrate_confidence(mdir, st.robot, st.camera, n=n, **_device_kw(device))
@@ -106,6 +117,8 @@ def ensure_models(
     rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool, device: str | None = None
 ) -> Path:
     """``device`` (None: the CPU) reaches a rig's own ``ensure_models`` as ``device=`` only when given."""
+    from skilladapt.learning import pipeline
+
     f = getattr(rig, "ensure_models", None)
     if f is not None:
         return Path(f(obj, modality, preset, root, progress, **_device_kw(device)))
@@ -151,7 +164,7 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
     p.add_argument(
         "--preset",
         default="default",
-        choices=sorted(pipeline.PRESETS),
+        choices=PRESET_NAMES,
         help="tiny: a seconds-long smoke run; default: the demo's models; "
         "wide: grasps up to 90° from the reference (4000 samples)",
     )
@@ -244,6 +257,8 @@ def _not_trained(args: argparse.Namespace, obj: str) -> int:
 
 
 def align(rig: Rig, args: argparse.Namespace) -> int:
+    from skilladapt.learning import pipeline
+
     device = check_device(args.device)
     obj = object_name(rig, args.object)
     mdir = model_dir(rig, obj, args.modality, args.preset, args.artifacts)
