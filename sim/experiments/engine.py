@@ -278,6 +278,7 @@ def benchmark(
         return {"skipped": True, "notes": notes}
     runs: dict[str, Any] = {}
     records: dict[str, list[dict[str, Any]]] = {}
+    load_before = os.getloadavg()[0]
     engines: list[tuple[str, Any]] = [("process_pool", run_trials), ("ray", run_trials_ray)]
     if warm:
         engines.append(("ray_warm", run_trials_ray))
@@ -319,6 +320,7 @@ def benchmark(
         "n_trials": len(specs),
         "runs": runs,
         "ray_over_pool": round(ratio, 3),
+        "ray_minus_pool_s": round(runs["ray"]["wall_s"] - runs["process_pool"]["wall_s"], 2),
         "target_ratio": 1.1,
         "records_identical": identical,
         "fields_differing": differing,
@@ -327,6 +329,7 @@ def benchmark(
         "same_code": codes["process_pool"] == codes["ray"],
         "ray_version": ray.__version__,
         "cpus": os.cpu_count(),
+        "load_1min_before": round(load_before, 2),
         "load_1min_after": round(os.getloadavg()[0], 2),
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "notes": notes,
