@@ -241,6 +241,21 @@ def test_command_to_pose_for_every_layout() -> None:
         sf.command_to_pose(xi, "twist_eef", ref, None)
 
 
+def test_the_layouts_are_the_command_registry_and_the_old_keyword_still_works() -> None:
+    from skilladapt.geometry import commands
+
+    assert list(sf.LAYOUTS) == list(commands.COMMAND_KINDS)
+    assert all(sf.LAYOUTS[k] is commands.command_kind(k) for k in sf.LAYOUTS)
+    xi = VALID["twist_eef"]
+    assert np.array_equal(sf.validate_command(xi, layout="twist_eef"), sf.validate_command(xi, "twist_eef"))
+    assert np.array_equal(sf.command_to_pose(xi, layout="twist_eef", T_world_eef_ref=HOME, dt=0.01),
+                          sf.command_to_pose(xi, "twist_eef", HOME, 0.01))
+    with pytest.raises(sf.InvalidInputError, match="once"):
+        sf.validate_command(xi, "twist_eef", layout="pose")
+    with pytest.raises(sf.UnknownCommandLayoutError, match="expected one of"):
+        sf.validate_command(xi)
+
+
 def test_messages_say_what_was_wrong_and_what_was_expected() -> None:
     T = HOME.copy()
     T[1, 3] = math.inf
