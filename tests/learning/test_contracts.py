@@ -184,9 +184,8 @@ def test_compressed_chunks_are_deterministic_and_a_flat_chunk_past_64x_still_rea
     with pytest.raises(UnsafeFileError):
         parse_npz(data, "flat")  # io's generic cap (64x) refuses it ...
     (tmp_path / "c.npz").write_bytes(data)
-    z = load_npz(
-        tmp_path / "c.npz", sha256_bytes(data), npz_cap("rgb", (H, W), n)
-    )  # ... a dataset its samples
+    cap = npz_cap("rgb", (H, W), n)  # ... a dataset file's cap is what its samples take
+    z = load_npz(tmp_path / "c.npz", sha256_bytes(data), cap)
     assert all(np.array_equal(z[k], v) for k, v in arrays.items())
     with pytest.raises(UnsafeFileError):
         load_npz(tmp_path / "c.npz", None, npz_cap("rgb", (H, W), 1))  # more than one sample holds

@@ -76,7 +76,9 @@ Profile = tuple[NDArray[np.float64], NDArray[np.float64]]  # (levels, σ) for np
 _NOISE_STRIDE = 4  # noise is estimated on every 4th row and column (a 16th of the pixels)
 _CLIP = 3.0
 #: the standard deviation of a unit normal truncated to ±_CLIP
-_CLIP_STD = math.sqrt(1 - 2 * _CLIP * math.exp(-_CLIP**2 / 2) / math.sqrt(2 * math.pi) / math.erf(_CLIP / math.sqrt(2)))
+_CLIP_STD = math.sqrt(
+    1 - 2 * _CLIP * math.exp(-(_CLIP**2) / 2) / math.sqrt(2 * math.pi) / math.erf(_CLIP / math.sqrt(2))
+)
 
 
 def robust_sigma(x: NDArray[np.floating], iterations: int = 3) -> float:
