@@ -282,11 +282,15 @@ def deployed_variant(summary: dict[str, Any]) -> str:
     """The variant a user of the models gets: the model bundle's ``use_fine`` as it is now (chosen
     at calibration, which may have run again since; both variants are in the records), else the
     summary's record of it, else f then g."""
+    from skilladapt.errors import CorruptStateError
+    from skilladapt.learning.align.variants import ServoVariant
+    from skilladapt.learning.bundle import read_bundle
+
     try:
-        b = json.loads((Path(summary["model_dir"]) / "bundle.json").read_text())
-    except (OSError, KeyError, json.JSONDecodeError):
-        return str(summary.get("deployed_variant", "f->g servo"))
-    return "f->g servo" if b.get("fine") and b.get("use_fine", True) else "f-only servo"
+        b = read_bundle(Path(summary["model_dir"]))
+    except (OSError, KeyError, CorruptStateError):
+        return str(summary.get("deployed_variant", ServoVariant.F_G))
+    return str(ServoVariant.of(b.servo_models))
 
 
 def table_of(files: list[Path], variant: str = "deployed") -> str:

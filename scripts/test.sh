@@ -17,7 +17,7 @@ PY=$ROOT/.venv/bin/python
 
 echo "== ruff"
 "$PY" -m ruff check . || fail=1
-echo "== mypy (core package)"
+echo "== mypy (every package)"
 "$PY" -m mypy || fail=1
 
 echo "== pytest (main suite)"

@@ -323,11 +323,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--modality", default="rgbd", choices=("rgb", "depth", "rgbd"), help="default rgbd: the most accurate (README)"
     )
     p.add_argument("--preset", default="default", choices=("default", "tiny"), help="tiny: a seconds-long smoke run")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("out/demo"))
+    p.add_argument("--seed", type=int, default=0, help="seed of the deployment grasp and the trial (default 0)")
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="report and video folder")
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT, help="cache of datasets and models")
     p.add_argument("--retrain", action="store_true", help="discard cached datasets and models of this run")
-    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--no-video", action="store_true", help="skip the video")
     p.add_argument("--servo-budget", type=float, default=5.0, help="servoing budget per alignment, s (the paper: 5)")
 
 

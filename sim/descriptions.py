@@ -3,7 +3,7 @@
 A **tool file** describes an object the project has never seen; a **scene file** the camera (pose,
 intrinsics, resolution), the lighting, the backdrop and the rest of :class:`SceneConfig`. Both go
 through every front door (``skilladapt collect | train | align --object tool.toml --scene
-scene.toml``, ``python -m skilladapt.sim.accuracy --object tool.toml``), and the caches are keyed
+scene.toml``, ``skilladapt bench accuracy --objects tool.toml``), and the caches are keyed
 by what they describe (:func:`skilladapt.sim.learning.scene_fingerprint`, ``object_fingerprint``),
 so a changed camera or tool never reuses another's datasets or models.
 

@@ -23,7 +23,6 @@ from typing import Any, cast
 import numpy as np
 
 from skilladapt.commands.rig import Station
-from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.types import F64
 
@@ -121,12 +120,9 @@ class SimRig:
     ) -> Path:
         from skilladapt.sim.learning import ensure_models
 
-        if device is not None:  # the simulator's training cache trains on the CPU
-            raise InvalidInputError(
-                f"--device {device}: the simulator's cached training (skilladapt.sim.learning) runs on the CPU; "
-                "align takes --device"
-            )
-        return ensure_models(obj, modality, preset=preset, root=root, scene=self.scene, progress=progress)
+        return ensure_models(
+            obj, modality, preset=preset, root=root, scene=self.scene, progress=progress, device=device
+        )
 
     def recalibrate(
         self, model_dir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None

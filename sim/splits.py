@@ -1,7 +1,7 @@
 """Seed splits: ``tune`` for choosing parameters, ``test`` for the published figures.
 
-Every benchmark (``skilladapt bench accuracy|peg|tasks``, ``python -m skilladapt.sim.accuracy``,
-``python -m skilladapt.sim.confidence``) takes ``--split tune|test`` and ``--seed K``; the run seed
+Every benchmark (``skilladapt bench accuracy|peg|tasks|confidence|rig-check``) takes
+``--split tune|test`` and ``--seed K``; the run seed
 is ``split_seed(split, K)``, so the two splits draw disjoint seed ranges (``tune``: ``[0, SPAN)``,
 ``test``: ``[SPAN, 2·SPAN)``) and a trial of one can never be a trial of the other. Before the
 splits existed every figure was made with seed 0, i.e. on the ``tune`` split: the servo gains,

@@ -27,8 +27,8 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.integrations.policy import grasp_adapted
 
-settings.register_profile("default", max_examples=60, deadline=None)
-settings.load_profile("default")
+#: this file's hypothesis settings, applied per test (a loaded profile would be global to the run)
+SETTINGS = settings(max_examples=60, deadline=None)
 
 
 @pytest.fixture
@@ -51,6 +51,7 @@ def _setup(S, D):
     return adapter, aligner, robot, cam
 
 
+@SETTINGS
 @given(rigid(0.1), rigid(0.1), trajectories())
 def test_adapter_rewrites_recorded_skills_exactly(S, D, T_world_eef):
     adapter, *_ = _setup(S, D)

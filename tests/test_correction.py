@@ -20,13 +20,14 @@ from skilladapt.geometry.correction import (
     virtual_eef,
 )
 
-settings.register_profile("default", max_examples=120, deadline=None)
-settings.load_profile("default")
+#: this file's hypothesis settings, applied per test (a loaded profile would be global to the run)
+SETTINGS = settings(max_examples=120, deadline=None)
 
 grasps = rigid(max_translation=0.15, max_angle=np.pi)
 TOL = 1e-9
 
 
+@SETTINGS
 @given(grasps, grasps, grasps)
 def test_C_from_alignments_equals_C_from_grasps_and_ignores_reference(S, D, R):
     # X = R · grasp⁻¹ for both grasps; C must not depend on the reference grasp R
@@ -37,12 +38,14 @@ def test_C_from_alignments_equals_C_from_grasps_and_ignores_reference(S, D, R):
     np.testing.assert_allclose(C @ D, S, atol=TOL)
 
 
+@SETTINGS
 @given(grasps, grasps)
 def test_C_of_identical_grasps_is_identity(S, R):
     S_X = R @ se3.inverse(S)
     np.testing.assert_allclose(corrective_transform(S_X, S_X), np.eye(4), atol=1e-12)
 
 
+@SETTINGS
 @given(grasps, grasps, trajectories())
 def test_pose_trajectory_tool_poses_match(S, D, T_world_eef):
     C = corrective_from_grasps(S, D)
@@ -51,6 +54,7 @@ def test_pose_trajectory_tool_poses_match(S, D, T_world_eef):
     np.testing.assert_allclose(adapted.world_poses() @ D, traj.world_poses() @ S, atol=TOL)
 
 
+@SETTINGS
 @given(grasps, grasps, trajectories())
 def test_twist_sequence_integrated_tool_poses_match(S, D, T_world_eef):
     C = corrective_from_grasps(S, D)
@@ -61,6 +65,7 @@ def test_twist_sequence_integrated_tool_poses_match(S, D, T_world_eef):
     np.testing.assert_allclose(skill_tool, T_world_eef @ S, atol=TOL)
 
 
+@SETTINGS
 @given(grasps, grasps, trajectories())
 def test_dome_skill_tool_poses_match(S, D, T_world_eef):
     C = corrective_from_grasps(S, D)
@@ -68,6 +73,7 @@ def test_dome_skill_tool_poses_match(S, D, T_world_eef):
     np.testing.assert_allclose(adapt(skill, C).world_poses() @ D, skill.world_poses() @ S, atol=TOL)
 
 
+@SETTINGS
 @given(grasps, grasps, trajectories(), st.sampled_from(["pose", "delta", "twist_eef", "twist_world"]))
 def test_closed_loop_policy_tool_poses_match(S, D, T_world_eef, kind):
     """A closed-loop policy that drives the *tool* along a path, seeing the virtual EEF.
@@ -128,6 +134,7 @@ def test_closed_loop_policy_tool_poses_match(S, D, T_world_eef, kind):
         np.testing.assert_allclose(under_deploy, tool_path, atol=TOL)
 
 
+@SETTINGS
 @given(grasps, grasps, st.lists(st.floats(-1, 1, allow_nan=False), min_size=6, max_size=6))
 def test_world_twist_mapping_is_exact_for_instantaneous_velocity(S, D, xi):
     """At the velocity level (dt -> 0) the world-twist map is exact: the real EEF's velocity makes

@@ -18,8 +18,8 @@ from skilladapt.geometry.correction import adapt_delta, adapt_pose, adapt_twist,
 from skilladapt.integrations import lerobot as lr
 from skilladapt.integrations.lerobot import mapping
 
-settings.register_profile("lerobot_mapping", max_examples=80, deadline=None)
-settings.load_profile("lerobot_mapping")
+#: this file's hypothesis settings, applied per test (a loaded profile would be global to the run)
+SETTINGS = settings(max_examples=80, deadline=None)
 
 grasps = rigid(max_translation=0.15, max_angle=np.pi)
 poses = rigid(max_translation=0.8, max_angle=np.pi)
@@ -52,6 +52,7 @@ def test_the_package_imports_without_lerobot_and_its_bound_names_say_how_to_get_
         _ = lr.no_such_name
 
 
+@SETTINGS
 @given(vec6, grasps, grasps)
 def test_absolute_and_delta_modes_are_the_registry_kinds_carried_as_xyz_rotvec(v, S, D) -> None:
     C = S @ se3.inverse(D)
@@ -65,6 +66,7 @@ def test_absolute_and_delta_modes_are_the_registry_kinds_carried_as_xyz_rotvec(v
     assert np.array_equal(d, commands.command_kind("delta_eef").rewrite_xyz_rotvec(v, C))
 
 
+@SETTINGS
 @given(chunk6, grasps, grasps, poses)
 def test_twist_modes_match_the_correction_algebra(xi, S, D, T) -> None:
     C = S @ se3.inverse(D)
@@ -72,6 +74,7 @@ def test_twist_modes_match_the_correction_algebra(xi, S, D, T) -> None:
     assert np.array_equal(mapping.map_eef_actions(xi, C, "twist_world", T), adapt_world_twist(xi, T, C))
 
 
+@SETTINGS
 @given(chunk6, grasps, grasps, poses, st.sampled_from([None, {"x": 0.5, "y": 0.25, "z": 2.0}]))
 def test_delta_lerobot_applied_from_the_real_reference_reaches_the_adapted_virtual_target(v, S, D, T, sizes) -> None:
     """EEReferenceAndDelta's target from the rewritten delta and the real reference is exactly the
@@ -85,6 +88,7 @@ def test_delta_lerobot_applied_from_the_real_reference_reaches_the_adapted_virtu
     assert np.allclose(real_target, adapt_pose(virtual_target, C), atol=TOL)
 
 
+@SETTINGS
 @given(vec6, grasps, grasps)
 def test_state_maps_to_the_virtual_eef(v, S, D) -> None:
     C = S @ se3.inverse(D)
@@ -93,6 +97,7 @@ def test_state_maps_to_the_virtual_eef(v, S, D) -> None:
 
 
 @pytest.mark.parametrize("name", commands.COMMAND_KINDS)
+@SETTINGS
 @given(data=st.data(), T=poses)
 def test_every_core_kind_from_pose_inverts_to_pose(name: str, data: st.DataObject, T: np.ndarray) -> None:
     kind = commands.command_kind(name)
@@ -103,6 +108,7 @@ def test_every_core_kind_from_pose_inverts_to_pose(name: str, data: st.DataObjec
     assert np.allclose(kind.to_pose(cmd, T, dt), targets, atol=1e-9)
 
 
+@SETTINGS
 @given(vec6, grasps, grasps, poses)
 def test_rewrite_is_the_virtual_eef_identity_for_every_core_kind(x, S, D, T) -> None:
     """A command meant for the virtual EEF ``T·C⁻¹``, rewritten, commands the real EEF to the virtual

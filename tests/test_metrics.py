@@ -11,8 +11,8 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.geometry.metrics import format_summary_table, pose_errors, symmetric_pose_errors
 
-settings.register_profile("default", max_examples=80, deadline=None)
-settings.load_profile("default")
+#: this file's hypothesis settings, applied per test (a loaded profile would be global to the run)
+SETTINGS = settings(max_examples=80, deadline=None)
 
 
 def test_per_dof_errors_in_mm_and_degrees():
@@ -27,6 +27,7 @@ def test_per_dof_errors_in_mm_and_degrees():
     assert "x_mm" in format_summary_table({"rgb": e})
 
 
+@SETTINGS
 @given(rigid(0.1), rigid(0.1), rigid(0.01, 0.1), st.floats(-np.pi, np.pi))
 def test_symmetric_error_is_invariant_about_the_declared_axis(S, D, noise, phi):
     axis = np.array([0.0, 0.0, 1.0])
@@ -45,6 +46,7 @@ def test_symmetric_error_is_invariant_about_the_declared_axis(S, D, noise, phi):
     assert a.angle_deg[0] <= pose_errors(C_est, C_true).angle_deg[0] + 1e-9
 
 
+@SETTINGS
 @given(rigid(0.1), rigid(0.1), rigid(0.01, 0.1))
 def test_symmetric_error_equals_plain_error_without_symmetry(S, D, noise):
     C_true = corrective_from_grasps(S, D)

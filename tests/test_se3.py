@@ -11,15 +11,17 @@ from strategies import near_identity, rigid
 from skilladapt.errors import InvalidTransformError, ShapeError
 from skilladapt.geometry import se3
 
-settings.register_profile("default", max_examples=150, deadline=None)
-settings.load_profile("default")
+#: this file's hypothesis settings, applied per test (a loaded profile would be global to the run)
+SETTINGS = settings(max_examples=150, deadline=None)
 
 
+@SETTINGS
 @given(rigid())
 def test_exp_log_roundtrip(T):
     assert np.allclose(se3.exp(se3.log(T)), T, atol=1e-9)
 
 
+@SETTINGS
 @given(near_identity())
 def test_log_exp_near_identity_is_exact(xi):
     T = se3.exp(xi)
@@ -27,6 +29,7 @@ def test_log_exp_near_identity_is_exact(xi):
     np.testing.assert_allclose(se3.log(T), xi, rtol=1e-9, atol=1e-18)
 
 
+@SETTINGS
 @given(rigid(max_angle=1e-6 * 3))
 def test_exp_log_tiny_rotation(T):
     np.testing.assert_allclose(se3.exp(se3.log(T)), T, atol=1e-12)
@@ -43,12 +46,14 @@ def test_log_near_pi_is_stable():
             assert abs(np.linalg.norm(back) - (np.pi - eps)) < 1e-8
 
 
+@SETTINGS
 @given(rigid(), rigid())
 def test_inverse_and_compose(A, B):
     assert np.allclose(se3.compose(A, se3.inverse(A)), np.eye(4), atol=1e-12)
     assert np.allclose(se3.inverse(A @ B), se3.inverse(B) @ se3.inverse(A), atol=1e-12)
 
 
+@SETTINGS
 @given(rigid(), st.lists(st.floats(-2, 2, allow_nan=False), min_size=6, max_size=6))
 def test_adjoint_conjugates_twists(T, xi):
     xi = np.array(xi)
@@ -57,6 +62,7 @@ def test_adjoint_conjugates_twists(T, xi):
     assert np.allclose(lhs, rhs, atol=1e-9)
 
 
+@SETTINGS
 @given(rigid())
 def test_quaternion_and_rotvec_roundtrips(T):
     q, t = se3.to_quat_xyz(T)
@@ -65,6 +71,7 @@ def test_quaternion_and_rotvec_roundtrips(T):
     assert np.allclose(se3.from_xyz_rotvec(se3.to_xyz_rotvec(T)), T, atol=1e-9)
 
 
+@SETTINGS
 @given(rigid(max_angle=1.4))
 def test_euler_roundtrip(T):
     R = T[:3, :3]

@@ -14,12 +14,13 @@ from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.geometry.metrics import symmetric_pose_errors
 from skilladapt.geometry.symmetry import Symmetry
 
-settings.register_profile("default", max_examples=60, deadline=None)
-settings.load_profile("default")
+#: this file's hypothesis settings, applied per test (a loaded profile would be global to the run)
+SETTINGS = settings(max_examples=60, deadline=None)
 
 SYM = Symmetry((0.3, -0.2, 0.9), (0.01, 0.02, 0.1))
 
 
+@SETTINGS
 @given(rigid(0.1), st.floats(-np.pi, np.pi))
 def test_canonical_label_is_invariant_to_the_unobservable_rotation(X, phi):
     a = SYM.canonical(X)
@@ -27,6 +28,7 @@ def test_canonical_label_is_invariant_to_the_unobservable_rotation(X, phi):
     np.testing.assert_allclose(a, b, atol=1e-7)
 
 
+@SETTINGS
 @given(rigid(0.1))
 def test_canonical_label_has_the_smallest_rotation_of_its_equivalents(X):
     c = SYM.canonical(X)
@@ -59,6 +61,7 @@ def test_declaration_from_the_object_frame_and_bad_declarations():
         Symmetry((1.0, float("nan"), 0.0))
 
 
+@SETTINGS
 @given(rigid(0.05), rigid(0.05), st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi))
 def test_corrective_transform_from_canonical_alignments_is_right_up_to_the_symmetry(A, B, phi_s, phi_d):
     """S_X, D_X each known only up to the symmetry: C = S_X⁻¹ D_X still moves the tool right

@@ -211,11 +211,20 @@ def format_table(summary: dict[str, dict[str, float]], world: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m skilladapt.sim.tasks.evaluate", description=__doc__.split("\n")[0])
+    from skilladapt.cli import HelpFormatter
+
+    ap = argparse.ArgumentParser(
+        prog="skilladapt task-eval", description=__doc__.split("\n")[0], formatter_class=HelpFormatter
+    )
     ap.add_argument("--tasks", nargs="*", default=list(TASKS), help=f"subset of {', '.join(TASKS)}")
     ap.add_argument("--seeds", type=int, default=20, help="trials per task (seeds 0..N-1)")
-    ap.add_argument("--world", choices=("robot", "mocap"), default="robot")
-    ap.add_argument("--out", type=Path, default=Path("out/task_success.json"))
+    ap.add_argument(
+        "--world",
+        choices=("robot", "mocap"),
+        default="robot",
+        help="robot: the Sawyer's joints; mocap: a kinematic stand-in for the EEF (default robot)",
+    )
+    ap.add_argument("--out", type=Path, default=Path("out/task_success.json"), help="results file (JSON)")
     args = ap.parse_args(argv)
     tasks = [get_task(n) for n in args.tasks]
     results: dict[str, list[dict[str, Any]]] = {}

@@ -32,9 +32,7 @@ from numpy.typing import ArrayLike
 from skilladapt.adaptation.aligner import Aligner, Alignment, capabilities
 from skilladapt.adaptation.correction import DEFAULT_MAX_CORRECTION_AGE_S as DEFAULT_MAX_CORRECTION_AGE_S
 from skilladapt.adaptation.correction import Correction as Correction
-from skilladapt.adaptation.policy import COMMAND_KINDS as COMMAND_KINDS  # re-exported: callers import them from here
 from skilladapt.adaptation.policy import AdaptedPolicy as AdaptedPolicy
-from skilladapt.adaptation.policy import CommandKind as CommandKind
 from skilladapt.adaptation.skills import Skill, adapt
 from skilladapt.adaptation.state import STATE_FORMAT as STATE_FORMAT
 from skilladapt.adaptation.state import AlignmentRecord, read_state, write_state
@@ -45,6 +43,8 @@ from skilladapt.errors import (
     UnknownObjectError,
 )
 from skilladapt.geometry import se3
+from skilladapt.geometry.commands import COMMAND_KINDS as COMMAND_KINDS  # re-exported: callers import them from here
+from skilladapt.geometry.commands import CommandKind as CommandKind
 from skilladapt.geometry.correction import (
     corrective_transform,
 )

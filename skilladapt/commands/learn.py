@@ -183,8 +183,7 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
             default="cpu",
             help="where the networks train and run: cpu (default), cuda, cuda:N or auto (cuda when present)",
         )
-    if command in ("collect", "train"):
-        p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     if command == "align":
         p.add_argument("--servo-budget", type=float, default=None, help="servoing budget, seconds of robot time")
         p.add_argument("--json", type=Path, default=None, help="also write the result to this JSON file")
