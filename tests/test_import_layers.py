@@ -221,15 +221,9 @@ def test_the_graph_covers_every_folder():
 
 # Known breaks of a rule, (importer, imported), each to be fixed in its own file and then removed here:
 # the list must match the graph exactly, so a new break fails and a fixed one must be struck off.
-# skilladapt/safety/fuzz.py drives the adapter and the replays through their routes (run_policy_route,
-# run_replay_route, imports inside the functions): those drivers belong outside the core (with the tests
-# or in skilladapt.integrations), and safety keeps the fuzz generators.
-KNOWN_OUTSIDE_IMPORTS = {("skilladapt.safety.fuzz", "skilladapt.integrations.replay")}
-KNOWN_SAFETY_TO_ADAPTER = {
-    ("skilladapt.safety.fuzz", "skilladapt.adaptation.adapter"),
-    ("skilladapt.safety.fuzz", "skilladapt.adaptation.aligner"),
-    ("skilladapt.safety.fuzz", "skilladapt.adaptation.skills"),
-}
+# None today: the fuzz drivers of the adapter's and the replays' routes live in skilladapt.integrations.fuzz.
+KNOWN_OUTSIDE_IMPORTS: set[tuple[str, str]] = set()
+KNOWN_SAFETY_TO_ADAPTER: set[tuple[str, str]] = set()
 
 
 def _check_known(bad: list[Edge], known: set[tuple[str, str]], rule: str) -> None:

@@ -24,7 +24,7 @@ sent at all. It is numpy only, float64 throughout, and imports neither ``sim`` n
   check of the LeRobot safety step.
 * :mod:`~skilladapt.safety.transitions` — :func:`plan_transition` (the minimum-jerk profile of
   :mod:`skilladapt.geometry.timing`), :func:`measure_profile`.
-* :mod:`~skilladapt.safety.fuzz` — ``python -m skilladapt.safety``: a fuzz benchmark per route (cases in
+* :mod:`~skilladapt.safety.fuzz` — ``python -m skilladapt.integrations.fuzz``: a fuzz benchmark per route (cases in
   :mod:`~skilladapt.safety.fuzz_cases`, the thread and timing checks in :mod:`~skilladapt.safety.fuzz_threads`).
 
 Every decision is logged on the ``skilladapt.safety`` logger: accepted commands at DEBUG, clamped

@@ -1,4 +1,4 @@
-"""Malformed inputs for the fuzz benchmark of every route (``python -m skilladapt.safety``)..
+"""Malformed inputs for the fuzz benchmark of every route (``python -m skilladapt.integrations.fuzz``)..
 """
 
 from __future__ import annotations

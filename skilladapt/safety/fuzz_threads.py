@@ -1,4 +1,4 @@
-"""The fuzz bench's concurrency check and timing (``python -m skilladapt.safety`` runs them with the
+"""The fuzz bench's concurrency check and timing (``python -m skilladapt.integrations.fuzz`` runs them with the
 routes of :mod:`skilladapt.safety.fuzz`, which re-exports both)."""
 
 from __future__ import annotations

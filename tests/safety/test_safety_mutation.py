@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from skilladapt.safety import fuzz
+from skilladapt.integrations import fuzz
 
 N = 320  # per route; round-robin over the generators, so every family appears
 
