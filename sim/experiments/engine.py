@@ -188,6 +188,22 @@ def strip_timing(x: Any) -> Any:
     return x
 
 
+def _max_abs_diff(a: Any, b: Any) -> float:
+    """The largest absolute difference between the numbers of two records of one shape (inf where
+    anything else differs)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            return float("inf")
+        return max((_max_abs_diff(a[k], b[k]) for k in a), default=0.0)
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return float("inf")
+        return max((_max_abs_diff(x, y) for x, y in zip(a, b, strict=True)), default=0.0)
+    if isinstance(a, int | float) and isinstance(b, int | float) and not isinstance(a, bool):
+        return abs(float(a) - float(b))
+    return 0.0 if a == b else float("inf")
+
+
 def _bench_specs(argv: Sequence[str]) -> tuple[Any, list[TrialSpec], Callable[[TrialSpec], dict[str, Any]], list[str]]:
     """The specs ``skilladapt bench accuracy ARGV`` would run (its own parser and defaults), without the
     methods whose models are not cached (it must not train); returns (args, specs, fn, notes)."""
@@ -307,6 +323,8 @@ def benchmark(
     differing = sorted(
         {f for x in same.values() for r, q in zip(a, x, strict=False) for f in set(r) | set(q) if r.get(f) != q.get(f)}
     )
+    unequal = [(r, q) for x in same.values() for r, q in zip(a, x, strict=False) if r != q]
+    deviation = max((_max_abs_diff(r, q) for r, q in unequal), default=0.0)
     ratio = runs["ray"]["wall_s"] / max(runs["process_pool"]["wall_s"], 1e-9)
     import ray
 
@@ -324,6 +342,9 @@ def benchmark(
         "target_ratio": 1.1,
         "records_identical": identical,
         "fields_differing": differing,
+        "records_differing": len(unequal),
+        "methods_differing": sorted({str(r.get("label")) for r, _ in unequal}),
+        "max_abs_difference": deviation,
         "timing_fields_ignored": [*sorted(TIMING_FIELDS), "*wall*"],
         "code": codes,
         "same_code": codes["process_pool"] == codes["ray"],
@@ -336,7 +357,18 @@ def benchmark(
     }
     print(
         json.dumps(
-            {k: result[k] for k in ("runs", "ray_over_pool", "records_identical", "fields_differing", "code")}, indent=1
+            {
+                k: result[k]
+                for k in (
+                    "runs",
+                    "ray_over_pool",
+                    "records_identical",
+                    "methods_differing",
+                    "max_abs_difference",
+                    "code",
+                )
+            },
+            indent=1,
         )
     )
     if publish is not None:
