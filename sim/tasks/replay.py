@@ -474,4 +474,3 @@ class ExampleScene:
 
     def close(self) -> None:
         self.world.close()
-
