@@ -124,6 +124,33 @@ class SimRig:
             obj, modality, preset=preset, root=root, scene=self.scene, progress=progress, device=device
         )
 
+    def train_objects(
+        self,
+        objects: list[str],
+        modality: str,
+        preset: str,
+        root: Path,
+        *,
+        progress: bool,
+        address: str | None,
+        workers: int | None,
+        threads_per_task: int,
+    ) -> dict[tuple[str, str], Path]:
+        """Several objects' models at once, one Ray task each (:func:`skilladapt.sim.training.train_objects`)."""
+        from skilladapt.sim.training import train_objects
+
+        return train_objects(
+            objects,
+            [modality],
+            preset,
+            address=address,
+            workers=workers,
+            threads_per_task=threads_per_task,
+            models_root=root,
+            scene=self.scene,
+            progress=progress,
+        )
+
     def recalibrate(
         self, model_dir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
     ) -> None:

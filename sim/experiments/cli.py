@@ -32,7 +32,7 @@ from skilladapt.sim.experiments import accuracy as acc
 from skilladapt.sim.experiments import tasks as tk
 from skilladapt.sim.experiments.methods import BASELINES, LEARNED, METHODS, check_methods, make_provider, method_label
 from skilladapt.sim.experiments.runner import ResultStore, run_trials
-from skilladapt.sim.learning import scene_fingerprint
+from skilladapt.sim.learning import DEFAULT_ROOT, scene_fingerprint
 
 EXPERIMENTS = ("accuracy", "peg", "tasks")
 DEFAULT_TRIALS = {"accuracy": 20, "peg": 20, "tasks": 20}
@@ -88,7 +88,20 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         help=f"{QUICK_TRIALS[experiment]} trials per subject and "
         "the 'tiny' model preset unless --preset is given (minutes, not hours)",
     )
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2: both cores)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="trials at once: the CPUs of the local Ray instance, or at most that many on a cluster "
+        "(default 2: both cores); 1 runs them in-process",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="run the trials on this Ray cluster (host:6379, ray://host:10001 or auto; docs/ray.md); "
+        "default: a local Ray instance of --workers CPUs",
+    )
     p.add_argument("--out", type=Path, default=Path("out/experiments"), help="output root (default out/experiments)")
     p.add_argument(
         "--oracle-masks",
@@ -243,8 +256,11 @@ def _run(args: argparse.Namespace) -> int:
     needs_models = any(m in LEARNED for m in methods) or (
         any(m in BASELINES for m in methods) and not args.oracle_masks
     )
+    # an absolute model root: Ray workers (on a cluster: other machines sharing the file system) may
+    # start in another directory
+    models_root = Path(args.models_root if args.models_root is not None else DEFAULT_ROOT).resolve()
     provider = (
-        (_import_provider(args.provider) if args.provider else make_provider(preset, args.models_root, scene, device))
+        (_import_provider(args.provider) if args.provider else make_provider(preset, models_root, scene, device))
         if needs_models
         else None
     )
@@ -297,7 +313,14 @@ def _run(args: argparse.Namespace) -> int:
                 print(f"[models] {obj} / {mod} refused: {exc}", file=sys.stderr, flush=True)
     t0 = time.time()
     records = run_trials(
-        specs, fn, store, workers=args.workers, progress=not args.no_progress, desc=exp, rerun_stale=args.rerun_stale
+        specs,
+        fn,
+        store,
+        workers=args.workers,
+        progress=not args.no_progress,
+        desc=exp,
+        rerun_stale=args.rerun_stale,
+        address=args.ray_address,
     )
     wall = time.time() - t0
     label_order = [labels[m] for m in methods]
@@ -425,6 +448,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
     if args.device != "cpu":
         a += ["--device", args.device]
     a += ["--workers", str(args.workers), "--out", str(args.out)]
+    if args.ray_address:
+        a += ["--ray-address", args.ray_address]
     return a
 
 

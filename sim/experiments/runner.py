@@ -1,22 +1,22 @@
-"""Running trials: an append-only JSONL cache keyed per trial, and a process pool with a progress bar.
+"""Running trials: an append-only JSONL cache keyed per trial, and Ray tasks (:mod:`skilladapt.fanout`)
+with one progress bar on the driver.
 
 A trial is a :class:`TrialSpec` (picklable: names, seeds and indices, never a MuJoCo object). Each
 worker process builds its own worlds (MuJoCo models and GL contexts do not pickle) and keeps the
 last few in a small cache, so consecutive trials on one object reuse a world. Results are appended
-to ``trials.jsonl`` by the parent only, one line per finished trial, flushed and fsynced: an
+to ``trials.jsonl`` by the driver only, one line per finished trial, flushed and fsynced: an
 interrupted run resumes where it stopped, a finished one re-renders its tables without simulating.
 A torn last line (the process was killed mid-write) is ignored on load.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
-import sys
 import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -225,17 +225,6 @@ def worker_cache() -> WorkerCache:
 TRIAL_THREADS = 1
 
 
-def _init_worker(threads: int) -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ["OMP_NUM_THREADS"] = str(threads)
-    try:
-        import torch
-
-        torch.set_num_threads(threads)
-    except ImportError:  # pragma: no cover - torch is a core dependency
-        pass
-
-
 def _execute(fn: Callable[[TrialSpec], dict[str, Any]], spec: TrialSpec) -> dict[str, Any]:
     rec = fn(spec)
     rec.update(
@@ -252,68 +241,50 @@ def _execute(fn: Callable[[TrialSpec], dict[str, Any]], spec: TrialSpec) -> dict
     return rec
 
 
+def _run_trial(fn: Callable[[TrialSpec], dict[str, Any]], spec: TrialSpec) -> dict[str, Any]:
+    """One trial where the engine runs it (a Ray worker, or in-process), stamped by :func:`_execute`."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    return _execute(fn, spec)
+
+
+#: the memory a trial declares to Ray, MiB (a world, its renderer and one object's models: ~0.5-1 GiB
+#: resident per worker, measured); ``None`` lets Ray pack trials by CPU alone
+TRIAL_MEMORY_MB: int | None = None
+
+
 def run_trials(
     specs: Sequence[TrialSpec],
     fn: Callable[[TrialSpec], dict[str, Any]],
     store: ResultStore,
     *,
-    workers: int = 2,
+    workers: int | None = 2,
     progress: bool = True,
     desc: str = "trials",
     rerun_stale: bool = False,
+    address: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the specs not yet in ``store`` (``fn`` must be a module-level function), append each result
-    as it finishes, and return the records of all ``specs`` in order. ``rerun_stale``: also rerun the
-    cached trials whose record was made by other code (its ``code`` is not :func:`code_fingerprint`)."""
+    """Run the specs not yet in ``store`` (``fn`` must be a module-level function) as tasks of
+    :func:`skilladapt.fanout.run` (Ray: a local instance of ``workers`` CPUs, or the cluster at
+    ``address``; ``workers <= 1``: in-process), append each result on the driver as it finishes, and
+    return the records of all ``specs`` in order. Every trial runs with :data:`TRIAL_THREADS` torch
+    threads wherever it runs, so the records do not depend on the engine or the worker count.
+    ``rerun_stale``: also rerun the cached trials whose record was made by other code (its ``code`` is
+    not :func:`code_fingerprint`)."""
+    from skilladapt import fanout
+
     todo = store.pending(specs, rerun_stale=rerun_stale)
-    from tqdm.auto import tqdm
-
-    bar = tqdm(
-        total=len(specs),
-        initial=len(specs) - len(todo),
+    fanout.run(
+        functools.partial(_run_trial, fn),
+        todo,
+        address=address,
+        workers=workers,
+        threads_per_task=TRIAL_THREADS,
+        memory_mb=TRIAL_MEMORY_MB,
+        progress=progress,
         desc=desc,
-        disable=not progress,
-        file=sys.stderr,
-        dynamic_ncols=True,
+        on_result=lambda _spec, rec: store.append(rec),
+        done_before=len(specs) - len(todo),
     )
-    try:
-        if not todo:
-            pass
-        elif workers <= 1:
-            import torch
-
-            threads = torch.get_num_threads()
-            _init_worker(threads=TRIAL_THREADS)  # as in a worker process: the same records either way
-            try:
-                for s in todo:
-                    store.append(_execute(fn, s))
-                    bar.update(1)
-            finally:
-                torch.set_num_threads(threads)
-        else:
-            import multiprocessing as mp
-
-            ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no inherited GL or torch state
-            with ProcessPoolExecutor(
-                max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(TRIAL_THREADS,)
-            ) as pool:
-                pending = set()
-                it = iter(todo)
-                # keep the queue short so an interrupt loses little and results stream in order-ish
-                for s in it:
-                    pending.add(pool.submit(_execute, fn, s))
-                    if len(pending) >= 2 * workers:
-                        break
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in done:
-                        store.append(f.result())
-                        bar.update(1)
-                        nxt = next(it, None)
-                        if nxt is not None:
-                            pending.add(pool.submit(_execute, fn, nxt))
-    finally:
-        bar.close()
     return store.get(specs)
 
 

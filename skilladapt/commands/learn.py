@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from skilladapt.commands.rig import Rig
-from skilladapt.errors import SkillAdaptError
+from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.geometry.metrics import transform_error
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
@@ -184,6 +184,29 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
             help="where the networks train and run: cpu (default), cuda, cuda:N or auto (cuda when present)",
         )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    if command == "train":
+        p.add_argument(
+            "--objects",
+            nargs="+",
+            default=None,
+            metavar="OBJ",
+            help="train several objects at once, one Ray task each (instead of --object; docs/ray.md)",
+        )
+        p.add_argument(
+            "--ray-address",
+            default=None,
+            metavar="ADDR",
+            help="with --objects: the Ray cluster to train on (default: a local Ray instance)",
+        )
+        p.add_argument(
+            "--workers", type=int, default=None, help="with --objects: CPUs of the local Ray instance (default: all)"
+        )
+        p.add_argument(
+            "--threads-per-task",
+            type=int,
+            default=2,
+            help="with --objects: CPUs (torch threads) each training declares (default 2: one at a time on 2 cores)",
+        )
     if command == "align":
         p.add_argument("--servo-budget", type=float, default=None, help="servoing budget, seconds of robot time")
         p.add_argument("--json", type=Path, default=None, help="also write the result to this JSON file")
@@ -219,7 +242,39 @@ def _timings(mdir: Path) -> dict[str, Any]:
     return json.loads(p.read_text()) if p.exists() else {}
 
 
+def train_many(rig: Rig, args: argparse.Namespace) -> int:
+    """``train --objects A B ...``: every object's models, one fan-out task each (the rig's ``train_objects``)."""
+    f = getattr(rig, "train_objects", None)
+    if f is None:
+        raise InvalidInputError(
+            f"--objects: the rig {type(rig).__name__} cannot train several objects at once (it has no "
+            "train_objects); train them one by one with --object"
+        )
+    if check_device(args.device) is not None:
+        raise InvalidInputError("--objects trains on the CPU; --device applies to single-object training")
+    if args.threads_per_task < 1:
+        raise InvalidInputError(f"--threads-per-task must be >= 1; got {args.threads_per_task}")
+    objects = [object_name(rig, o) for o in args.objects]
+    out = f(
+        objects,
+        args.modality,
+        args.preset,
+        args.artifacts,
+        progress=not args.no_progress,
+        address=args.ray_address,
+        workers=args.workers,
+        threads_per_task=args.threads_per_task,
+    )
+    for (obj, modality), mdir in sorted(out.items()):
+        print(f"models of {obj} ({modality}): {mdir}")
+    return 0
+
+
 def train(rig: Rig, args: argparse.Namespace) -> int:
+    if getattr(args, "objects", None):
+        return train_many(rig, args)
+    if getattr(args, "ray_address", None):
+        raise InvalidInputError("--ray-address goes with --objects (a single object trains where the command runs)")
     device = check_device(args.device)
     obj = object_name(rig, args.object)
     mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress, device)

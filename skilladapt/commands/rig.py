@@ -26,6 +26,9 @@ caches datasets and models by content hash and scores every alignment against it
 With ``--device`` other than the CPU, ``ensure_models`` and ``recalibrate`` are called with a
 ``device=`` keyword too (a torch device name, :func:`skilladapt.learning.device.resolve_device`).
 
+``train_objects(objects, modality, preset, root, *, progress, address, workers, threads_per_task) -> dict``
+    several objects' ``ensure_models`` at once, one task each on :mod:`skilladapt.fanout` (Ray; local, or
+    the cluster at ``address``); ``skilladapt train --objects A B ...`` needs it (the simulator has it);
 ``train_report(model_dir) -> list[str]``
     extra lines ``skilladapt train`` prints (the simulator's segmentation score, for instance).
 

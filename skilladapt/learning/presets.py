@@ -53,7 +53,7 @@ class PipelineConfig:
     # depth channels of the alignment networks are centred on the object's depth in the reference
     # frame: (d_ref + w - d) / w. Normalised over the whole scene's depth range (the segmenters'
     # choice: far = the backdrop) the encoder learns nothing of a 1 cm offset along the line of
-    # sight (scripts/depth_offset_check.py: slope 0.00 against 0.93 centred). None keeps the
+    # sight (research/depth_offset_check.py: slope 0.00 against 0.93 centred). None keeps the
     # segmenters' normalisation. No effect on RGB models.
     depth_window_m: float | None = 0.10
     # emulated alignments of the confidence calibration, per variant (f alone, f then g): more make

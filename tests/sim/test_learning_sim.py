@@ -155,3 +155,22 @@ def test_collect_train_and_align_commands_on_the_tiny_models(tiny_sim_models, tm
     assert np.linalg.norm(X[:3, 3]) > 0.002  # it moved: a 10 mm slide is not the identity
     assert main(["align", *common, "--modality", "depth"]) == 2  # no depth models here: says how to train them
     assert "skilladapt train --object hammer --modality depth --preset tiny" in capsys.readouterr().out
+
+
+def test_train_several_objects_at_once_through_ray(tiny_sim_models, capsys):
+    """``skilladapt train --objects hammer wrench`` on a local Ray instance of 2 workers: the cached hammer
+    is reused, the wrench trains in a worker (1 torch thread), both model folders are complete."""
+    pytest.importorskip("ray", reason="ray is not installed (the [ray] extra)")
+    from skilladapt.cli import main
+    from skilladapt.learning.bundle import bundle_complete, read_bundle
+    from skilladapt.sim import learning
+
+    model_dir, root = tiny_sim_models
+    argv = ["train", "--objects", "hammer", "wrench", "--preset", "tiny", "--modality", "rgb"]
+    argv += ["--artifacts", str(root), "--workers", "2", "--threads-per-task", "1", "--no-progress"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"models of hammer (rgb): {model_dir.resolve()}" in out
+    wrench = learning.ModelPaths(root, "wrench", "rgb", "tiny").models
+    assert f"models of wrench (rgb): {wrench.resolve()}" in out
+    assert bundle_complete(read_bundle(wrench))

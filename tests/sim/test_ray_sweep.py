@@ -1,6 +1,7 @@
-"""The experiments on Ray (skilladapt.sim.experiments.engine, docs/ray.md): a tiny sweep on a local
-cluster of 2 worker processes gives the records of the in-process path, resumes after an interruption
-and re-renders without running; the per-object training fan-out trains the shared EEF steps first."""
+"""The experiments on Ray (runner.run_trials through skilladapt.fanout, docs/ray.md): a tiny sweep on a
+local cluster of 2 worker processes gives the records of the in-process path, resumes after an
+interruption and re-renders without running; the per-object training fan-out (skilladapt.sim.training)
+trains the shared EEF steps first."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import pytest
 ray = pytest.importorskip("ray", reason="ray is not installed (the [ray] extra)")
 
 from skilladapt import fanout  # noqa: E402
-from skilladapt.sim.experiments import engine  # noqa: E402
+from skilladapt.sim import training  # noqa: E402
 from skilladapt.sim.experiments.runner import ResultStore, TrialSpec, run_trials  # noqa: E402
 
 # the workers cannot import this test module by name (pytest imports it by path): pickle its functions by value
@@ -65,7 +66,7 @@ def cluster():
 
 def test_sweep_matches_the_in_process_path(cluster, tmp_path):
     run_trials(specs(), cheap_trial, ResultStore(tmp_path / "a.jsonl"), workers=1, progress=False)
-    got = engine.run_trials_ray(specs(), cheap_trial, ResultStore(tmp_path / "b.jsonl"), workers=2)
+    got = run_trials(specs(), cheap_trial, ResultStore(tmp_path / "b.jsonl"), workers=2)
     assert [r["key"] for r in got] == [s.key for s in specs()]
     a, b = (ResultStore(tmp_path / f"{x}.jsonl").get(specs()) for x in "ab")
     assert len(b) == len(specs())
@@ -75,28 +76,23 @@ def test_sweep_matches_the_in_process_path(cluster, tmp_path):
 def test_interrupted_sweep_resumes(cluster, tmp_path):
     path = tmp_path / "trials.jsonl"
     with pytest.raises(fanout.FanoutError, match="interrupted") as info:
-        engine.run_trials_ray(specs(fail_at=(0, 2)), cheap_trial, ResultStore(path), workers=2, progress=False)
+        run_trials(specs(fail_at=(0, 2)), cheap_trial, ResultStore(path), workers=2, progress=False)
     assert isinstance(info.value.item, TrialSpec) and info.value.item.index == (0, 2)
     first = ResultStore(path)
     assert 0 < len(first) < len(specs())  # what finished before the failure is kept
-    got = engine.run_trials_ray(specs(marker="second"), cheap_trial, ResultStore(path), workers=2, progress=False)
+    got = run_trials(specs(marker="second"), cheap_trial, ResultStore(path), workers=2, progress=False)
     markers = {r["key"]: r["marker"] for r in got}
     assert all(markers[k] == "first" for k in first.records)  # not rerun
     assert sum(m == "second" for m in markers.values()) == len(specs()) - len(first)
     lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
     assert len(lines) == len(specs())  # each trial ran once
     # finished: re-renders without running anything (a failing trial would raise)
-    again = engine.run_trials_ray(specs(fail_at=(0, 0)), cheap_trial, ResultStore(path), workers=2, progress=False)
+    again = run_trials(specs(fail_at=(0, 0)), cheap_trial, ResultStore(path), workers=2, progress=False)
     assert [r["key"] for r in again] == [s.key for s in specs()]
     run_trials(specs(), cheap_trial, ResultStore(tmp_path / "ref.jsonl"), workers=1, progress=False)
     ref = ResultStore(tmp_path / "ref.jsonl").get(specs())
     resumed = ResultStore(path).get(specs())
     assert same(resumed, marker=0) == same(ref, marker=0)
-
-
-def test_strip_timing_drops_only_timing_fields():
-    rec = {"align_wall_s": 1.0, "deploy_robot_s": 0.8, "info": {"servo_wall_s": 2, "iterations": 3}}
-    assert engine.strip_timing(rec) == {"deploy_robot_s": 0.8, "info": {"iterations": 3}}
 
 
 def test_train_objects_trains_the_shared_steps_first(monkeypatch, tmp_path):
@@ -108,20 +104,11 @@ def test_train_objects_trains_the_shared_steps_first(monkeypatch, tmp_path):
         calls.append((obj, mod))
         return {"object": obj, "modality": mod, "models": str(Path(root) / obj), "seconds": 0.0, "threads": 2}
 
-    monkeypatch.setattr(engine, "_train_one", fake_train)
-    monkeypatch.setattr(engine, "_eef_ready", lambda mod, *_: mod == "depth")
-    out = engine.train_objects(
+    monkeypatch.setattr(training, "_train_one", fake_train)
+    monkeypatch.setattr(training, "_eef_ready", lambda mod, *_: mod == "depth")
+    out = training.train_objects(
         ["hammer", "wrench"], ["rgb", "depth"], "tiny", workers=1, models_root=tmp_path, progress=False
     )
     assert calls[0] == ("hammer", "rgb")  # the rgb EEF steps are made by the first rgb training alone
     assert sorted(calls[1:]) == [("hammer", "depth"), ("wrench", "depth"), ("wrench", "rgb")]
     assert out[("wrench", "rgb")] == tmp_path.resolve() / "wrench"
-
-
-def test_engine_benchmark_never_trains(tmp_path):
-    """Without cached models the benchmark leaves out the methods that need them (and says so)."""
-    _args, todo, _fn, notes = engine._bench_specs(["--quick", "--objects", "hammer", "--models-root", str(tmp_path)])
-    assert notes and "never trains" in notes[0]
-    assert sorted({s.method for s in todo}) == ["none", "oracle"]
-    assert len(todo) == 2 * 2 * 2  # --quick: 2 trials x 2 protocols x the 2 methods left
-    assert list(tmp_path.iterdir()) == []  # nothing collected, nothing trained
