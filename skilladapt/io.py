@@ -69,6 +69,26 @@ def atomic_write_json(path: Path, obj: Any) -> Path:
     return atomic_write_bytes(Path(path), (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
 
 
+def to_jsonable(x: Any, *, nonfinite_as_null: bool = False) -> Any:
+    """``x`` as plain JSON values: mappings (keys as strings), lists and tuples (as lists), numpy arrays
+    and scalars (as lists and Python numbers), strings, numbers, booleans and None; anything else as
+    its ``repr``. ``nonfinite_as_null``: non-finite Python floats (in lists, arrays, mappings) become
+    None, else they are kept."""
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v, nonfinite_as_null=nonfinite_as_null) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [to_jsonable(v, nonfinite_as_null=nonfinite_as_null) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist(), nonfinite_as_null=nonfinite_as_null)
+    if isinstance(x, np.generic):
+        return x.item()  # a numpy scalar as the Python number it holds (non-finite ones kept)
+    if isinstance(x, float):
+        return None if nonfinite_as_null and not np.isfinite(x) else x
+    if isinstance(x, str | int | bool | type(None)):
+        return x
+    return repr(x)
+
+
 def clean_temporary_files(directory: Path) -> list[Path]:
     """Remove the ``.*.tmp`` regular files :func:`atomic_write_bytes` leaves when interrupted; returns them."""
     removed: list[Path] = []

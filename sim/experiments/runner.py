@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from skilladapt.io import to_jsonable
+
 #: bump when a change to the trial procedure makes old cached results incomparable
 PROCEDURE_VERSION = 4  # 4: the honest rig (deployment lighting per trial, sensor and arm realism); 3: redrawn grasps
 #: the sources whose change can change a trial's outcome (fingerprinted into every record)
@@ -150,7 +152,7 @@ class ResultStore:
 
     def append(self, rec: dict[str, Any]) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        line = json.dumps(_jsonable(rec), sort_keys=True)
+        line = json.dumps(to_jsonable(rec, nonfinite_as_null=True), sort_keys=True)
         with self.path.open("a", encoding="utf-8") as fh:
             # a torn last line (killed mid-write) must not swallow this record
             if fh.tell() > 0 and not self._ends_with_newline():
@@ -167,20 +169,6 @@ class ResultStore:
 
     def get(self, specs: Iterable[TrialSpec]) -> list[dict[str, Any]]:
         return [self.records[s.key] for s in specs if s.key in self.records]
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
 
 
 # --------------------------------------------------------------------------------------------

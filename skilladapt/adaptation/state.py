@@ -24,7 +24,7 @@ import numpy as np
 
 from skilladapt.errors import CorruptStateError
 from skilladapt.geometry import se3
-from skilladapt.io import atomic_write_json, sha256_bytes
+from skilladapt.io import atomic_write_json, sha256_bytes, to_jsonable
 from skilladapt.types import F64
 
 STATE_FORMAT = 1
@@ -46,7 +46,7 @@ class AlignmentRecord:
             "confidence": self.confidence,
             "created_at": self.created_at,
             "grasp_id": self.grasp_id,
-            "info": _jsonable(self.info),
+            "info": to_jsonable(self.info),
         }
 
     @classmethod
@@ -63,20 +63,6 @@ class AlignmentRecord:
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise CorruptStateError(f"adapter state entry {where} is malformed: {exc}") from exc
-
-
-def _jsonable(info: Mapping[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in info.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.tolist()
-        elif isinstance(v, np.generic):
-            out[k] = v.item()
-        elif isinstance(v, str | int | float | bool | type(None) | list | dict):
-            out[k] = v
-        else:
-            out[k] = repr(v)
-    return out
 
 
 def write_state(path: Path, body: Mapping[str, Any]) -> Path:
