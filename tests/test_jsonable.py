@@ -29,4 +29,5 @@ def test_anything_else_is_its_repr():
         def __repr__(self) -> str:
             return "Thing()"
 
-    assert to_jsonable({"t": Thing(), "s": "x", "n": None, "b": True}) == {"t": "Thing()", "s": "x", "n": None, "b": True}
+    plain = {"s": "x", "n": None, "b": True}
+    assert to_jsonable({"t": Thing(), **plain}) == {"t": "Thing()", **plain}
