@@ -19,6 +19,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
@@ -34,3 +36,17 @@ sys.path[:] = [p for p in sys.path if not _is_root(p)]
 for _helpers in (HERE / "learning", HERE):  # HERE ends up first
     if str(_helpers) not in sys.path:
         sys.path.insert(0, str(_helpers))
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """One local Ray instance of 2 CPUs (2 worker processes) for a whole test module, started as
+    :mod:`skilladapt.fanout` starts it; skipped without the ``[ray]`` extra."""
+    ray = pytest.importorskip("ray", reason="ray is not installed (the [ray] extra)")
+    from skilladapt import fanout
+
+    if ray.is_initialized():
+        ray.shutdown()
+    assert fanout._start_ray(None, 2)
+    yield
+    ray.shutdown()

@@ -46,17 +46,7 @@ def fails_on_two(x: int) -> int:
     return x * 10
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    """One local Ray instance with 2 CPUs (2 worker processes) for the whole module, as fanout starts it."""
-    if ray.is_initialized():
-        ray.shutdown()
-    assert fanout._start_ray(None, 2)
-    yield
-    ray.shutdown()
-
-
-def test_two_object_training_lands_in_shared_root(cluster, tmp_path):
+def test_two_object_training_lands_in_shared_root(ray_cluster, tmp_path):
     seen = []
     jobs = [("hammer", str(tmp_path)), ("wrench", str(tmp_path))]
     out = fanout.run(
@@ -77,7 +67,7 @@ def test_two_object_training_lands_in_shared_root(cluster, tmp_path):
     assert ray.is_initialized()  # a Ray it did not start is left running
 
 
-def test_threads_follow_declared_cpus(cluster, tmp_path):
+def test_threads_follow_declared_cpus(ray_cluster, tmp_path):
     """Two 2-thread tasks on 2 CPUs: each runs with 2 threads, and never both at once."""
     out = fanout.run(
         stand_in_training,
@@ -91,7 +81,7 @@ def test_threads_follow_declared_cpus(cluster, tmp_path):
     assert b["start"] >= a["end"]
 
 
-def test_worker_error_names_the_item(cluster):
+def test_worker_error_names_the_item(ray_cluster):
     with pytest.raises(fanout.FanoutError, match="two is not allowed") as info:
         fanout.run(fails_on_two, [1, 2, 3], workers=2, progress=False)
     assert info.value.item == 2
@@ -99,7 +89,7 @@ def test_worker_error_names_the_item(cluster):
     assert "\x1b[" not in str(info.value)
 
 
-def test_in_process_gives_the_same_results(cluster):
+def test_in_process_gives_the_same_results(ray_cluster):
     items = list(range(7))
     on_ray = fanout.run(fails_on_two, [i for i in items if i != 2], workers=2, progress=False)
     in_process = fanout.run(fails_on_two, [i for i in items if i != 2], workers=1, progress=False)
@@ -109,7 +99,7 @@ def test_in_process_gives_the_same_results(cluster):
     assert info.value.item == 2
 
 
-def test_a_task_larger_than_the_cluster_is_refused(cluster):
+def test_a_task_larger_than_the_cluster_is_refused(ray_cluster):
     with pytest.raises(InvalidInputError, match="cannot run"):
         fanout.run(abs, [1], workers=2, threads_per_task=3, progress=False)
 

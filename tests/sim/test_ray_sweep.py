@@ -54,17 +54,7 @@ def specs(n: int = 10, **options: Any) -> list[TrialSpec]:
     ]
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    """One local Ray instance with 2 CPUs (2 worker processes) for the whole module."""
-    if ray.is_initialized():
-        ray.shutdown()
-    assert fanout._start_ray(None, 2)
-    yield
-    ray.shutdown()
-
-
-def test_sweep_matches_the_in_process_path(cluster, tmp_path):
+def test_sweep_matches_the_in_process_path(ray_cluster, tmp_path):
     run_trials(specs(), cheap_trial, ResultStore(tmp_path / "a.jsonl"), workers=1, progress=False)
     got = run_trials(specs(), cheap_trial, ResultStore(tmp_path / "b.jsonl"), workers=2)
     assert [r["key"] for r in got] == [s.key for s in specs()]
@@ -73,7 +63,7 @@ def test_sweep_matches_the_in_process_path(cluster, tmp_path):
     assert same(a) == same(b)  # bit-identical as written, timing field included: nothing here depends on the clock
 
 
-def test_interrupted_sweep_resumes(cluster, tmp_path):
+def test_interrupted_sweep_resumes(ray_cluster, tmp_path):
     path = tmp_path / "trials.jsonl"
     with pytest.raises(fanout.FanoutError, match="interrupted") as info:
         run_trials(specs(fail_at=(0, 2)), cheap_trial, ResultStore(path), workers=2, progress=False)
