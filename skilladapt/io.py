@@ -210,13 +210,18 @@ def read_json(path: Path, max_bytes: int = MAX_JSON_BYTES, what: str = "JSON fil
         raise CorruptStateError(f"{what} {path} cannot be parsed as JSON: {e}") from e
 
 
-def npz_bytes(arrays: dict[str, Any]) -> bytes:
-    """An uncompressed .npz of ``arrays`` (what :func:`numpy.savez` writes, with fixed timestamps
-    so that the same arrays always give the same bytes); no object arrays (no pickle)."""
+def npz_bytes(arrays: dict[str, Any], level: int | None = None) -> bytes:
+    """An .npz of ``arrays``, uncompressed (``level`` None: what :func:`numpy.savez` writes) or deflated
+    at zlib ``level`` (what :func:`numpy.savez_compressed` writes), with fixed timestamps so that the
+    same arrays always give the same bytes; no object arrays (no pickle)."""
+    method = zipfile.ZIP_STORED if level is None else zipfile.ZIP_DEFLATED
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+    with zipfile.ZipFile(buf, "w", method, allowZip64=True, compresslevel=level) as zf:
         for name, value in arrays.items():
-            with zf.open(zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH), "w", force_zip64=True) as f:
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
+            info.compress_type = method
+            info._compresslevel = level  # type: ignore[attr-defined]  # ZipFile.open(info, "w") reads it
+            with zf.open(info, "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
     return buf.getvalue()
 

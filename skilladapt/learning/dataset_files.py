@@ -16,15 +16,13 @@ chunk's ratio is far under :data:`skilladapt.io.MAX_NPZ_EXPANSION` (64x) either 
 
 from __future__ import annotations
 
-import io
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from skilladapt.errors import CorruptStateError
-from skilladapt.io import parse_npz, read_bytes, sha256_bytes
+from skilladapt.io import npz_bytes, parse_npz, read_bytes, sha256_bytes
 from skilladapt.protocols import modality_streams as _streams
 
 #: bytes a sample takes besides its images (label, N, T_world_eef, index, timestamp), and the
@@ -33,21 +31,11 @@ _SAMPLE_BYTES = 3 * 16 * 8 + 2 * 8
 _NPZ_OVERHEAD = 1 << 16
 #: zlib level of the dataset files (see the module docstring: level 6 gains 7 % for 3.6x the time)
 COMPRESS_LEVEL = 1
-_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
 def npz_compressed_bytes(arrays: dict[str, Any], level: int = COMPRESS_LEVEL) -> bytes:
-    """A deflated .npz of ``arrays`` (what :func:`numpy.savez_compressed` writes, with fixed timestamps
-    so that the same arrays always give the same bytes); no object arrays (no pickle)."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=level) as zf:
-        for name, value in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info._compresslevel = level  # type: ignore[attr-defined]  # ZipFile.open(info, "w") reads it
-            with zf.open(info, "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
-    return buf.getvalue()
+    """A dataset file's bytes: :func:`skilladapt.io.npz_bytes` deflated at the datasets' zlib level."""
+    return npz_bytes(arrays, level)
 
 
 def npz_cap(modality: str, resolution: tuple[int, int], n: int) -> int:
