@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite, from a fresh machine: set-up, lint, type check, the main tests, then the
-# LeRobot tests in their own virtual environment (lerobot 0.4 pins torch<2.11).
+# LeRobot tests in their own virtual environment (lerobot 0.6: Python 3.12, torch<2.12).
 # Usage: bash scripts/test.sh [extra pytest args for the main suite]
 set -uo pipefail
 cd "$(dirname "$0")/.."

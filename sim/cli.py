@@ -8,6 +8,8 @@ Importing this module registers the simulated cell as the default rig of the cor
 * ``skilladapt bench ...``   the benchmarks and their reports (:mod:`skilladapt.sim.experiments.cli`)
 * ``skilladapt sim-bench``   render / physics / IK / collection rates (:mod:`skilladapt.sim.bench`)
 * ``skilladapt task-eval``   task success under the skill grasp, a new grasp, the oracle C
+* ``skilladapt record``      demonstrations of a task as a LeRobot dataset (:mod:`skilladapt.sim.policy_cli`)
+* ``skilladapt eval-policy`` a trained LeRobot policy on a task, adapted by none / learned / oracle C
 """
 
 from __future__ import annotations
@@ -37,6 +39,14 @@ def register(sub: Any) -> None:
     p = sub.add_parser("demo", help="end-to-end demo: learn to align the hammer, adapt the hammering skill")
     demo.add_arguments(p)
     p.set_defaults(func=demo.main)
+    from skilladapt.sim import policy_cli
+
+    p = sub.add_parser("record", help="record demonstrations of a simulated task as a LeRobot dataset")
+    policy_cli.add_record_arguments(p)
+    p.set_defaults(func=policy_cli.record_main)
+    p = sub.add_parser("eval-policy", help="a trained LeRobot policy on a simulated task, adapted or not")
+    policy_cli.add_eval_arguments(p)
+    p.set_defaults(func=policy_cli.eval_main)
     for name, module, text in (
         ("sim-bench", "skilladapt.sim.bench", "simulation speed: render, physics, IK, collection samples/s"),
         ("task-eval", "skilladapt.sim.tasks.evaluate", "task success: skill grasp, new grasp, oracle correction"),

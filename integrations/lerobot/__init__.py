@@ -1,4 +1,4 @@
-"""LeRobot (0.4.x) integration: rewrite a policy's end-effector actions for a novel grasp.
+"""LeRobot (0.6; the steps also 0.4.4) integration: rewrite a policy's end-effector actions for a novel grasp.
 
 Given the corrective transform ``C_eef`` (docs/design.md §2, :mod:`skilladapt.geometry.correction`), a LeRobot
 policy trained under the skill grasp keeps moving the tool along the skill's path:
@@ -51,7 +51,7 @@ pipelines and returns one.
 The package: :mod:`.mapping` (pure numpy, importable and tested without LeRobot: the action and state
 mapping, :func:`layout_indices`, the key names, the ``delta_lerobot`` command kind), and the
 LeRobot-bound :mod:`.steps` (the processor steps) and :mod:`.wrapper` (:class:`AdaptedLeRobotPolicy`,
-:func:`adapt_policy`), imported on first use: without lerobot 0.4.x, using one of their names raises
+:func:`adapt_policy`), imported on first use: without lerobot, using one of their names raises
 an :class:`ImportError` that says how to get it.
 
 Example::

@@ -21,8 +21,8 @@ try:
     )
 except ImportError as exc:  # pragma: no cover - exercised only where lerobot is absent
     raise ImportError(
-        "skilladapt.integrations.lerobot needs lerobot 0.4.x (which pins torch<2.11, so it lives in its own "
-        "virtual environment): run scripts/lerobot_env.sh and use the python it prints, or "
+        "skilladapt.integrations.lerobot needs lerobot 0.6 (Python >= 3.12, torch<2.12; on this project's machines "
+        "it lives in its own virtual environment): run scripts/lerobot_env.sh and use the python it prints, or "
         "`pip install 'skilladapt[lerobot]'`. Original error: " + str(exc)
     ) from exc
 

@@ -1,6 +1,7 @@
-"""Tests of the LeRobot integration against the real lerobot 0.4.x.
+"""Tests of the LeRobot integration against the real lerobot (0.6.1 in CI; the steps also against 0.4.4).
 
-lerobot pins torch<2.11, so it lives in its own virtual environment (``scripts/lerobot_env.sh``)::
+lerobot 0.6 needs Python >= 3.12 and torch<2.12, so it lives in its own virtual environment
+(``scripts/lerobot_env.sh``, which also installs this whole project, simulator included)::
 
     PY=$(scripts/lerobot_env.sh | tail -n1) && "$PY" -m pytest tests/lerobot -q
 
@@ -33,7 +34,7 @@ def _lerobot_problem() -> str | None:
 
 LEROBOT_PROBLEM = _lerobot_problem()
 SKIP_REASON = (
-    f"{LEROBOT_PROBLEM}; these tests need lerobot 0.4.x: "
+    f"{LEROBOT_PROBLEM}; these tests need lerobot 0.6 (or 0.4.4): "
     "PY=$(scripts/lerobot_env.sh | tail -n1) && $PY -m pytest tests/lerobot"
 )
 

@@ -8,18 +8,21 @@ from __future__ import annotations
 
 import pytest
 
+#: the LeRobot releases the integration is tested against
+TESTED = ("0.4.", "0.6.")
 
-def test_lerobot_is_0_4_x() -> None:
+
+def test_lerobot_is_a_tested_release() -> None:
     # "lerobot.processor", not "lerobot": this folder is itself named lerobot (a namespace package
     # when tests/ is on sys.path).
     pytest.importorskip(
         "lerobot.processor",
-        reason="lerobot 0.4.x is not installed here; run: PY=$(scripts/lerobot_env.sh | tail -n1) && "
+        reason="lerobot (0.6.x) is not installed here; run: PY=$(scripts/lerobot_env.sh | tail -n1) && "
         "$PY -m pytest tests/lerobot",
     )
     import lerobot
 
-    assert lerobot.__version__.startswith("0.4."), lerobot.__version__
+    assert lerobot.__version__.startswith(TESTED), lerobot.__version__
 
     import skilladapt.integrations.lerobot as integration
 

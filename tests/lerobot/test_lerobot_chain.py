@@ -1,0 +1,120 @@
+"""Record -> train -> evaluate on a tiny budget, with LeRobot's own dataset API and training entry point.
+
+``skilladapt record`` writes a LeRobotDataset v3 of the scripted peg insertion; LeRobot's loader reads it
+back (features, fps, episodes, the task's instruction, frames equal to what the demonstrator did);
+``lerobot-train`` trains the committed state-only ACT config on it for a few steps; ``skilladapt
+eval-policy`` runs the checkpoint through the adapter with the oracle's C. The numbers of a real run are
+in docs/results/lerobot.md; this checks the artefacts are what LeRobot expects.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("lerobot.datasets.lerobot_dataset")
+pytest.importorskip("skilladapt.sim.policy_env")
+
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from skilladapt.cli import main as cli
+from skilladapt.integrations.lerobot.record import ACTION_NAMES, SIDECAR, STATE_NAMES
+
+CONFIG = Path(__file__).resolve().parents[2] / "integrations" / "lerobot" / "configs" / "act_state.json"
+REPO = "skilladapt/peg_4mm"
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("ds") / "peg"
+    args = ["record", "--task", "peg_4mm", "--episodes", "2", "--out", str(root), "--image-size", "24", "32"]
+    assert cli(args) == 0
+    return root
+
+
+def test_the_dataset_loads_with_lerobots_loader(dataset: Path) -> None:
+    ds = LeRobotDataset(REPO, root=dataset)
+    info = json.loads((dataset / "meta" / "info.json").read_text())
+    assert info["codebase_version"].startswith("v3"), info["codebase_version"]
+    assert ds.meta.total_episodes == 2 and ds.fps == 10 and len(ds) == ds.meta.total_frames > 20
+    assert ds.meta.features["observation.state"]["names"] == list(STATE_NAMES)
+    assert ds.meta.features["action"]["names"] == list(ACTION_NAMES)
+    assert ds.meta.features["observation.images.external"]["shape"] == [24, 32, 3] or tuple(
+        ds.meta.features["observation.images.external"]["shape"]
+    ) == (24, 32, 3)
+    assert list(ds.meta.tasks.index) == ["insert the 30 mm square peg into a hole with 4 mm clearance per side"]
+    first, last = ds[0], ds[len(ds) - 1]
+    assert first["observation.images.external"].shape == (3, 24, 32)
+    assert int(last["episode_index"]) == 1 and first["task"] == last["task"]
+    # the recorded action is the demonstrator's next EEF target: the state follows it one step later
+    a0 = first["action"].numpy()
+    s1 = ds[1]["observation.state"].numpy()[:6]
+    assert np.abs(a0[:3] - s1[:3]).max() < 0.01
+    assert ds.meta.stats["action"]["std"].min() >= 0
+
+
+def test_a_second_call_resumes_the_dataset(dataset: Path) -> None:
+    before = json.loads((dataset / SIDECAR).read_text())
+    assert (
+        cli(["record", "--task", "peg_4mm", "--episodes", "3", "--out", str(dataset), "--image-size", "24", "32"]) == 0
+    )
+    ds = LeRobotDataset(REPO, root=dataset)
+    assert ds.meta.total_episodes == 3
+    after = json.loads((dataset / SIDECAR).read_text())
+    assert after["attempts"] == before["attempts"] + 1
+
+
+def test_train_and_evaluate_a_policy(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "train"
+    train = Path(sys.executable).with_name("lerobot-train")
+    cmd = [
+        str(train),
+        f"--config_path={CONFIG}",
+        f"--dataset.root={dataset}",
+        f"--output_dir={out}",
+        "--steps=2",
+        "--batch_size=4",
+        "--save_freq=2",
+        "--log_freq=1",
+        "--policy.dim_model=32",
+        "--policy.n_heads=2",
+        "--policy.dim_feedforward=64",
+    ]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    model = out / "checkpoints" / "last" / "pretrained_model"
+    for name in ("config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json"):
+        assert (model / name).is_file(), name
+    cfg = json.loads((model / "config.json").read_text())
+    assert set(cfg["input_features"]) == {"observation.state", "observation.environment_state"}
+    result = tmp_path / "eval.json"
+    args = [
+        "eval-policy",
+        "--policy",
+        str(model),
+        "--task",
+        "peg_4mm",
+        "--aligner",
+        "oracle",
+        "--grasp",
+        "sampled",
+        "--episodes",
+        "1",
+        "--split",
+        "tune",
+        "--out",
+        str(result),
+    ]
+    assert cli(args) == 0
+    rec = json.loads(result.read_text())
+    assert rec["summary"]["episodes"] == 1 and rec["summary"]["aligner"] == "oracle"
+    ep = rec["episodes"][0]
+    assert ep["C_error_mm"] == pytest.approx(0.0, abs=1e-6) and ep["grasp_change_deg"] > 0
+    assert isinstance(ep["success"], bool)

@@ -1,0 +1,122 @@
+"""The tasks as Gymnasium environments (skilladapt.sim.policy_env): spaces, the demonstrator, grasps.
+
+The demonstrator must succeed under the skill grasp, fail under a new grasp, and succeed again when
+its absolute EEF targets are rewritten by the true ``C`` in the task frame (``T · C``): that is the
+frame claim the LeRobot steps rely on (an absolute target adapts the same way in any fixed frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("gymnasium")
+
+from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.sim.policy_env import TaskEnv, expert_actions, pose_to_vec, task_frame, vec_to_pose
+from skilladapt.sim.tasks import get_task
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = TaskEnv("peg_4mm", image_size=(32, 40))
+    yield e
+    e.close()
+
+
+def run(env: TaskEnv, actions: np.ndarray) -> dict:
+    info: dict = {}
+    for a in actions:
+        _, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            break
+    return info
+
+
+def test_spaces_and_observation(env: TaskEnv) -> None:
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    assert obs["pixels"]["external"].shape == (32, 40, 3)
+    assert obs["pixels"]["external"].std() > 0  # a rendered scene, not a blank buffer
+    assert env.action_space.shape == (6,)
+    # the measured EEF pose is reported in the task frame: the start is above the bottleneck, near it
+    T_task_eef = vec_to_pose(obs["agent_pos"][:6])
+    assert np.linalg.norm(T_task_eef[:3, 3]) < 0.3
+    assert info["grasp_change_mm"] == pytest.approx(0.0, abs=1e-6)  # the skill grasp by default
+
+
+def test_gymnasium_checker_passes() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    e = TaskEnv("peg_4mm")
+    try:
+        check_env(e, skip_render_check=True)
+    finally:
+        e.close()
+
+
+def test_fixture_draws_follow_the_seed(env: TaskEnv) -> None:
+    a, _ = env.reset(seed=11)
+    b, _ = env.reset(seed=11)
+    c, _ = env.reset(seed=12)
+    np.testing.assert_array_equal(a["environment_state"], b["environment_state"])
+    assert np.abs(a["environment_state"] - c["environment_state"]).max() > 1e-4
+
+
+def test_expert_succeeds_under_the_skill_grasp(env: TaskEnv) -> None:
+    env.reset(seed=0)
+    info = run(env, expert_actions(env))
+    assert info["is_success"], info
+
+
+def test_new_grasp_fails_unadapted_and_succeeds_with_the_true_correction(env: TaskEnv) -> None:
+    seed = 5
+    env.reset(seed=seed, options={"grasp": "sampled"})
+    assert env.oracle_correction()[:3, 3].any()
+    info = run(env, expert_actions(env))
+    assert not info["is_success"], "the unadapted demonstrator should miss the hole under a new grasp"
+    D, T_fix = env.grasp, env.T_world_fixture
+    env.reset(options={"grasp": D, "T_world_fixture": T_fix})
+    C = env.oracle_correction()
+    adapted = np.stack([pose_to_vec(vec_to_pose(a) @ C) for a in expert_actions(env)])
+    info = run(env, adapted)
+    assert info["is_success"], info
+
+
+def test_bad_input_is_refused(env: TaskEnv) -> None:
+    with pytest.raises(InvalidInputError, match="grasp must be one of"):
+        env.reset(options={"grasp": "upside-down"})
+    with pytest.raises(InvalidInputError, match="unknown reset options"):
+        env.reset(options={"lighting": 1})
+    env.reset(seed=0)
+    with pytest.raises(InvalidInputError, match="6 finite numbers"):
+        env.step([0.0, 0.0, np.nan, 0.0, 0.0, 0.0])
+    with pytest.raises(InvalidInputError, match="6 finite numbers"):
+        env.step([0.0, 0.0, 0.0])
+    with pytest.raises(InvalidInputError, match="fps must divide"):
+        TaskEnv("peg_4mm", fps=7)
+
+
+def test_an_unsafe_jump_ends_the_episode_unsent(env: TaskEnv) -> None:
+    obs, _ = env.reset(seed=0)
+    before = env.robot.true_eef_pose()
+    far = obs["agent_pos"][:6].astype(float) + np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])  # 50 cm in 0.1 s
+    _, _, terminated, _, info = env.step(far)
+    assert terminated and not info["is_success"] and "rejected" in info
+    assert np.linalg.norm(env.robot.true_eef_pose()[:3, 3] - before[:3, 3]) < 0.02
+    with pytest.raises(InvalidInputError, match="episode is over"):
+        env.step(far)
+
+
+def test_task_frame_keeps_rotation_vectors_off_the_cut() -> None:
+    task = get_task("peg_4mm")
+    T = task_frame(task)
+    assert se3.is_rigid(T)
+    env = TaskEnv("hammer")
+    try:
+        env.reset(seed=0)
+        acts = expert_actions(env)
+    finally:
+        env.close()
+    assert np.linalg.norm(acts[:, 3:], axis=1).max() < np.radians(120)
