@@ -38,24 +38,13 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-#: the instruction stored as each episode's LeRobot ``task`` (the task's own description when it has one)
-DEFAULT_INSTRUCTIONS = {
-    "peg": "insert the peg into the hole",
-    "hammer": "hammer the nail into the board",
-    "screwdriver": "put the screwdriver into the screw's slot",
-    "bread": "put the bread into the toaster slot",
-    "spoon": "stir the mug with the spoon",
-    "wrench": "put the wrench's head onto the nut",
-    "glass": "put the glass upright onto the rack",
-}
-
 
 def instruction(task_name: str) -> str:
+    """The instruction stored as each episode's LeRobot ``task``."""
+    from skilladapt.sim.policy_env import instruction as task_instruction
     from skilladapt.sim.tasks import get_task
 
-    task = get_task(task_name)
-    text = task.description or DEFAULT_INSTRUCTIONS.get(task.object_name, "")
-    return text.strip() or f"do the {task.name} task"
+    return task_instruction(get_task(task_name))
 
 
 def add_record_arguments(p: argparse.ArgumentParser) -> None:

@@ -58,11 +58,29 @@ from skilladapt.sim.tasks import get_task
 from skilladapt.sim.tasks.base import Task
 from skilladapt.types import F64
 
+#: the instruction of each tool's task (LeRobot's ``task``; :func:`instruction`)
+INSTRUCTIONS = {
+    "peg": "insert the peg into the hole",
+    "hammer": "hammer the nail into the board",
+    "screwdriver": "put the screwdriver into the screw's slot",
+    "bread": "put the bread into the toaster slot",
+    "spoon": "stir the mug with the spoon",
+    "wrench": "put the wrench's head onto the nut",
+    "glass": "put the glass upright onto the rack",
+}
+#: the reset option LeRobot's evaluation loop passes (``lerobot.envs.utils.NEW_ROLLOUT_OPTION``); ignored
+LEROBOT_ROLLOUT_OPTION = "lerobot_new_rollout"
 #: the policy's rate (actions per second) unless told otherwise
 DEFAULT_FPS = 10
 #: the camera's key in ``observation["pixels"]`` (and ``observation.images.<key>`` in a dataset)
 CAMERA_KEY = "external"
 GRASP_CHOICES = ("skill", "sampled")
+
+
+def instruction(task: Task) -> str:
+    """The task's instruction: its own description when it has one, else its tool's."""
+    text = task.description or INSTRUCTIONS.get(task.object_name, "")
+    return text.strip() or f"do the {task.name} task"
 
 
 def task_frame(task: Task) -> F64:
@@ -144,6 +162,11 @@ class TaskEnv(gym.Env):
         )
         self.robot = SimRobot(self.world, noise_seed=[0x6E7, int(seed)])
         self.T_world_task = task_frame(self.task)
+        #: the instruction (what LeRobot's evaluation loop reads as the observation's ``task``)
+        self.task_description = instruction(self.task)
+        # the tool path is fixed in the fixture frame: every episode has the same length
+        n_demo = len(self.task.tool_path(self.task.nominal_T_world_fixture))
+        self.max_steps = int(np.ceil((n_demo - 1) / self.cycles_per_step + self.hold_s * self.fps))
         self._T_task_world = se3.inverse(self.T_world_task)
         self.image_size = None if image_size is None else (int(image_size[0]), int(image_size[1]))
         self.camera = None
@@ -169,7 +192,6 @@ class TaskEnv(gym.Env):
         self.demo: ScriptedDemo | None = None
         self.T_world_fixture: F64 = self.task.nominal_T_world_fixture
         self.grasp: F64 = np.asarray(self.task.skill_grasp, float)
-        self.max_steps = 0
         self._steps = 0
         self._guard: Any = None
         self._monitor: Any = None
@@ -220,6 +242,7 @@ class TaskEnv(gym.Env):
             self._rng = np.random.default_rng(seed)
             self.robot.reseed([0x6E7, int(seed)])
         options = dict(options or {})
+        options.pop(LEROBOT_ROLLOUT_OPTION, None)
         grasp = options.pop("grasp", self.default_grasp)
         self._check_grasp(grasp)
         T_fix = options.pop("T_world_fixture", None)
@@ -245,8 +268,6 @@ class TaskEnv(gym.Env):
         self._guard.start(self.robot.eef_pose())
         self._target = self.robot.eef_pose()
         self._monitor = task.monitor(w.model)
-        n_demo = len(self.demo.trajectory.world_poses())
-        self.max_steps = int(np.ceil((n_demo - 1) / self.cycles_per_step + self.hold_s * self.fps))
         self._steps = 0
         self._done = False
         return self._observation(), self._info()
@@ -306,6 +327,10 @@ class TaskEnv(gym.Env):
             "grasp_change_deg": float(np.degrees(se3.geodesic_angle(C))),
         }
 
+    @property
+    def _max_episode_steps(self) -> int:  # what LeRobot's rollout reads (gymnasium's TimeLimit name)
+        return self.max_steps
+
     def oracle_correction(self) -> F64:
         """The true ``C = S · D⁻¹`` of this episode (simulator ground truth: oracle and scoring only)."""
         return corrective_from_grasps(np.asarray(self.task.skill_grasp, float), self.grasp)
@@ -339,9 +364,11 @@ def expert_actions(env: TaskEnv) -> np.ndarray:
 __all__ = [
     "CAMERA_KEY",
     "DEFAULT_FPS",
+    "INSTRUCTIONS",
     "TaskEnv",
     "expert_actions",
     "fixture_offset",
+    "instruction",
     "pose_to_vec",
     "task_frame",
     "vec_to_pose",

@@ -70,8 +70,10 @@ def test_a_second_call_resumes_the_dataset(dataset: Path) -> None:
     assert after["attempts"] == before["attempts"] + 1
 
 
-def test_train_and_evaluate_a_policy(dataset: Path, tmp_path: Path) -> None:
-    out = tmp_path / "train"
+@pytest.fixture(scope="module")
+def trained(dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A checkpoint of the committed config, trained by ``lerobot-train`` for two steps."""
+    out = tmp_path_factory.mktemp("train") / "act"
     train = Path(sys.executable).with_name("lerobot-train")
     cmd = [
         str(train),
@@ -89,32 +91,56 @@ def test_train_and_evaluate_a_policy(dataset: Path, tmp_path: Path) -> None:
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    model = out / "checkpoints" / "last" / "pretrained_model"
+    return out / "checkpoints" / "last" / "pretrained_model"
+
+
+def test_lerobot_train_writes_a_state_only_policy(trained: Path) -> None:
     for name in ("config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json"):
-        assert (model / name).is_file(), name
-    cfg = json.loads((model / "config.json").read_text())
+        assert (trained / name).is_file(), name
+    cfg = json.loads((trained / "config.json").read_text())
     assert set(cfg["input_features"]) == {"observation.state", "observation.environment_state"}
+    assert cfg["output_features"]["action"]["shape"] == [6]
+
+
+def test_eval_policy_runs_the_checkpoint_through_the_adapter(trained: Path, tmp_path: Path) -> None:
     result = tmp_path / "eval.json"
     args = [
-        "eval-policy",
-        "--policy",
-        str(model),
-        "--task",
-        "peg_4mm",
-        "--aligner",
-        "oracle",
-        "--grasp",
-        "sampled",
-        "--episodes",
-        "1",
-        "--split",
-        "tune",
-        "--out",
-        str(result),
-    ]
+        "eval-policy", "--policy", str(trained), "--task", "peg_4mm", "--aligner", "oracle",
+        "--grasp", "sampled", "--episodes", "1", "--split", "tune", "--out", str(result),
+    ]  # fmt: skip
     assert cli(args) == 0
     rec = json.loads(result.read_text())
     assert rec["summary"]["episodes"] == 1 and rec["summary"]["aligner"] == "oracle"
     ep = rec["episodes"][0]
     assert ep["C_error_mm"] == pytest.approx(0.0, abs=1e-6) and ep["grasp_change_deg"] > 0
     assert isinstance(ep["success"], bool)
+
+
+def test_lerobots_own_eval_loop_runs_the_adapted_pipelines(trained: Path) -> None:
+    """``lerobot.scripts.lerobot_eval.eval_policy`` (what ``lerobot-eval`` calls) on a vector of TaskEnv,
+    with the pipelines ``adapt_policy`` built: LeRobot's loop needs nothing else."""
+    import gymnasium as gym
+    from lerobot.processor import PolicyProcessorPipeline
+    from lerobot.scripts.lerobot_eval import eval_policy
+
+    from skilladapt.integrations.lerobot import adapt_policy
+    from skilladapt.sim.policy_cli import load_lerobot_policy
+    from skilladapt.sim.policy_env import TaskEnv
+
+    probe = TaskEnv("peg_4mm")
+    probe.reset(seed=4, options={"grasp": "sampled"})
+    D, C = probe.grasp, probe.oracle_correction()
+    probe.close()
+    policy, pre, post = load_lerobot_policy(trained)
+    adapted = adapt_policy(policy, pre, post, correction=C, state_indices=range(6), action_indices=range(6))
+    vec = gym.vector.SyncVectorEnv([lambda: TaskEnv("peg_4mm", grasp=D)])
+    identity = PolicyProcessorPipeline(steps=[])
+    try:
+        info = eval_policy(
+            vec, adapted.policy, identity, identity, adapted.preprocessor, adapted.postprocessor, n_episodes=1,
+            start_seed=0,
+        )  # fmt: skip
+    finally:
+        vec.close()
+    assert info["aggregated"]["pc_success"] in (0.0, 100.0)
+    assert len(info["per_episode"]) == 1
