@@ -66,6 +66,14 @@ def add_record_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--noise-mm", type=float, default=0.5, help="std of the executed actions' noise, mm (default 0.5)")
     p.add_argument("--noise-deg", type=float, default=0.2, help="the same in rotation, degrees (default 0.2)")
+    p.add_argument(
+        "--start-jitter",
+        type=float,
+        nargs=2,
+        metavar=("MM", "DEG"),
+        default=(10.0, 3.0),
+        help="each episode starts up to this far off the path's first pose, per axis (default 10 mm, 3 deg)",
+    )
     p.add_argument("--keep-failures", action="store_true", help="keep episodes the task judges failed")
 
 
@@ -76,7 +84,10 @@ def record_main(args: argparse.Namespace) -> int:
     from skilladapt.sim.policy_env import TaskEnv, expert_actions
 
     size = tuple(args.image_size)
-    env = TaskEnv(args.task, fps=args.fps, image_size=None if min(size) <= 0 else size, seed=args.seed)
+    jitter = (args.start_jitter[0] * 1e-3, args.start_jitter[1])
+    env = TaskEnv(
+        args.task, fps=args.fps, image_size=None if min(size) <= 0 else size, start_jitter=jitter, seed=args.seed
+    )
     try:
         report = record_episodes(
             env,
@@ -115,6 +126,12 @@ def add_eval_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--modality", choices=("rgb", "depth", "rgbd"), default="depth", help="learned: camera streams")
     p.add_argument("--preset", default="default", help="learned: the models' preset (default default)")
     p.add_argument("--artifacts", type=Path, default=DEFAULT_ROOT, help="learned: cache of datasets and models")
+    p.add_argument(
+        "--min-confidence",
+        type=float,
+        default=None,
+        help="learned: refuse alignments below this confidence (default: the adapter's; 0: measure every one)",
+    )
     p.add_argument("--fps", type=int, default=10, help="the policy's rate; the dataset's (default 10)")
     p.add_argument("--out", type=Path, default=None, help="write the episodes' records here (JSON)")
 
@@ -155,7 +172,8 @@ class _LearnedCorrection:
         self.robot, self.camera = protocol_rig(env.robot, camera)  # type: ignore[attr-defined]
         self.object = task.object_name
         self.skill = task.name
-        self.adapter = GraspAdapter({self.object: load_aligner(models)})
+        gate = {} if args.min_confidence is None else {"min_confidence": float(args.min_confidence)}
+        self.adapter = GraspAdapter({self.object: load_aligner(models)}, **gate)
         self._hold(task.skill_grasp)
         self.adapter.record_skill_grasp(self.skill, self.object, self.robot, self.camera)
 
@@ -261,6 +279,7 @@ def eval_main(args: argparse.Namespace) -> int:
     summary = {
         "task": args.task,
         "aligner": args.aligner,
+        "min_confidence": args.min_confidence,
         "grasp": args.grasp,
         "split": args.split,
         "episodes": len(records),

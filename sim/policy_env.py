@@ -24,8 +24,9 @@ Spaces (``float32``):
   scene's external camera with its sensor noise;
 * ``action`` ``(6,)``: the EEF target ``T_task_eef`` as ``[x, y, z, wx, wy, wz]``. One action per
   ``1/fps`` s; the arm tracks the straight line (geodesic in rotation) from the previous target to it
-  over the control cycles in between, every cycle through the sim's :class:`~skilladapt.safety.CommandGuard`
-  (a command it refuses ends the episode as a failure, ``info["rejected"]``).
+  over the control cycles in between (easing in from rest on the first step), every cycle through
+  the sim's :class:`~skilladapt.safety.CommandGuard` (a command it refuses ends the episode as a
+  failure, ``info["rejected"]``).
 
 The episode lasts the demonstration plus :attr:`TaskEnv.hold_s` (truncated there); the task's own
 success test (:meth:`Task.evaluate` through its :class:`~skilladapt.sim.tasks.base.Monitor`) is
@@ -116,7 +117,9 @@ class TaskEnv(gym.Env):
     """One simulated task as a Gymnasium environment (see the module docstring).
 
     ``scene``: a :class:`~skilladapt.sim.scene.SceneConfig` (default: the honest rig at the task's
-    control rate); ``seed``: the arm's noise streams and the default fixture draws.
+    control rate); ``seed``: the arm's noise streams and the default fixture draws. ``start_jitter``
+    ``(metres, degrees)``: each episode's start EEF pose is moved off the path's first pose by up to this
+    much per axis (uniform; recordings use it so a policy learns to join the path from nearby starts).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": DEFAULT_FPS}  # noqa: RUF012 (gymnasium's API)
@@ -131,6 +134,7 @@ class TaskEnv(gym.Env):
         grasp_slide_m: float = 0.10,
         grasp_rot_deg: float = 90.0,
         hold_s: float = 1.0,
+        start_jitter: tuple[float, float] = (0.0, 0.0),
         scene: Any = None,
         render_mode: str | None = "rgb_array",
         seed: int = 0,
@@ -149,6 +153,10 @@ class TaskEnv(gym.Env):
         self.fps = int(fps)
         self.cycles_per_step = steps
         self.hold_s = float(hold_s)
+        jitter = np.asarray(start_jitter, float)
+        if jitter.shape != (2,) or not np.all(np.isfinite(jitter)) or np.any(jitter < 0):
+            raise InvalidInputError(f"start_jitter is (metres, degrees) >= 0; got {start_jitter!r}")
+        self.start_jitter_m, self.start_jitter_rad = float(jitter[0]), float(np.radians(jitter[1]))
         self.grasp_slide_m, self.grasp_rot_deg = float(grasp_slide_m), float(grasp_rot_deg)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": self.fps}
@@ -262,6 +270,12 @@ class TaskEnv(gym.Env):
         # the tool at the path's first pose: the EEF there under the episode's grasp
         tool_start = task.tool_path(self.T_world_fixture)[0]
         T_start = tool_start @ se3.inverse(self.grasp)
+        if self.start_jitter_m > 0 or self.start_jitter_rad > 0:  # a start a little off the path's first pose
+            r = self._rng
+            xi = np.concatenate(
+                [r.uniform(-1, 1, 3) * self.start_jitter_m, r.uniform(-1, 1, 3) * self.start_jitter_rad]
+            )
+            T_start = T_start @ se3.make(se3.so3_exp(xi[3:]), xi[:3])
         q0, _ = plan_start_posture(self.robot, T_start[None])
         getattr(self.robot, "place_joints", w.set_arm_qpos)(q0)
         self._guard = sim_guard(self.robot)
@@ -280,7 +294,11 @@ class TaskEnv(gym.Env):
         T_goal = self.T_world_task @ vec_to_pose(np.asarray(action, float).reshape(-1))
         start = self._target
         n = self.cycles_per_step
-        path = se3.interpolate(start, T_goal, np.arange(1, n + 1) / n)
+        tau = np.arange(1, n + 1) / n
+        # the arm starts at rest: the first step eases in (s = τ²(2 − τ): zero speed at the start, the
+        # straight line's speed at its end), so the first command is a small step from where the arm is
+        s = tau * tau * (2.0 - tau) if self._steps == 0 else tau
+        path = se3.interpolate(start, T_goal, s)
         info: dict[str, Any] = {}
         terminated = False
         try:

@@ -120,3 +120,19 @@ def test_task_frame_keeps_rotation_vectors_off_the_cut() -> None:
     finally:
         env.close()
     assert np.linalg.norm(acts[:, 3:], axis=1).max() < np.radians(120)
+
+
+def test_start_jitter_moves_the_start_within_its_bounds() -> None:
+    plain = TaskEnv("peg_4mm")
+    jittered = TaskEnv("peg_4mm", start_jitter=(0.01, 3.0))
+    try:
+        a, _ = plain.reset(seed=2)
+        b, _ = jittered.reset(seed=2)
+        np.testing.assert_array_equal(a["environment_state"], b["environment_state"])  # the same fixture
+        d = np.abs(a["agent_pos"][:3] - b["agent_pos"][:3])
+        assert d.max() > 1e-4 and np.linalg.norm(d) < 0.01 * np.sqrt(3) + 1e-3
+        with pytest.raises(InvalidInputError, match="start_jitter"):
+            TaskEnv("peg_4mm", start_jitter=(-0.01, 0.0))
+    finally:
+        plain.close()
+        jittered.close()
