@@ -201,7 +201,7 @@ def eval_main(args: argparse.Namespace) -> int:
     from skilladapt.errors import LowConfidenceError
     from skilladapt.geometry import se3
     from skilladapt.geometry.metrics import pose_errors
-    from skilladapt.integrations.lerobot import adapt_policy
+    from skilladapt.integrations.lerobot import AdaptedLeRobotPolicy, adapt_policy
     from skilladapt.io import atomic_write_json
     from skilladapt.sim.lighting import deployment_scene
     from skilladapt.sim.policy_env import TaskEnv
@@ -231,7 +231,7 @@ def eval_main(args: argparse.Namespace) -> int:
             }
             actor: object = None
             if args.aligner == "none":
-                actor = _Plain(policy, pre, post)
+                actor = AdaptedLeRobotPolicy(policy, pre, post)  # its own pipelines, no skilladapt step
             else:
                 C_true = env.oracle_correction()
                 if args.aligner == "oracle":
@@ -292,26 +292,6 @@ def eval_main(args: argparse.Namespace) -> int:
         atomic_write_json(args.out, {"summary": summary, "episodes": records})
         print(f"wrote {args.out}")
     return 0
-
-
-class _Plain:
-    """The policy with its own pipelines, unadapted (``--aligner none``)."""
-
-    def __init__(self, policy: object, pre: object, post: object) -> None:
-        self.policy, self.pre, self.post = policy, pre, post
-
-    def reset(self) -> None:
-        self.policy.reset()  # type: ignore[attr-defined]
-        for p in (self.pre, self.post):
-            r = getattr(p, "reset", None)
-            if callable(r):
-                r()
-
-    def select_action(self, observation: dict) -> object:
-        import torch
-
-        with torch.no_grad():
-            return self.post(self.policy.select_action(self.pre(observation)))  # type: ignore[attr-defined,operator]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
