@@ -71,8 +71,8 @@ def add_record_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         nargs=2,
         metavar=("MM", "DEG"),
-        default=(10.0, 3.0),
-        help="each episode starts up to this far off the path's first pose, per axis (default 10 mm, 3 deg)",
+        default=(0.0, 0.0),
+        help="each episode starts up to this far off the path's first pose, per axis (default 0 0: on it)",
     )
     p.add_argument("--keep-failures", action="store_true", help="keep episodes the task judges failed")
 

@@ -5,6 +5,11 @@ tool already in the gripper. Every episode draws a fixture pose (``task.sample_f
 starts the arm with the tool at the first pose of the task's scripted tool path (above the fixture,
 where the approach begins); the policy then commands the EEF.
 
+The arm's start posture is planned (:func:`~skilladapt.sim.tasks.replay.plan_start_posture`) so that the
+EEF can follow the whole task under the episode's grasp, as an operator sets an arm up for a task
+(a redundant arm's posture decides whether a tilted wrist reaches the end of the path); the
+policy sees none of it.
+
 Frames. Poses are given in the **task frame** ``T_world_task`` (:func:`task_frame`): the EEF's pose
 at the demonstration's bottleneck under the skill grasp, at the nominal fixture. A fixed frame, so an
 absolute EEF target ``T`` adapts as ``T · C`` in it exactly as in the robot's base frame
@@ -276,7 +281,10 @@ class TaskEnv(gym.Env):
                 [r.uniform(-1, 1, 3) * self.start_jitter_m, r.uniform(-1, 1, 3) * self.start_jitter_rad]
             )
             T_start = T_start @ se3.make(se3.so3_exp(xi[3:]), xi[:3])
-        q0, _ = plan_start_posture(self.robot, T_start[None])
+        # the arm's posture: one from which the EEF can follow the whole task with this grasp (the tool
+        # along its path), as an operator would set the arm up; the policy is not told the path
+        path = task.tool_path(self.T_world_fixture) @ se3.inverse(self.grasp)
+        q0, _ = plan_start_posture(self.robot, np.concatenate([T_start[None], path[1:]]))
         getattr(self.robot, "place_joints", w.set_arm_qpos)(q0)
         self._guard = sim_guard(self.robot)
         self._guard.start(self.robot.eef_pose())
