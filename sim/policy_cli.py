@@ -172,8 +172,12 @@ class _LearnedCorrection:
         self.robot, self.camera = protocol_rig(env.robot, camera)  # type: ignore[attr-defined]
         self.object = task.object_name
         self.skill = task.name
-        gate = {} if args.min_confidence is None else {"min_confidence": float(args.min_confidence)}
-        self.adapter = GraspAdapter({self.object: load_aligner(models)}, **gate)
+        aligners = {self.object: load_aligner(models)}
+        self.adapter = (
+            GraspAdapter(aligners)
+            if args.min_confidence is None
+            else GraspAdapter(aligners, min_confidence=float(args.min_confidence))
+        )
         self._hold(task.skill_grasp)
         self.adapter.record_skill_grasp(self.skill, self.object, self.robot, self.camera)
 
