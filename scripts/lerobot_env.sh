@@ -59,7 +59,8 @@ if command -v flock >/dev/null 2>&1; then flock 9; fi
 
 venv_ok() {
   [[ -f "$STAMP_FILE" ]] && [[ "$(cat "$STAMP_FILE")" == "$STAMP_TEXT" ]] \
-    && "$VENV/bin/python" -c 'import lerobot, torch, pytest, hypothesis, mujoco, gymnasium, robosuite' >/dev/null 2>&1
+    && "$VENV/bin/python" -c 'import importlib.util as u, lerobot, torch, pytest, hypothesis, mujoco, gymnasium
+assert u.find_spec("robosuite")  # its assets only: importing robosuite itself needs numba, not installed' >/dev/null 2>&1
 }
 
 if [[ "${SKILLADAPT_LEROBOT_REBUILD:-0}" == 1 ]] || ! venv_ok; then
