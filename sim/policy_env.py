@@ -272,9 +272,10 @@ class TaskEnv(gym.Env):
         w.reset()
         task.place_fixture(w.model, w.data, self.T_world_fixture)
         w.set_grasp(self.grasp)
-        # the tool at the path's first pose: the EEF there under the episode's grasp
-        tool_start = task.tool_path(self.T_world_fixture)[0]
-        T_start = tool_start @ se3.inverse(self.grasp)
+        # the EEF path that moves the tool along the task's path under the episode's grasp; the episode
+        # starts at its first pose (the tool at the path's start)
+        path = task.tool_path(self.T_world_fixture) @ se3.inverse(self.grasp)
+        T_start = path[0]
         if self.start_jitter_m > 0 or self.start_jitter_rad > 0:  # a start a little off the path's first pose
             r = self._rng
             xi = np.concatenate(
@@ -283,7 +284,6 @@ class TaskEnv(gym.Env):
             T_start = T_start @ se3.make(se3.so3_exp(xi[3:]), xi[:3])
         # the arm's posture: one from which the EEF can follow the whole task with this grasp (the tool
         # along its path), as an operator would set the arm up; the policy is not told the path
-        path = task.tool_path(self.T_world_fixture) @ se3.inverse(self.grasp)
         q0, _ = plan_start_posture(self.robot, np.concatenate([T_start[None], path[1:]]))
         getattr(self.robot, "place_joints", w.set_arm_qpos)(q0)
         self._guard = sim_guard(self.robot)
