@@ -16,11 +16,14 @@ run in :class:`~skilladapt.sim.policy_env.TaskEnv` for ``--episodes`` episodes o
 at the skill grasp (``--grasp skill``) or at new grasps (``--grasp sampled``, the paper's range: up to
 10 cm along the handle and 90° about the closing axis), with the correction from ``--aligner``:
 
-* ``none``: the policy as trained (what it does under a new grasp without adaptation);
+* ``none``: the policy as trained, from the EEF pose where the skill was taught to start (what it
+  does under a new grasp without adaptation);
 * ``learned``: the method: the object's alignment models (``--models``, or trained on first use
   under ``--artifacts``) align the skill grasp once and each deployment grasp, through the Robot /
-  Camera protocols only, under a deployment lighting unlike the collection's; the policy runs
-  through :func:`~skilladapt.integrations.lerobot.adapt_policy` with that ``C``. An alignment the
+  Camera protocols only, under a deployment lighting unlike the collection's; the arm is brought to
+  the skill's start rewritten by that ``C`` (so the tool starts off the path by the ``C``'s error, as it
+  would on a real rig) and the policy runs through
+  :func:`~skilladapt.integrations.lerobot.adapt_policy` with that ``C``. An alignment the
   adapter refuses (low confidence) is an episode not run, counted as a failure (``refused``);
 * ``oracle``: the same wrapping with the simulator's exact ``C`` (the ceiling).
 
@@ -108,6 +111,8 @@ def record_main(args: argparse.Namespace) -> int:
     return 0 if report.episodes >= args.episodes else 1
 
 
+#: where eval-policy's C comes from (:class:`~skilladapt.sim.policy_deploy.AlignedEpisodes`; learned:
+#: :class:`~skilladapt.sim.policy_deploy.LearnedCorrection`)
 ALIGNERS = ("none", "learned", "oracle")
 
 
@@ -155,59 +160,16 @@ def load_lerobot_policy(path: Path) -> tuple[object, object, object]:
     return policy, pre, post
 
 
-class _LearnedCorrection:
-    """The method's C for each episode: the skill grasp aligned once, each deployment grasp as it comes."""
-
-    def __init__(self, env: object, args: argparse.Namespace, run_seed: int) -> None:
-        from skilladapt import GraspAdapter
-        from skilladapt.learning.pipeline import load_aligner
-        from skilladapt.sim.camera import SimCamera, stream_seed
-        from skilladapt.sim.learning import ensure_models
-        from skilladapt.sim.proxies import protocol_rig
-
-        self.env = env
-        task = env.task  # type: ignore[attr-defined]
-        models = args.models or ensure_models(task.object_name, args.modality, preset=args.preset, root=args.artifacts)
-        camera = SimCamera(env.world, args.modality, seed=stream_seed("eval-policy", task.name, run_seed))  # type: ignore[attr-defined]
-        self.robot, self.camera = protocol_rig(env.robot, camera)  # type: ignore[attr-defined]
-        self.object = task.object_name
-        self.skill = task.name
-        aligners = {self.object: load_aligner(models)}
-        self.adapter = (
-            GraspAdapter(aligners)
-            if args.min_confidence is None
-            else GraspAdapter(aligners, min_confidence=float(args.min_confidence))
-        )
-        self._hold(task.skill_grasp)
-        self.adapter.record_skill_grasp(self.skill, self.object, self.robot, self.camera)
-
-    def _hold(self, grasp: object) -> None:
-        env = self.env
-        w = env.world  # type: ignore[attr-defined]
-        w.reset()
-        env.task.place_fixture(w.model, w.data, env.T_world_fixture)  # type: ignore[attr-defined]
-        w.set_grasp(grasp)
-        env.robot.teleport_eef_to(w.T_world_ref)  # type: ignore[attr-defined]
-
-    def __call__(self) -> object:
-        """Align the grasp the env's episode holds; its C (raises LowConfidenceError when refused)."""
-        self._hold(self.env.grasp)  # type: ignore[attr-defined]
-        self.adapter.deploy(self.object, self.robot, self.camera)
-        return self.adapter.correction(self.skill).C_eef
-
-
 def eval_main(args: argparse.Namespace) -> int:
     import time
 
     import numpy as np
     from lerobot.envs.utils import preprocess_observation
 
-    from skilladapt.errors import LowConfidenceError
-    from skilladapt.geometry import se3
-    from skilladapt.geometry.metrics import pose_errors
     from skilladapt.integrations.lerobot import AdaptedLeRobotPolicy, adapt_policy
     from skilladapt.io import atomic_write_json
     from skilladapt.sim.lighting import deployment_scene
+    from skilladapt.sim.policy_deploy import AlignedEpisodes, LearnedCorrection
     from skilladapt.sim.policy_env import TaskEnv
     from skilladapt.sim.scene import SceneConfig
     from skilladapt.sim.splits import run_seed_of, split_seed
@@ -220,43 +182,44 @@ def eval_main(args: argparse.Namespace) -> int:
     run_seed = run_seed_of(args)
     scene = deployment_scene(SceneConfig(control_dt=get_task(args.task).dt), run_seed)
     env = TaskEnv(args.task, fps=args.fps, image_size=size, scene=scene, seed=run_seed)
+    aligner: object = args.aligner
+    if args.aligner == "learned":
+        aligner = LearnedCorrection(
+            env,
+            modality=args.modality,
+            models=args.models,
+            preset=args.preset,
+            artifacts=args.artifacts,
+            min_confidence=args.min_confidence,
+            seed=run_seed,
+        )
+    # each episode: the grasp aligned (or not), the arm started where its C puts the skill's start
+    episodes = AlignedEpisodes(env, aligner)  # type: ignore[arg-type]
     text = instruction(args.task)
-    learned = None
     records = []
     t0 = time.perf_counter()
     try:
         for k in range(args.episodes):
             seed = split_seed(args.split, args.seed + k)
-            obs, info = env.reset(seed=seed, options={"grasp": args.grasp})
+            obs, info = episodes.reset(seed=seed, options={"grasp": args.grasp})
             rec: dict[str, object] = {
                 "seed": seed,
                 "grasp_change_mm": info["grasp_change_mm"],
                 "grasp_change_deg": info["grasp_change_deg"],
+                **{k: info[k] for k in ("C_error_mm", "C_error_deg") if k in info},
             }
-            actor: object = None
+            if episodes.refused is not None:  # the adapter refused the alignment: the episode is not run
+                rec.update(success=False, refused=episodes.refused[:200])
+                records.append(rec)
+                continue
             if args.aligner == "none":
-                actor = AdaptedLeRobotPolicy(policy, pre, post)  # its own pipelines, no skilladapt step
+                actor: object = AdaptedLeRobotPolicy(policy, pre, post)  # its own pipelines, no skilladapt step
             else:
-                C_true = env.oracle_correction()
-                if args.aligner == "oracle":
-                    C = C_true
-                else:
-                    learned = learned or _LearnedCorrection(env, args, run_seed)
-                    try:
-                        C = np.asarray(learned())
-                    except LowConfidenceError as exc:
-                        rec.update(success=False, refused=str(exc)[:200])
-                        records.append(rec)
-                        continue
-                    # back to the episode's start (the alignment moved the arm)
-                    obs, info = env.reset(options={"grasp": env.grasp, "T_world_fixture": env.T_world_fixture})
-                e = pose_errors(C, C_true)
-                rec.update(C_error_mm=float(e.translation_mm[0]), C_error_deg=float(e.angle_deg[0]))
                 actor = adapt_policy(
                     policy,
                     pre,
                     post,
-                    correction=se3.check_rigid(C, "C"),
+                    correction=episodes.correction,
                     state_indices=range(6),
                     action_indices=range(6),
                 )
@@ -267,7 +230,7 @@ def eval_main(args: argparse.Namespace) -> int:
                 batch["task"] = [text]
                 action = actor.select_action(batch)  # type: ignore[attr-defined]
                 a = np.asarray(action.detach().cpu().numpy(), float).reshape(-1)[:6]
-                obs, _, terminated, truncated, info = env.step(a)
+                obs, _, terminated, truncated, info = episodes.step(a)
                 done = terminated or truncated
             rec.update(success=bool(info["is_success"]), **{k: v for k, v in info.items() if k in ("rejected",)})
             rec["task_info"] = info.get("task_info", {})

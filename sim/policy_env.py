@@ -81,6 +81,10 @@ DEFAULT_FPS = 10
 #: the camera's key in ``observation["pixels"]`` (and ``observation.images.<key>`` in a dataset)
 CAMERA_KEY = "external"
 GRASP_CHOICES = ("skill", "sampled")
+#: where an episode starts by default (``start=``): the skill's start rewritten by the exact C, or as taught
+START_CHOICES = ("adapted", "taught")
+#: the Gymnasium namespace of the tasks (``gym.make("skilladapt/peg_4mm")``; :func:`register_envs`)
+GYM_NAMESPACE = "skilladapt"
 
 
 def instruction(task: Task) -> str:
@@ -125,6 +129,9 @@ class TaskEnv(gym.Env):
     control rate); ``seed``: the arm's noise streams and the default fixture draws. ``start_jitter``
     ``(metres, degrees)``: each episode's start EEF pose is moved off the path's first pose by up to this
     much per axis (uniform; recordings use it so a policy learns to join the path from nearby starts).
+    ``start``: where an episode starts unless :meth:`reset` is given a ``start_correction``:
+    ``"adapted"`` (the skill's start rewritten by the exact ``C``: the tool at its path's start) or
+    ``"taught"`` (the skill's EEF start pose unchanged: an unadapted deployment).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": DEFAULT_FPS}  # noqa: RUF012 (gymnasium's API)
@@ -140,6 +147,7 @@ class TaskEnv(gym.Env):
         grasp_rot_deg: float = 90.0,
         hold_s: float = 1.0,
         start_jitter: tuple[float, float] = (0.0, 0.0),
+        start: str = "adapted",
         scene: Any = None,
         render_mode: str | None = "rgb_array",
         seed: int = 0,
@@ -149,6 +157,9 @@ class TaskEnv(gym.Env):
 
         self.task = get_task(task)
         self._check_grasp(grasp)
+        if start not in START_CHOICES:
+            raise InvalidInputError(f"start must be one of {START_CHOICES}; got {start!r}")
+        self.start = start
         self.default_grasp = grasp
         steps = round(1.0 / (fps * self.task.dt)) if fps > 0 else 0
         if steps < 1 or abs(steps * self.task.dt * fps - 1.0) > 1e-6:
@@ -247,7 +258,13 @@ class TaskEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         """A new episode: a fixture pose, a grasp (``options["grasp"]``, default the env's ``grasp``), the
-        tool at the start of the task's path. ``options["T_world_fixture"]`` fixes the fixture pose."""
+        tool at the start of the task's path. ``options["T_world_fixture"]`` fixes the fixture pose.
+
+        ``options["start_correction"]`` (a 4x4 ``C``): start where a deployer who believes in this ``C``
+        puts the arm, the skill's first EEF pose rewritten as ``T · C`` (and the posture set up for the
+        skill's EEF path rewritten so). Default: the exact ``C``, the tool at the path's start. With an
+        estimated ``C`` the tool starts off the path by its error, as on a real rig; with the identity
+        the arm starts where the skill was taught to start (no adaptation)."""
         from skilladapt.sim.tasks.replay import plan_start_posture, sim_guard
 
         super().reset(seed=seed)
@@ -259,8 +276,15 @@ class TaskEnv(gym.Env):
         grasp = options.pop("grasp", self.default_grasp)
         self._check_grasp(grasp)
         T_fix = options.pop("T_world_fixture", None)
+        C_start = options.pop("start_correction", None)
+        if C_start is not None:
+            C_start = se3.check_rigid(C_start, "start_correction (C)")
+        elif self.start == "taught":
+            C_start = np.eye(4)
         if options:
-            raise InvalidInputError(f"unknown reset options {sorted(options)}; known: grasp, T_world_fixture")
+            raise InvalidInputError(
+                f"unknown reset options {sorted(options)}; known: grasp, T_world_fixture, start_correction"
+            )
         w, task = self.world, self.task
         self.T_world_fixture = (
             task.sample_fixture_pose(self._rng) if T_fix is None else se3.check_rigid(T_fix, "T_world_fixture")
@@ -272,9 +296,15 @@ class TaskEnv(gym.Env):
         w.reset()
         task.place_fixture(w.model, w.data, self.T_world_fixture)
         w.set_grasp(self.grasp)
-        # the EEF path that moves the tool along the task's path under the episode's grasp; the episode
-        # starts at its first pose (the tool at the path's start)
-        path = task.tool_path(self.T_world_fixture) @ se3.inverse(self.grasp)
+        # the EEF path the arm is set up for: the skill's EEF path (the tool's path under the skill grasp)
+        # rewritten by the correction the deployer believes in, C_start (default the exact C: the EEF path
+        # that moves the tool along the task's path under the episode's grasp). The episode starts at its
+        # first pose.
+        tool_path = task.tool_path(self.T_world_fixture)
+        if C_start is None:
+            path = tool_path @ se3.inverse(self.grasp)
+        else:
+            path = tool_path @ se3.inverse(np.asarray(task.skill_grasp, float)) @ C_start
         T_start = path[0]
         if self.start_jitter_m > 0 or self.start_jitter_rad > 0:  # a start a little off the path's first pose
             r = self._rng
@@ -375,6 +405,17 @@ class TaskEnv(gym.Env):
         self.world.close()
 
 
+def register_envs() -> None:
+    """Register every task with Gymnasium as ``skilladapt/<task>`` (idempotent); ``gym.make`` passes its
+    keyword arguments to :class:`TaskEnv`."""
+    from skilladapt.sim.tasks import TASKS
+
+    for name in TASKS:
+        env_id = f"{GYM_NAMESPACE}/{name}"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"{__name__}:TaskEnv", kwargs={"task": name}, disable_env_checker=True)
+
+
 def expert_actions(env: TaskEnv) -> np.ndarray:
     """The scripted demonstrator's actions for the current episode ``(max_steps, 6)`` ``float32``: the
     task's EEF path under the skill grasp at the environment's rate (one pose every ``1/fps`` s), then
@@ -390,12 +431,16 @@ def expert_actions(env: TaskEnv) -> np.ndarray:
 __all__ = [
     "CAMERA_KEY",
     "DEFAULT_FPS",
+    "GRASP_CHOICES",
+    "GYM_NAMESPACE",
     "INSTRUCTIONS",
+    "START_CHOICES",
     "TaskEnv",
     "expert_actions",
     "fixture_offset",
     "instruction",
     "pose_to_vec",
+    "register_envs",
     "task_frame",
     "vec_to_pose",
 ]

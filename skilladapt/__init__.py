@@ -16,6 +16,7 @@ __version__ = "0.1.0"
 from skilladapt.adaptation.adapter import AdaptedPolicy, GraspAdapter
 from skilladapt.adaptation.aligner import Aligner, Alignment, FixedAligner
 from skilladapt.adaptation.correction import Correction
+from skilladapt.adaptation.saved_correction import SavedCorrection
 from skilladapt.adaptation.skills import DomeSkill, PoseTrajectory, TwistSequence, adapt, load_skill, save_skill
 from skilladapt.errors import SkillAdaptError
 from skilladapt.geometry import se3
@@ -34,6 +35,7 @@ __all__ = [
     "GraspAdapter",
     "PoseTrajectory",
     "Robot",
+    "SavedCorrection",
     "SkillAdaptError",
     "TwistSequence",
     "__version__",

@@ -41,8 +41,11 @@ The correction source is a fixed 4x4 ``C_eef`` or a zero-argument callable retur
 resolved by :func:`skilladapt.geometry.commands.resolve_correction`;
 ``None`` — or a callable returning ``None`` — raises :class:`~skilladapt.errors.NoSkillGraspError`
 when the step runs (so does ``GraspAdapter.correction`` before both grasps are recorded). A fixed
-``C`` is saved with the pipeline (``state_dict``); a callable is not (pass it again through
-``overrides`` of ``DataProcessorPipeline.from_pretrained``, keyed by the step's registry name).
+``C`` is saved with the pipeline (``state_dict``); a
+:class:`~skilladapt.adaptation.saved_correction.SavedCorrection` (the ``C`` of a skill in an adapter
+state file that the aligning process writes) is saved in the step's config and restored by
+``from_pretrained``; any other callable is not saved (pass it again through ``overrides`` of
+``DataProcessorPipeline.from_pretrained``, keyed by the step's registry name).
 
 :class:`AdaptedLeRobotPolicy` composes a policy with its pre/post-processors (it does not subclass
 ``PreTrainedPolicy``) and forwards ``reset()``; :func:`adapt_policy` inserts the steps into a policy's

@@ -120,6 +120,10 @@ def _write_indices(x: Any, indices: list[int], values: F64) -> Any:
 
 
 def _copy_correction(source: CorrectionSource) -> CorrectionSource:
+    if isinstance(source, Mapping) and "type" in source:  # a saved source's configuration
+        from skilladapt.adaptation.saved_correction import correction_source_from_config
+
+        return correction_source_from_config(source)
     if source is None or callable(source):
         return source
     if isinstance(source, torch.Tensor):
@@ -156,8 +160,16 @@ class _CorrectionMixin:
     correction: CorrectionSource
 
     def set_correction(self, correction: CorrectionSource) -> None:
-        """Replace the correction source (a 4x4 ``C_eef``, a zero-argument callable, or ``None``)."""
+        """Replace the correction source (a 4x4 ``C_eef``, a zero-argument callable, a
+        :class:`~skilladapt.adaptation.saved_correction.SavedCorrection` or its configuration, or ``None``)."""
         self.correction = _copy_correction(correction)
+
+    def _source_config(self) -> dict[str, Any]:
+        """``{"correction": <its configuration>}`` for a source that can be restored (a
+        :class:`~skilladapt.adaptation.saved_correction.SavedCorrection`); a fixed ``C`` is saved as state,
+        any other callable not at all."""
+        to_config = getattr(self.correction, "to_config", None)
+        return {"correction": to_config()} if callable(to_config) else {}
 
     def current_correction(self) -> F64:
         return resolve_correction(self.correction)
@@ -240,7 +252,12 @@ class VirtualEEFObservationStep(_CorrectionMixin, ObservationProcessorStep):
         return self.last_real_eef_pose
 
     def get_config(self) -> dict[str, Any]:
-        return {"keys": list(self.keys), "state_key": self.state_key, "state_indices": self.state_indices}
+        return {
+            "keys": list(self.keys),
+            "state_key": self.state_key,
+            "state_indices": self.state_indices,
+            **self._source_config(),
+        }
 
     def reset(self) -> None:
         self.last_real_eef_pose = None
@@ -300,6 +317,7 @@ class _ActionMappingBase(_CorrectionMixin):
             "ee_step_sizes": None if self.ee_step_sizes is None else dict(self.ee_step_sizes),
             "use_latched_reference": self.use_latched_reference,
             "enabled_key": self.enabled_key,
+            **self._source_config(),
         }
 
     def reset(self) -> None:

@@ -144,3 +144,69 @@ def test_lerobots_own_eval_loop_runs_the_adapted_pipelines(trained: Path) -> Non
         vec.close()
     assert info["aggregated"]["pc_success"] in (0.0, 100.0)
     assert len(info["per_episode"]) == 1
+
+
+def test_the_env_config_puts_the_adapter_around_the_policy() -> None:
+    """``--env.type=skilladapt`` (``skilladapt.sim.lerobot_env``): with the oracle, the environment
+    pre-processor shows the policy the virtual EEF, which at an episode's start is where the skill grasp's
+    episode (same seed: same fixture) starts; the post-processor maps a target back as ``T · C``."""
+    import torch
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.envs.utils import preprocess_observation
+
+    from skilladapt.errors import InvalidInputError
+    from skilladapt.geometry import se3
+    from skilladapt.sim.lerobot_env import SkillAdaptEnvConfig
+    from skilladapt.sim.policy_env import TaskEnv
+
+    assert EnvConfig.get_choice_class("skilladapt") is SkillAdaptEnvConfig
+    cfg = SkillAdaptEnvConfig(task="peg_4mm", grasp="sampled", aligner="oracle")
+    with pytest.raises(InvalidInputError, match="batch_size=1"):
+        cfg.create_envs(n_envs=2)
+    vec = cfg.create_envs(n_envs=1)["skilladapt"][0]
+    skill = TaskEnv("peg_4mm")
+    try:
+        obs, _ = vec.reset(seed=[11])
+        env_pre, env_post = cfg.get_env_processors()
+        batch = env_pre(preprocess_observation(obs))
+        virtual = batch["observation.state"][0, :6].double().numpy()
+        obs_skill, _ = skill.reset(seed=11)
+        np.testing.assert_allclose(virtual, obs_skill["agent_pos"][:6], atol=2e-3)
+        real = np.asarray(obs["agent_pos"][0, :6], float)
+        assert np.linalg.norm(real[:3] - virtual[:3]) > 1e-3  # the grasp differs: the real state is elsewhere
+        C = cfg._envs[0].correction()
+        T = se3.from_xyz_rotvec(virtual)
+        out = env_post({"action": torch.tensor(virtual[None], dtype=torch.float32)})["action"][0].double().numpy()
+        np.testing.assert_allclose(se3.from_xyz_rotvec(out), T @ C, atol=1e-5)
+    finally:
+        vec.close()
+        skill.close()
+    none_pre, none_post = SkillAdaptEnvConfig(task="peg_4mm", aligner="none").get_env_processors()
+    assert len(none_pre.steps) == 0 and len(none_post.steps) == 0
+    with pytest.raises(InvalidInputError, match="aligner"):
+        SkillAdaptEnvConfig(task="peg_4mm", aligner="magic")
+
+
+def test_lerobot_eval_builds_the_env_through_the_plugin(trained: Path, tmp_path: Path) -> None:
+    """LeRobot's own CLI, ``lerobot-eval``, finds the env config through ``--env.discover_packages_path``
+    and runs the checkpoint under a new grasp with the adapter's steps (the oracle's C)."""
+    out = tmp_path / "eval"
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-eval")),
+        f"--policy.path={trained}",
+        "--policy.device=cpu",
+        "--env.discover_packages_path=skilladapt.sim.lerobot_env",
+        "--env.type=skilladapt",
+        "--env.task=peg_4mm",
+        "--env.grasp=sampled",
+        "--env.aligner=oracle",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        f"--output_dir={out}",
+    ]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1
+    assert info["overall"]["pc_success"] in (0.0, 100.0)

@@ -236,6 +236,57 @@ def test_callable_correction_is_not_saved_and_comes_back_through_overrides(tmp_p
     np.testing.assert_allclose(dict_pose(loaded((pose_dict(T), {}))), T @ C, atol=ATOL64)
 
 
+def test_saved_correction_source_is_saved_and_restored_with_the_pipeline(tmp_path, rng) -> None:
+    """A SavedCorrection travels in the pipeline's config: the restored pipeline reads the same adapter
+    state file (written by another process) and follows a new deployment saved there."""
+    import os
+
+    from mock_rig import BlankCamera, KinematicRobot, TrueGraspAligner
+
+    from skilladapt.adaptation.adapter import GraspAdapter
+    from skilladapt.adaptation.saved_correction import SavedCorrection
+
+    aligner = TrueGraspAligner(se3.exp(np.array([0.01, 0.0, 0.02, 0.1, 0.0, 0.2])))
+    adapter = GraspAdapter({"tool": aligner}, min_confidence=0.0)
+    robot, cam = KinematicRobot(), BlankCamera()
+    S, D, D2 = (random_grasps(rng)[0] for _ in range(3))
+    aligner.grasp = S
+    adapter.record_skill_grasp("skill", "tool", robot, cam)
+    aligner.grasp = D
+    adapter.deploy("tool", robot, cam)
+    state = adapter.save(tmp_path / "adapter_state.json")
+
+    source = SavedCorrection(state, "skill")
+    pipe = policy_action_pipeline(EEFPolicyActionCorrectionStep(correction=source))
+    pipe.save_pretrained(tmp_path / "pipe")
+    assert not list((tmp_path / "pipe").glob("*.safetensors"))  # no fixed C: the source is in the config
+    assert str(state) in (tmp_path / "pipe" / "policy_postprocessor.json").read_text()
+    loaded = DataProcessorPipeline.from_pretrained(
+        tmp_path / "pipe",
+        config_filename="policy_postprocessor.json",
+        to_transition=policy_action_to_transition,
+        to_output=transition_to_policy_action,
+    )
+    (step,) = loaded.steps
+    assert isinstance(step.correction, SavedCorrection) and step.correction.to_config() == source.to_config()
+    T = random_pose(rng)
+    x = torch.tensor(se3.to_xyz_rotvec(T), dtype=torch.float64)
+    C = adapter.correction("skill").C_eef
+    np.testing.assert_allclose(se3.from_xyz_rotvec(loaded(x).numpy()), T @ C, atol=ATOL64)
+    # a new grasp, aligned and saved by the aligning process: the restored pipeline follows it
+    aligner.grasp = D2
+    adapter.deploy("tool", robot, cam)
+    adapter.save(state)
+    st = os.stat(state)
+    os.utime(state, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    C2 = adapter.correction("skill").C_eef
+    assert not np.allclose(C2, C, atol=1e-3)
+    np.testing.assert_allclose(se3.from_xyz_rotvec(loaded(x).numpy()), T @ C2, atol=ATOL64)
+    # its configuration, given as the step's correction (from_pretrained overrides), builds the same source
+    step2 = EEFPolicyActionCorrectionStep(correction=source.to_config())
+    assert isinstance(step2.correction, SavedCorrection)
+
+
 def test_transform_features_is_the_identity() -> None:
     from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
 

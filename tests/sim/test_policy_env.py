@@ -136,3 +136,67 @@ def test_start_jitter_moves_the_start_within_its_bounds() -> None:
     finally:
         plain.close()
         jittered.close()
+
+
+def test_aligned_episodes_start_where_their_C_puts_the_skills_start() -> None:
+    """AlignedEpisodes: ``none`` starts where the skill was taught to start, ``oracle`` with the tool at
+    its path's start, an estimated C (here the exact one moved by 2 mm) at the skill's start rewritten by
+    it; a refused alignment ends the episode at its first step, nothing moved."""
+    from skilladapt.errors import LowConfidenceError, NoSkillGraspError
+    from skilladapt.sim.policy_deploy import AlignedEpisodes
+
+    env = TaskEnv("peg_4mm")
+    try:
+        skill_obs, _ = env.reset(seed=5)  # the skill grasp: its start, in the task frame
+        start_skill = se3.from_xyz_rotvec(skill_obs["agent_pos"][:6])
+        for aligner in ("none", "oracle", lambda e: e.oracle_correction() @ se3.make(np.eye(3), [0.002, 0, 0])):
+            ep = AlignedEpisodes(env, aligner)
+            with pytest.raises(NoSkillGraspError):
+                ep.correction()
+            obs, info = ep.reset(seed=5, options={"grasp": "sampled"})
+            C = ep.correction()
+            real = se3.from_xyz_rotvec(obs["agent_pos"][:6])
+            np.testing.assert_allclose(real, start_skill @ C, atol=3e-3)  # tracking noise of the placed arm
+            if aligner == "none":
+                np.testing.assert_array_equal(C, np.eye(4))
+            elif aligner != "oracle":
+                assert info["C_error_mm"] == pytest.approx(2.0, abs=1e-6)
+
+        def refuse(e):
+            raise LowConfidenceError("confidence 0.1 below 0.5")
+
+        ep = AlignedEpisodes(env, refuse)
+        obs, info = ep.reset(seed=5, options={"grasp": "sampled"})
+        assert "0.1" in info["refused"] and ep.refused
+        _, reward, terminated, truncated, info = ep.step(np.zeros(6))
+        assert terminated and not truncated and reward == 0.0 and info["is_success"] is False
+        with pytest.raises(NoSkillGraspError, match="refused"):
+            ep.correction()
+    finally:
+        env.close()
+
+
+def test_registered_with_gymnasium_and_a_taught_start() -> None:
+    import gymnasium as gym
+
+    from skilladapt.sim.policy_env import register_envs
+
+    register_envs()
+    register_envs()  # idempotent
+    env = gym.make("skilladapt/peg_4mm", start="taught", grasp="sampled")
+    try:
+        inner = env.unwrapped
+        assert isinstance(inner, TaskEnv) and inner.task.name == "peg_4mm"
+        obs, _ = env.reset(seed=5)
+        skill = TaskEnv("peg_4mm")
+        try:
+            skill_obs, _ = skill.reset(seed=5)
+        finally:
+            skill.close()
+        # unadapted: the arm starts where the skill was taught to start, whatever the grasp
+        np.testing.assert_allclose(obs["agent_pos"][:6], skill_obs["agent_pos"][:6], atol=3e-3)
+        assert inner.oracle_correction()[:3, 3].any()
+    finally:
+        env.close()
+    with pytest.raises(InvalidInputError, match="start"):
+        TaskEnv("peg_4mm", start="elsewhere")
