@@ -53,9 +53,10 @@ pipelines and returns one.
 
 The package: :mod:`.mapping` (pure numpy, importable and tested without LeRobot: the action and state
 mapping, :func:`layout_indices`, the key names, the ``delta_lerobot`` command kind), and the
-LeRobot-bound :mod:`.steps` (the processor steps) and :mod:`.wrapper` (:class:`AdaptedLeRobotPolicy`,
-:func:`adapt_policy`), imported on first use: without lerobot, using one of their names raises
-an :class:`ImportError` that says how to get it.
+LeRobot-bound :mod:`.steps` (the processor steps), :mod:`.wrapper` (:class:`AdaptedLeRobotPolicy`,
+:func:`adapt_policy`) and :mod:`.joints` (:func:`joint_space_pipelines`: the steps between LeRobot's
+forward and inverse kinematics, for joint-space robots), imported on first use: without lerobot,
+using one of their names raises an :class:`ImportError` that says how to get it.
 
 Example::
 
@@ -94,6 +95,7 @@ _LEROBOT_BOUND = {
     "EEFPolicyActionCorrectionStep": "steps",
     "EEFSafetyStep": "steps",
     "VirtualEEFObservationStep": "steps",
+    "joint_space_pipelines": "joints",
 }
 
 __all__ = [
@@ -107,6 +109,7 @@ __all__ = [
     "EEFSafetyStep",
     "VirtualEEFObservationStep",
     "adapt_policy",
+    "joint_space_pipelines",
     "layout_indices",
     "map_eef_actions",
     "map_eef_state",

@@ -96,7 +96,7 @@ def table(tasks: dict[str, dict[str, Any]]) -> str:
             notes = [f"{c['refused']} refused"] if c["refused"] else []
             if c["rejected_by_guard"]:
                 notes.append(f"{c['rejected_by_guard']} stopped by the guard")
-            if "C_error_mm_median" in c:
+            if "C_error_mm_median" in c and stem != "sampled_oracle":
                 notes.append(f"C error median {c['C_error_mm_median']:.1f} mm / {c['C_error_deg_median']:.1f}°")
             row.append(f"{100 * c['success']:.0f} %" + (f" ({'; '.join(notes)})" if notes else ""))
         if any(r != "—" for r in row):
