@@ -54,8 +54,9 @@ pipelines and returns one.
 The package: :mod:`.mapping` (pure numpy, importable and tested without LeRobot: the action and state
 mapping, :func:`layout_indices`, the key names, the ``delta_lerobot`` command kind), and the
 LeRobot-bound :mod:`.steps` (the processor steps), :mod:`.wrapper` (:class:`AdaptedLeRobotPolicy`,
-:func:`adapt_policy`) and :mod:`.joints` (:func:`joint_space_pipelines`: the steps between LeRobot's
-forward and inverse kinematics, for joint-space robots), imported on first use: without lerobot,
+:func:`adapt_policy`), :mod:`.joints` (:func:`joint_space_pipelines`: the steps between LeRobot's
+forward and inverse kinematics, for joint-space robots) and :mod:`.robot` (:class:`LeRobotArm`: a
+LeRobot robot as skilladapt's ``Robot``, for the aligner), imported on first use: without lerobot,
 using one of their names raises an :class:`ImportError` that says how to get it.
 
 Example::
@@ -96,6 +97,7 @@ _LEROBOT_BOUND = {
     "EEFSafetyStep": "steps",
     "VirtualEEFObservationStep": "steps",
     "joint_space_pipelines": "joints",
+    "LeRobotArm": "robot",
 }
 
 __all__ = [
@@ -107,6 +109,7 @@ __all__ = [
     "EEFActionCorrectionStep",
     "EEFPolicyActionCorrectionStep",
     "EEFSafetyStep",
+    "LeRobotArm",
     "VirtualEEFObservationStep",
     "adapt_policy",
     "joint_space_pipelines",

@@ -85,3 +85,66 @@ def test_the_guard_sits_before_the_inverse_kinematics(kin) -> None:
         act_pipe(({**dict(zip(EE_POSE_KEYS, se3.to_xyz_rotvec(far), strict=True)), "ee.gripper_pos": 0.0}, robot_obs))
     with pytest.raises(InvalidInputError, match="RobotKinematics"):
         joint_space_pipelines(object(), NAMES, C)
+
+
+class _FakeLeRobotArm:
+    """A connected LeRobot robot: joint positions in degrees, each observation a step towards the last
+    command (``lag`` of the way left), on a simulated clock."""
+
+    def __init__(self, q_deg: np.ndarray, lag: float = 0.0) -> None:
+        self.q = np.asarray(q_deg, float).copy()
+        self.target = self.q.copy()
+        self.lag = lag
+        self.sent: list[dict[str, float]] = []
+        self.t = 0.0
+
+    def get_observation(self) -> dict[str, float]:
+        self.q = self.target + self.lag * (self.q - self.target)
+        return {**{f"{n}.pos": float(v) for n, v in zip(MOTOR_NAMES, self.q, strict=True)}, "gripper.pos": 0.25}
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += seconds
+
+    def send_action(self, action: dict[str, float]) -> dict[str, float]:
+        self.sent.append(dict(action))
+        self.target = np.array([action[f"{n}.pos"] for n in MOTOR_NAMES])
+        return action
+
+
+def test_a_lerobot_robot_is_a_skilladapt_robot(kin) -> None:
+    from skilladapt.errors import UnreachablePoseError
+    from skilladapt.integrations.lerobot.robot import LeRobotArm
+    from skilladapt.protocols import Robot
+
+    q0 = np.degrees(kin.ik.solve_or_raise(kin.world.T_world_ref))
+    for lag in (0.0, 0.6):
+        fake = _FakeLeRobotArm(q0, lag=lag)
+        arm = LeRobotArm(fake, kin, NAMES, control_dt=0.02, clock=fake.now, sleep=fake.sleep)
+        assert isinstance(arm, Robot)
+        np.testing.assert_allclose(arm.eef_pose(), kin.forward_kinematics(q0), atol=1e-9)
+        goal = arm.eef_pose() @ se3.exp(np.array([0.03, 0.0, -0.02, 0.0, 0.2, 0.0]))
+        n_before = len(fake.sent)
+        arm.move_eef_to(goal)
+        T = arm.eef_pose()
+        assert np.linalg.norm(T[:3, 3] - goal[:3, 3]) <= 1e-3
+        assert np.degrees(se3.geodesic_angle(se3.inverse(T) @ goal)) <= 0.5
+        # streamed, not jumped: at 0.1 m/s and 0.5 rad/s the 36 mm / 0.2 rad move takes >= 19 cycles
+        assert len(fake.sent) - n_before >= 19
+        assert all(a["gripper.pos"] == 0.25 for a in fake.sent)  # the gripper is left as it is
+        assert fake.t >= 19 * 0.02 - 1e-9  # paced at control_dt
+        # one servo cycle towards a nearby target
+        near = T @ se3.make(np.eye(3), [0.0, 0.0, 0.002])
+        arm.servo_eef(near)
+        assert len(fake.sent) > n_before
+        # a pose out of reach: refused before anything moves
+        sent = len(fake.sent)
+        with pytest.raises(UnreachablePoseError, match="Nothing was moved"):
+            arm.move_eef_to(se3.make(np.eye(3), [3.0, 0.0, 0.5]))
+        assert len(fake.sent) == sent
+    with pytest.raises(InvalidInputError, match="get_observation"):
+        LeRobotArm(object(), kin, NAMES, control_dt=0.02)
+    with pytest.raises(InvalidInputError, match="control_dt"):
+        LeRobotArm(_FakeLeRobotArm(q0), kin, NAMES, control_dt=0.0)
