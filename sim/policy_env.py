@@ -3,7 +3,10 @@
 :class:`TaskEnv` runs one of the tasks of :mod:`skilladapt.sim.tasks` on the simulated Sawyer, with the
 tool already in the gripper. Every episode draws a fixture pose (``task.sample_fixture_pose``) and
 starts the arm with the tool at the first pose of the task's scripted tool path (above the fixture,
-where the approach begins); the policy then commands the EEF.
+where the approach begins); the policy then commands the EEF. A deployment under an estimated (or no)
+correction ``C`` starts instead at the skill's first EEF pose rewritten by that ``C`` (``start_correction``
+at :meth:`TaskEnv.reset`, ``start="taught"``; :class:`skilladapt.sim.policy_deploy.AlignedEpisodes`
+does it per episode), as a deployer sets the arm where the ``C`` it believes in says the skill starts.
 
 The arm's start posture is planned (:func:`~skilladapt.sim.tasks.replay.plan_start_posture`) so that the
 EEF can follow the whole task under the episode's grasp, as an operator sets an arm up for a task

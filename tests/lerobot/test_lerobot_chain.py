@@ -156,7 +156,7 @@ def test_the_env_config_puts_the_adapter_around_the_policy() -> None:
 
     from skilladapt.errors import InvalidInputError
     from skilladapt.geometry import se3
-    from skilladapt.sim.lerobot_env import SkillAdaptEnvConfig
+    from skilladapt.sim.lerobot_env.config import SkillAdaptEnvConfig
     from skilladapt.sim.policy_env import TaskEnv
 
     assert EnvConfig.get_choice_class("skilladapt") is SkillAdaptEnvConfig
