@@ -48,7 +48,8 @@ def _returning(env: AlignedEpisodes) -> Callable[[], AlignedEpisodes]:
 @dataclass
 class SkillAdaptEnvConfig(EnvConfig):
     """A simulated task for LeRobot's tools (module docstring). ``image_height``/``image_width`` > 0 add
-    the external camera (``observation.images.external``); ``seed`` seeds the arm's noise streams."""
+    the external camera (``observation.images.external``); ``seed`` seeds the arm's noise streams and
+    the deployment lighting."""
 
     task: str | None = "peg_4mm"
     fps: int = DEFAULT_FPS
@@ -97,10 +98,16 @@ class SkillAdaptEnvConfig(EnvConfig):
         return {"grasp": self.grasp, "fps": self.fps, "image_size": size, "seed": self.seed}
 
     def make_one(self) -> AlignedEpisodes:
-        """One environment: the task, its episodes under this config's aligner."""
+        """One environment: the task under a deployment lighting (drawn from ``seed``, unlike the
+        collection's, as ``skilladapt eval-policy`` runs it), its episodes under this config's aligner."""
         from pathlib import Path
 
-        env = TaskEnv(str(self.task), **self.gym_kwargs)
+        from skilladapt.sim.lighting import deployment_scene
+        from skilladapt.sim.scene import SceneConfig
+        from skilladapt.sim.tasks import get_task
+
+        scene = deployment_scene(SceneConfig(control_dt=get_task(str(self.task)).dt), int(self.seed))
+        env = TaskEnv(str(self.task), scene=scene, **self.gym_kwargs)
         aligner: Any = self.aligner
         if self.aligner == "learned":
             aligner = LearnedCorrection(
