@@ -34,7 +34,21 @@ from skilladapt.integrations.lerobot._lerobot import DataProcessorPipeline
 from skilladapt.integrations.lerobot.steps import EEFActionCorrectionStep, EEFSafetyStep, VirtualEEFObservationStep
 from skilladapt.types import F64
 
-__all__ = ["joint_space_pipelines", "measured_eef_from_joints"]
+__all__ = ["checked_kinematics", "joint_space_pipelines", "measured_eef_from_joints"]
+
+
+def checked_kinematics(kinematics: Any, motor_names: Sequence[str]) -> list[str]:
+    """The motor names as a list, once ``kinematics`` has LeRobot's ``RobotKinematics`` interface and
+    every name is a non-empty string (a typed error otherwise)."""
+    for method in ("forward_kinematics", "inverse_kinematics"):
+        if not callable(getattr(kinematics, method, None)):
+            raise InvalidInputError(
+                f"kinematics must have LeRobot's RobotKinematics interface ({method}); got {type(kinematics).__name__}"
+            )
+    names = list(motor_names) if isinstance(motor_names, Sequence) and not isinstance(motor_names, str) else []
+    if not names or not all(isinstance(n, str) and n for n in names):
+        raise InvalidInputError(f"motor_names must be a non-empty list of motor names; got {motor_names!r}")
+    return names
 
 
 def measured_eef_from_joints(kinematics: Any, motor_names: Sequence[str]) -> Callable[[Any], F64]:
@@ -83,14 +97,7 @@ def joint_space_pipelines(
         InverseKinematicsEEToJoints,
     )
 
-    names = list(motor_names)
-    if not names or not all(isinstance(n, str) and n for n in names):
-        raise InvalidInputError(f"motor_names must be a non-empty list of motor names; got {motor_names!r}")
-    for method in ("forward_kinematics", "inverse_kinematics"):
-        if not callable(getattr(kinematics, method, None)):
-            raise InvalidInputError(
-                f"kinematics must have LeRobot's RobotKinematics interface ({method}); got {type(kinematics).__name__}"
-            )
+    names = checked_kinematics(kinematics, motor_names)
     observation = RobotProcessorPipeline(
         steps=[
             ForwardKinematicsJointsToEEObservation(kinematics=kinematics, motor_names=names),

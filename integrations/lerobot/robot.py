@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from skilladapt.errors import InvalidInputError, UnreachablePoseError
 from skilladapt.geometry import se3
-from skilladapt.integrations.lerobot.joints import measured_eef_from_joints
+from skilladapt.integrations.lerobot.joints import checked_kinematics, measured_eef_from_joints
 from skilladapt.types import F64
 
 __all__ = ["LeRobotArm"]
@@ -58,15 +58,7 @@ class LeRobotArm:
         for method in ("get_observation", "send_action"):
             if not callable(getattr(robot, method, None)):
                 raise InvalidInputError(f"robot must be a LeRobot robot with {method}(); got {type(robot).__name__}")
-        for method in ("forward_kinematics", "inverse_kinematics"):
-            if not callable(getattr(kinematics, method, None)):
-                raise InvalidInputError(
-                    f"kinematics must have LeRobot's RobotKinematics interface ({method}); "
-                    f"got {type(kinematics).__name__}"
-                )
-        names = list(motor_names)
-        if not names or not all(isinstance(n, str) and n for n in names):
-            raise InvalidInputError(f"motor_names must be a non-empty list of motor names; got {motor_names!r}")
+        names = checked_kinematics(kinematics, motor_names)
         for name, v in (
             ("control_dt", control_dt),
             ("max_speed_m_s", max_speed_m_s),

@@ -49,7 +49,7 @@ from skilladapt.geometry.correction import (
     corrective_transform,
 )
 from skilladapt.protocols import Camera, Robot
-from skilladapt.safety import DEFAULT_GUARD, CorrectionBounds, check_confidence
+from skilladapt.safety import DEFAULT_GUARD, CorrectionBounds, check_confidence, combined_confidence
 
 log = logging.getLogger(__name__)
 
@@ -64,12 +64,6 @@ REALIGN_OFFSETS = (
 #: or its documented defaults) scores exactly 0.5 at its thresholds, so 0.5 refuses any alignment with
 #: a signal beyond its calibrated threshold; aligners without a confidence model report 1.0 and pass.
 DEFAULT_MIN_CONFIDENCE = 0.5
-
-
-def _min_confidence_of(*values: float) -> float:
-    """The smaller confidence, NaN if either is not finite (``min(1.0, nan)`` is 1.0: never fail open)."""
-    vals = [float(v) for v in values]
-    return min(vals) if all(math.isfinite(v) for v in vals) else math.nan
 
 
 class GraspAdapter:
@@ -314,7 +308,7 @@ class GraspAdapter:
             S_X=rec.X_eef.copy(),
             D_X=dep.X_eef.copy(),
             grasp_id=dep.grasp_id,
-            confidence=_min_confidence_of(rec.confidence, dep.confidence),
+            confidence=combined_confidence(rec.confidence, dep.confidence),
             created_at=dep.created_at,
             min_confidence=self.min_confidence,
             bounds=self.correction_bounds(rec.object),

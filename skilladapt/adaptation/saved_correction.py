@@ -33,7 +33,7 @@ from skilladapt.adaptation.state import read_state
 from skilladapt.errors import CorruptStateError, InvalidInputError, NoSkillGraspError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_transform
-from skilladapt.safety import UntrustedCorrectionError, check_confidence
+from skilladapt.safety import UntrustedCorrectionError, check_confidence, combined_confidence
 from skilladapt.types import F64
 
 #: the ``type`` of a :class:`SavedCorrection` in a saved configuration
@@ -82,9 +82,7 @@ class SavedCorrection:
                     f"{self.path} holds no deployment grasp of {rec.object!r}: deploy({rec.object!r}, robot, camera) "
                     "and save the adapter after the robot takes the object"
                 )
-            conf = min(float(rec.confidence), float(dep.confidence))
-            if not (math.isfinite(float(rec.confidence)) and math.isfinite(float(dep.confidence))):
-                conf = math.nan
+            conf = combined_confidence(rec.confidence, dep.confidence)
             self._entry = (corrective_transform(rec.X_eef, dep.X_eef), conf, float(dep.created_at))
             self._key = key
         return self._entry

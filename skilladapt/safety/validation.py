@@ -275,6 +275,13 @@ class CorrectionStamp:
     confidence: Any = None
 
 
+def combined_confidence(*values: float) -> float:
+    """The confidence of a result built from several alignments: the smallest, NaN if any is not finite
+    (``min(1.0, nan)`` is 1.0: never fail open)."""
+    vals = [float(v) for v in values]
+    return min(vals) if vals and all(math.isfinite(v) for v in vals) else math.nan
+
+
 def check_confidence(confidence: object, min_confidence: float = 0.0, what: str = "correction") -> float:
     """A confidence as a float in [0, 1] and at least ``min_confidence``, else
     :class:`UntrustedCorrectionError` (NaN, None, a string, a bool, out of range: never fails open)."""

@@ -274,3 +274,13 @@ def test_the_fast_single_rotation_functions_agree_with_se3s_batched_ones() -> No
         np.testing.assert_allclose(se3.so3_log_one(R), se3.so3_log(R), atol=1e-9)
     near_pi = se3.so3_exp(np.array([math.pi - 1e-4, 0.0, 0.0]))
     np.testing.assert_allclose(se3.so3_log_one(near_pi), se3.so3_log(near_pi), atol=1e-12)
+
+
+def test_a_combined_confidence_is_the_smallest_and_never_fails_open() -> None:
+    assert sf.combined_confidence(0.9, 0.4) == 0.4
+    assert sf.combined_confidence(0.7) == 0.7
+    for values in [(1.0, math.nan), (math.nan, 0.9), (0.8, math.inf), ()]:
+        c = sf.combined_confidence(*values)
+        assert math.isnan(c)
+        with pytest.raises(sf.UntrustedCorrectionError):
+            sf.check_confidence(c, 0.0)
