@@ -32,9 +32,10 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.commands import CorrectionSource
 from skilladapt.integrations.lerobot._lerobot import DataProcessorPipeline
 from skilladapt.integrations.lerobot.steps import EEFActionCorrectionStep, EEFSafetyStep, VirtualEEFObservationStep
+from skilladapt.safety import DEFAULT_GUARD, resolve_guard
 from skilladapt.types import F64
 
-__all__ = ["checked_kinematics", "joint_space_pipelines", "measured_eef_from_joints"]
+__all__ = ["checked_kinematics", "joint_positions", "joint_space_pipelines", "measured_eef_from_joints"]
 
 
 def checked_kinematics(kinematics: Any, motor_names: Sequence[str]) -> list[str]:
@@ -51,17 +52,27 @@ def checked_kinematics(kinematics: Any, motor_names: Sequence[str]) -> list[str]
     return names
 
 
+def joint_positions(observation: Any, motor_names: Sequence[str]) -> np.ndarray:
+    """The observed ``<motor>.pos`` of ``motor_names`` (degrees, LeRobot's convention), in that order;
+    a typed error names what is missing or not a finite number."""
+    try:
+        q = np.array([float(observation[f"{n}.pos"]) for n in motor_names], dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"the observation must hold every motor's position {[f'{n}.pos' for n in motor_names]}; "
+            f"missing or not a number: {exc}"
+        ) from None
+    if not np.all(np.isfinite(q)):
+        raise InvalidInputError(f"the observed motor positions must be finite; got {q.tolist()}")
+    return q
+
+
 def measured_eef_from_joints(kinematics: Any, motor_names: Sequence[str]) -> Callable[[Any], F64]:
     """``observation -> T_base_eef``: forward kinematics of the observed ``<motor>.pos`` (degrees)."""
     names = list(motor_names)
 
     def eef_pose(observation: Any) -> F64:
-        try:
-            q = np.array([float(observation[f"{n}.pos"]) for n in names], dtype=float)
-        except (KeyError, TypeError) as exc:
-            raise InvalidInputError(
-                f"the observation must hold every motor's position {[f'{n}.pos' for n in names]}; missing {exc}"
-            ) from None
+        q = joint_positions(observation, names)
         return se3.check_rigid(np.asarray(kinematics.forward_kinematics(q), float), "forward_kinematics(q)")
 
     return eef_pose
@@ -72,7 +83,7 @@ def joint_space_pipelines(
     motor_names: Sequence[str],
     correction: CorrectionSource,
     *,
-    guard: Any = None,
+    guard: Any = DEFAULT_GUARD,
     control_dt: float | None = None,
     orientation_weight: float = 0.01,
 ) -> tuple[DataProcessorPipeline, DataProcessorPipeline]:
@@ -81,9 +92,11 @@ def joint_space_pipelines(
 
     ``observation_pipeline(robot_observation)`` -> the observation with the virtual EEF ``ee.*`` in
     place of the joints; ``action_pipeline((policy_action, robot_observation))`` -> the joint action.
-    ``guard`` (a :class:`~skilladapt.safety.CommandGuard`) or ``control_dt`` (the robot's cycle time,
-    for a default guard) puts the motion-safety step before the inverse kinematics; the caller resets
-    the action pipeline (``reset()``) at every new episode.
+    The motion-safety step sits before the inverse kinematics: by default a new guard for the robot's
+    cycle ``control_dt`` (required then: a typed error otherwise), or the given ``guard`` (a
+    :class:`~skilladapt.safety.CommandGuard`); ``guard=None`` runs without one, with a
+    :class:`~skilladapt.safety.GuardDisabledWarning`. The caller resets the action pipeline
+    (``reset()``) at every new episode.
     """
     from lerobot.processor import RobotProcessorPipeline
     from lerobot.processor.converters import (
@@ -108,9 +121,17 @@ def joint_space_pipelines(
         name="skilladapt_joint_observation",
     )
     steps: list[Any] = [EEFActionCorrectionStep(correction=correction, mode="absolute")]
-    if guard is not None or control_dt is not None:
-        steps.append(
-            EEFSafetyStep(guard=guard, control_dt=control_dt, eef_pose=measured_eef_from_joints(kinematics, names))
+    if guard is None:
+        resolve_guard(None, route="joint_space_pipelines")  # no guard: warned once per process
+    else:
+        if guard is DEFAULT_GUARD and control_dt is None:
+            raise InvalidInputError(
+                "joint_space_pipelines guards the actions by default and needs the robot's cycle for it: pass "
+                "control_dt=<seconds>, guard=CommandGuard(...), or guard=None to run without the guard"
+            )
+        given = None if guard is DEFAULT_GUARD else resolve_guard(guard, route="joint_space_pipelines")
+        steps.append(  # with given None, the step builds the default guard for control_dt
+            EEFSafetyStep(guard=given, control_dt=control_dt, eef_pose=measured_eef_from_joints(kinematics, names))
         )
     steps.append(
         InverseKinematicsEEToJoints(
