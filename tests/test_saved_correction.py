@@ -14,7 +14,12 @@ from skilladapt.adaptation.saved_correction import SavedCorrection, correction_s
 from skilladapt.errors import CorruptStateError, InvalidInputError, NoSkillGraspError
 from skilladapt.geometry import se3
 from skilladapt.geometry.commands import resolve_correction
-from skilladapt.safety import UntrustedCorrectionError
+from skilladapt.safety import (
+    CorrectionBounds,
+    CorrectionOutOfRangeError,
+    StaleCorrectionError,
+    UntrustedCorrectionError,
+)
 
 R_REF = se3.exp(np.array([0.01, 0.0, 0.02, 0.1, 0.0, 0.2]))
 
@@ -58,6 +63,21 @@ def test_config_round_trip(tmp_path) -> None:
     again = correction_source_from_config(cfg)
     assert again.to_config() == source.to_config()
     np.testing.assert_array_equal(again(), source())
+    # bounds travel with the configuration; a relative path is saved absolute
+    bounded = SavedCorrection(path, "hammer_nail", bounds=CorrectionBounds(5.0, 3.1))
+    restored = correction_source_from_config(json.loads(json.dumps(bounded.to_config())))
+    np.testing.assert_allclose(restored.bounds.max_rotation_rad, [3.1, 3.1, 3.1])
+    np.testing.assert_array_equal(restored(), source())
+    with pytest.raises(InvalidInputError, match="malformed"):
+        correction_source_from_config({**cfg, "bounds": {"max_translation": 0.1}})
+    cwd = os.getcwd()
+    try:
+        os.chdir(path.parent)
+        rel = SavedCorrection(path.name, "hammer_nail")
+    finally:
+        os.chdir(cwd)
+    assert rel.to_config()["path"] == str(path.resolve())
+    np.testing.assert_array_equal(rel(), source())
     with pytest.raises(InvalidInputError, match="type"):
         correction_source_from_config({"path": str(path)})
     with pytest.raises(InvalidInputError, match="skill"):
@@ -80,12 +100,29 @@ def test_refusals_are_typed(tmp_path) -> None:
         SavedCorrection(path, "hammer_nail")()
     assert SavedCorrection(path, "hammer_nail", min_confidence=0.2)() is not None
     # robot time 0 is long ago in Unix time: an age limit refuses it
-    with pytest.raises(UntrustedCorrectionError, match="old"):
+    with pytest.raises(StaleCorrectionError, match="old"):
         SavedCorrection(path, "hammer_nail", min_confidence=0.0, max_age_s=60)()
+    # the robot's clock, read here: fresh is accepted, a stamp from the future is refused
+    created = adapter._deployments["hammer"].created_at
+    assert (
+        SavedCorrection(path, "hammer_nail", min_confidence=0.0, max_age_s=60, clock=lambda: created + 59)() is not None
+    )
+    with pytest.raises(StaleCorrectionError, match="future"):
+        SavedCorrection(path, "hammer_nail", min_confidence=0.0, max_age_s=60, clock=lambda: created - 5.0)()
+    # a C beyond the models' trained range is refused with bounds, as the adapter refuses it
+    tiny = CorrectionBounds(max_translation_m=1e-4, max_rotation_rad=1e-4)
+    with pytest.raises(CorrectionOutOfRangeError, match="range"):
+        SavedCorrection(path, "hammer_nail", min_confidence=0.0, bounds=tiny)()
     # a damaged file is refused, not read
     path.write_text(path.read_text().replace('"confidence": 0.3', '"confidence": 0.9'))
     with pytest.raises(CorruptStateError, match="checksum"):
         SavedCorrection(path, "hammer_nail", min_confidence=0.0)()
-    for bad in ({"skill": ""}, {"skill": "s", "min_confidence": 2.0}, {"skill": "s", "max_age_s": -1.0}):
+    for bad in (
+        {"skill": ""},
+        {"skill": "s", "min_confidence": 2.0},
+        {"skill": "s", "max_age_s": -1.0},
+        {"skill": "s", "bounds": (0.1, 0.1)},
+        {"skill": "s", "clock": 0.0},
+    ):
         with pytest.raises(InvalidInputError):
             SavedCorrection(path, **bad)
