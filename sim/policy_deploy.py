@@ -6,16 +6,20 @@ env has drawn its fixture and its grasp, the wrapper gets the episode's ``C`` fr
 * ``"none"``: no adaptation, ``C = I``; the arm starts where the skill was taught to start;
 * ``"oracle"``: the simulator's exact ``C`` (the ceiling; ground truth, for scoring only);
 * a callable ``env -> C`` (:class:`LearnedCorrection`: the method, through the Robot / Camera
-  protocols only). It may move the arm (an alignment does); a :class:`~skilladapt.errors.LowConfidenceError`
-  it raises makes the episode a **refused** one: nothing moves, the first step ends it as a failure
-  (``info["refused"]``).
+  protocols only). It may move the arm (an alignment does); an alignment that fails as alignments do
+  (:data:`REFUSALS`: too little confidence, a servo that stopped, a pose out of reach, a segmentation
+  that failed, a correction the safety checks refuse) makes the episode a **refused** one: nothing
+  moves, the first step ends it as a failure (``info["refused"]``, the error's type first). Any other
+  error is a bug and propagates.
 
 The episode then starts at the skill's first EEF pose rewritten by that ``C`` (``TaskEnv``'s
 ``start_correction``): a deployer puts the arm where the ``C`` it believes in says the skill starts,
 so the tool starts off the path by the ``C``'s error, as on a real rig. :meth:`AlignedEpisodes.correction`
 is the episode's ``C``, the correction source of the adapter's LeRobot steps
-(:func:`~skilladapt.integrations.lerobot.adapt_policy`). ``info`` carries ``C_error_mm`` /
-``C_error_deg`` (against the exact ``C``: scoring only) and ``refused``.
+(:func:`~skilladapt.integrations.lerobot.adapt_policy`); in a refused episode it is the identity, so
+that the steps (which LeRobot's rollout runs before the first ``step``) let that step end the
+episode. ``info`` carries ``C_error_mm`` / ``C_error_deg`` (against the exact ``C``: scoring only)
+and ``refused``.
 
 ``skilladapt eval-policy`` and LeRobot's ``lerobot-eval`` (through :mod:`skilladapt.sim.lerobot_env`)
 both run their episodes through it.
@@ -30,9 +34,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from skilladapt.errors import InvalidInputError, LowConfidenceError, NoSkillGraspError
+from skilladapt.errors import (
+    AlignmentError,
+    InvalidInputError,
+    LowConfidenceError,
+    NoSkillGraspError,
+    SegmentationQualityError,
+    UnreachablePoseError,
+    UnsafeCommandError,
+)
 from skilladapt.geometry import se3
 from skilladapt.types import F64
+
+#: what an alignment raises when it fails as alignments do: the episode is refused, the run goes on
+REFUSALS = (LowConfidenceError, AlignmentError, UnreachablePoseError, SegmentationQualityError, UnsafeCommandError)
 
 
 class LearnedCorrection:
@@ -75,9 +90,11 @@ class LearnedCorrection:
         self.robot, self.camera = protocol_rig(env.robot, camera)
         aligners = {self.object: load_aligner(models)}
         mc = self.min_confidence
-        self.adapter = GraspAdapter(aligners) if mc is None else GraspAdapter(aligners, min_confidence=float(mc))
+        adapter = GraspAdapter(aligners) if mc is None else GraspAdapter(aligners, min_confidence=float(mc))
         self._hold(task.skill_grasp)
-        self.adapter.record_skill_grasp(self.skill, self.object, self.robot, self.camera)
+        # kept only once the skill grasp is aligned: a refusal here refuses this episode, the next tries again
+        adapter.record_skill_grasp(self.skill, self.object, self.robot, self.camera)
+        self.adapter = adapter
 
     def _hold(self, grasp: Any) -> None:
         env = self.env
@@ -88,7 +105,8 @@ class LearnedCorrection:
         env.robot.teleport_eef_to(w.T_world_ref)
 
     def __call__(self, env: Any) -> F64:
-        """Align the grasp the env's episode holds; its ``C`` (raises LowConfidenceError when refused)."""
+        """Align the grasp the env's episode holds; its ``C`` (one of :data:`REFUSALS` when refused). The
+        gate is the adapter's confidence gate (``min_confidence``), not its trained-range check."""
         if env is not self.env:
             raise InvalidInputError("a LearnedCorrection aligns in the environment it was built for")
         if self.adapter is None:
@@ -113,7 +131,10 @@ class AlignedEpisodes(gym.Wrapper):
         self._last_obs: Any = None
 
     def correction(self) -> F64:
-        """The episode's ``C`` (a correction source for the adapter's steps)."""
+        """The episode's ``C`` (a correction source for the adapter's steps); the identity in a refused
+        episode, whose first step ends it before any action is executed."""
+        if self.refused is not None:
+            return np.eye(4)
         if self._C is None:
             raise NoSkillGraspError(
                 "no correction for this episode: reset() the environment first"
@@ -126,19 +147,23 @@ class AlignedEpisodes(gym.Wrapper):
         options = dict(options or {})
         if self.aligner == "none":
             options["start_correction"] = np.eye(4)
+        self._C, self.refused = None, None  # nothing of the last episode survives a failed reset
         obs, info = self.env.reset(seed=seed, options=options)
-        self._C, self.refused = None, None
         align = self.aligner
         C: F64 | None
         if align == "none":
             C = np.eye(4)
         elif align == "oracle" or isinstance(align, str):
-            C = env.oracle_correction()  # the env's default start is the exact C's
+            C = env.oracle_correction()
+            if getattr(env, "start", "adapted") != "adapted":  # a TaskEnv(start="taught"): start where C says
+                obs, info = self.env.reset(
+                    options={"grasp": env.grasp, "T_world_fixture": env.T_world_fixture, "start_correction": C}
+                )
         else:
             try:
                 C = se3.check_rigid(np.asarray(align(env), float), "the aligner's C")
-            except LowConfidenceError as exc:
-                self.refused = str(exc)
+            except REFUSALS as exc:
+                self.refused = f"{type(exc).__name__}: {exc}"
                 C = None
             if C is not None:  # the alignment moved the arm: the episode again, from the start this C gives
                 obs, info = self.env.reset(
@@ -176,4 +201,4 @@ class AlignedEpisodes(gym.Wrapper):
         return int(inner.max_steps)
 
 
-__all__ = ["AlignedEpisodes", "LearnedCorrection"]
+__all__ = ["REFUSALS", "AlignedEpisodes", "LearnedCorrection"]

@@ -142,7 +142,7 @@ def test_aligned_episodes_start_where_their_C_puts_the_skills_start() -> None:
     """AlignedEpisodes: ``none`` starts where the skill was taught to start, ``oracle`` with the tool at
     its path's start, an estimated C (here the exact one moved by 2 mm) at the skill's start rewritten by
     it; a refused alignment ends the episode at its first step, nothing moved."""
-    from skilladapt.errors import LowConfidenceError, NoSkillGraspError
+    from skilladapt.errors import AlignmentError, LowConfidenceError, NoSkillGraspError
     from skilladapt.sim.policy_deploy import AlignedEpisodes
 
     env = TaskEnv("peg_4mm")
@@ -162,18 +162,35 @@ def test_aligned_episodes_start_where_their_C_puts_the_skills_start() -> None:
             elif aligner != "oracle":
                 assert info["C_error_mm"] == pytest.approx(2.0, abs=1e-6)
 
-        def refuse(e):
-            raise LowConfidenceError("confidence 0.1 below 0.5")
+        for error in (LowConfidenceError("confidence 0.1 below 0.5"), AlignmentError("the servo stopped: 0.1")):
 
-        ep = AlignedEpisodes(env, refuse)
-        obs, info = ep.reset(seed=5, options={"grasp": "sampled"})
-        assert "0.1" in info["refused"] and ep.refused
-        _, reward, terminated, truncated, info = ep.step(np.zeros(6))
-        assert terminated and not truncated and reward == 0.0 and info["is_success"] is False
-        with pytest.raises(NoSkillGraspError, match="refused"):
-            ep.correction()
+            def refuse(e, error=error):
+                raise error
+
+            ep = AlignedEpisodes(env, refuse)
+            obs, info = ep.reset(seed=5, options={"grasp": "sampled"})
+            assert info["refused"].startswith(type(error).__name__) and "0.1" in info["refused"]
+            # the adapter's steps run before the first step (LeRobot's rollout): they get the identity
+            np.testing.assert_array_equal(ep.correction(), np.eye(4))
+            _, reward, terminated, truncated, info = ep.step(np.zeros(6))
+            assert terminated and not truncated and reward == 0.0 and info["is_success"] is False
+
+        def bug(e):
+            raise ZeroDivisionError("a bug, not a refusal")
+
+        with pytest.raises(ZeroDivisionError):
+            AlignedEpisodes(env, bug).reset(seed=5, options={"grasp": "sampled"})
     finally:
         env.close()
+    # an env that starts as taught: the oracle still starts where its C puts the skill's start
+    taught = TaskEnv("peg_4mm", start="taught")
+    try:
+        ep = AlignedEpisodes(taught, "oracle")
+        obs, _ = ep.reset(seed=5, options={"grasp": "sampled"})
+        real = se3.from_xyz_rotvec(obs["agent_pos"][:6])
+        np.testing.assert_allclose(real, start_skill @ ep.correction(), atol=3e-3)
+    finally:
+        taught.close()
 
 
 def test_registered_with_gymnasium_and_a_taught_start() -> None:
