@@ -9,7 +9,9 @@
 #   learned0 uses every alignment, with no confidence gate; `trained`: stop after training). Each step is skipped when its output exists,
 #   so a second call resumes. Environment: OUT (default out/lerobot/TASK), EPISODES (recorded, 100),
 #   EVAL_TASKS (the tasks the policy is evaluated on, default TASK; the peg's: "peg_4mm peg_12mm"),
-#   EVAL_EPISODES (20), MODALITY (learned models' streams, depth), ARTIFACTS (models cache,
+#   EVAL_EPISODES (20), IMAGE_SIZE (the recorded external camera's "H W", default "0 0": none),
+#   CONFIG (the lerobot-train config, integrations/lerobot/configs/act_state.json; act_image.json
+#   also looks at the camera, with IMAGE_SIZE="96 128"), MODALITY (learned models' streams, depth), ARTIFACTS (models cache,
 #   artifacts/models; the learned cells train the object's models there on first use), RESULT
 #   (default docs/results/lerobot_TASK.json).
 set -euo pipefail
@@ -26,20 +28,22 @@ MODALITY=${MODALITY:-depth}
 ARTIFACTS=${ARTIFACTS:-artifacts/models}
 EVAL_TASKS=${EVAL_TASKS:-$TASK}
 RESULT=${RESULT:-docs/results/lerobot_$TASK.json}
+IMAGE_SIZE=${IMAGE_SIZE:-0 0}
+CONFIG=${CONFIG:-integrations/lerobot/configs/act_state.json}
 PY=$(bash scripts/lerobot_env.sh | tail -n1)
 BIN=$(dirname "$PY")
 mkdir -p "$OUT/eval"
 
 if [ ! -f "$OUT/record.json" ]; then
     start=$(date +%s)
-    "$PY" -m skilladapt.cli record --task "$TASK" --episodes "$EPISODES" --out "$OUT/dataset" --image-size 0 0
+    "$PY" -m skilladapt.cli record --task "$TASK" --episodes "$EPISODES" --out "$OUT/dataset" --image-size $IMAGE_SIZE
     echo "{\"seconds\": $(($(date +%s) - start))}" >"$OUT/record.json"
 fi
 MODEL=$OUT/train/checkpoints/last/pretrained_model
 if [ ! -f "$MODEL/config.json" ]; then
     rm -rf "$OUT/train"
     start=$(date +%s)
-    "$BIN/lerobot-train" --config_path=integrations/lerobot/configs/act_state.json \
+    "$BIN/lerobot-train" --config_path="$CONFIG" \
         --dataset.repo_id="skilladapt/$TASK" --dataset.root="$OUT/dataset" --output_dir="$OUT/train"
     echo "{\"seconds\": $(($(date +%s) - start))}" >"$OUT/train.json"
 fi
@@ -62,4 +66,4 @@ for cell in "${CELLS[@]}"; do
 done
 done
 "$PY" -m skilladapt.sim.experiments.lerobot_report "$OUT" --recorded "$TASK" --modality "$MODALITY" \
-    --out "$RESULT"
+    --config "$CONFIG" --image-size $IMAGE_SIZE --out "$RESULT"

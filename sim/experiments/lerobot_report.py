@@ -113,11 +113,27 @@ def _code_version() -> str:
         return "unknown"
 
 
+def policy_inputs(root: Path) -> str:
+    """The trained policy's input features (``name shape``), from its saved config; ``?`` without one."""
+    cfg = root / "train" / "checkpoints" / "last" / "pretrained_model" / "config.json"
+    try:
+        features = json.loads(cfg.read_text())["input_features"]
+        return ", ".join(f"{k} {'x'.join(str(n) for n in v['shape'])}" for k, v in features.items())
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return "?"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m skilladapt.sim.experiments.lerobot_report", description=__doc__)
     ap.add_argument("root", type=Path, help="the experiment's folder (scripts/lerobot_experiment.sh's OUT)")
     ap.add_argument("--recorded", required=True, help="the task the demonstrations were recorded on")
     ap.add_argument("--modality", default="depth", help="the learned models' streams")
+    ap.add_argument(
+        "--config",
+        default="integrations/lerobot/configs/act_state.json",
+        help="the lerobot-train config the policy was trained with",
+    )
+    ap.add_argument("--image-size", type=int, nargs=2, default=(0, 0), help="the recorded camera's H W (0 0: none)")
     ap.add_argument("--out", type=Path, default=None, help="the results file (JSON)")
     args = ap.parse_args(argv)
     tasks = gather(args.root, args.modality)
@@ -130,8 +146,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "date": datetime.date.today().isoformat(),
         "code": _code_version(),
         "policy": (
-            "ACT, state-only (integrations/lerobot/configs/act_state.json), lerobot-train on episodes recorded by "
-            f"`skilladapt record --task {args.recorded} --image-size 0 0` (noise 0.5 mm / 0.2 deg, no start jitter)"
+            f"ACT, inputs {policy_inputs(args.root)} ({args.config}), lerobot-train on episodes recorded by "
+            f"`skilladapt record --task {args.recorded} --image-size {args.image_size[0]} {args.image_size[1]}` "
+            "(noise 0.5 mm / 0.2 deg, no start jitter)"
         ),
         "recorded_episodes": episodes,
         "record_seconds": _seconds(args.root / "record.json"),

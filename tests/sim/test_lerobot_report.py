@@ -45,3 +45,14 @@ def test_cells_are_counted_and_tabled(tmp_path: Path) -> None:
     result = json.loads(out.read_text())
     assert result["train_seconds"] == 600 and result["record_seconds"] is None
     assert result["tasks"]["spoon"]["skill_none"]["success"] == 0.75
+    assert "inputs ?" in result["policy"]  # no trained policy here
+    # the policy's inputs come from its saved config
+    model = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
+    model.mkdir(parents=True)
+    features = {"observation.state": {"shape": [7]}, "observation.images.external": {"shape": [3, 96, 128]}}
+    (model / "config.json").write_text(json.dumps({"input_features": features}))
+    args = ["--config", "act_image.json", "--image-size", "96", "128", "--out", str(out)]
+    assert main([str(tmp_path), "--recorded", "spoon", *args]) == 0
+    policy = json.loads(out.read_text())["policy"]
+    assert "observation.state 7, observation.images.external 3x96x128 (act_image.json)" in policy
+    assert "--image-size 96 128" in policy
