@@ -38,6 +38,9 @@ FORWARDED_ENV = ("MUJOCO_GL", "PYTHONHASHSEED", "SKILLADAPT_ROBOSUITE_ASSETS", "
 IN_FLIGHT_PER_SLOT = 2
 #: the object store of a local instance, bytes (results are small records; Ray's default is 30 % of RAM)
 LOCAL_OBJECT_STORE_BYTES = 128 * 1024**2
+#: seconds the tasks of a failed or interrupted run get to stop after a graceful cancel (an interrupt
+#: raised inside them) before their workers are killed
+CANCEL_GRACE_S = 5.0
 
 
 class FanoutError(SkillAdaptError, RuntimeError):
@@ -250,12 +253,31 @@ def _run_ray(
                     results[i] = r
                     bar.update(1)
         finally:
-            for ref in in_flight:  # an error or an interrupt: the rest is not wanted
-                ray.cancel(ref, force=True)
+            if in_flight:  # an error or an interrupt: the rest is not wanted
+                _drain(list(in_flight))
         return [results[i] for i in range(len(todo))]
     finally:
         if started:
             ray.shutdown()
+
+
+def _drain(refs: list[Any]) -> None:
+    """Cancel ``refs`` and wait until every one has ended, so that no task of a run outlives it.
+
+    A graceful cancel first (a queued task never starts, a running one gets an interrupt); a task still
+    running after :data:`CANCEL_GRACE_S` has its worker killed, and that kill is waited for too. A
+    force-cancel alone returns before the worker is dead: the next run's tasks could then be handed to
+    a dying worker and fail with it (the flaky resume test of issue 19's sweep).
+    """
+    import ray
+
+    for ref in refs:
+        ray.cancel(ref)
+    _, pending = ray.wait(refs, num_returns=len(refs), timeout=CANCEL_GRACE_S, fetch_local=False)
+    for ref in pending:
+        ray.cancel(ref, force=True)
+    if pending:
+        ray.wait(pending, num_returns=len(pending), timeout=CANCEL_GRACE_S, fetch_local=False)
 
 
 def _task_error(item: Any, exc: BaseException) -> FanoutError:

@@ -85,6 +85,47 @@ def test_interrupted_sweep_resumes(ray_cluster, tmp_path):
     assert same(resumed, marker=0) == same(ref, marker=0)
 
 
+def slow_unless_first(i: int) -> int:
+    """Item 0 fails at once; the others would take 30 s (in short sleeps, so an interrupt reaches them)."""
+    import time
+
+    if i == 0:
+        time.sleep(0.3)
+        raise RuntimeError("the first item fails")
+    for _ in range(300):
+        time.sleep(0.1)
+    return i
+
+
+def test_a_failed_run_leaves_no_task_running(ray_cluster, monkeypatch):
+    """When run() raises, every task it had in flight has ended (cancelled, not left to run or to die
+    later under the next run's tasks), and ending them took the grace, not the tasks' 30 s."""
+    import time
+
+    cancelled: list[Any] = []
+    real_cancel = ray.cancel
+
+    def spy(ref: Any, **kw: Any) -> None:
+        cancelled.append(ref)
+        real_cancel(ref, **kw)
+
+    monkeypatch.setattr(ray, "cancel", spy)
+    t0 = time.monotonic()
+    with pytest.raises(fanout.FanoutError, match="the first item fails"):
+        fanout.run(slow_unless_first, range(4), workers=2, progress=False)
+    assert time.monotonic() - t0 < 25
+    assert cancelled  # items 1-3 were in flight
+    refs = list(dict.fromkeys(cancelled))  # a task still running after the grace is cancelled twice
+    _, pending = ray.wait(refs, num_returns=len(refs), timeout=0)
+    assert not pending
+    monkeypatch.setattr(ray, "cancel", real_cancel)
+    assert fanout.run(cheap_square, range(6), workers=2, progress=False) == [i * i for i in range(6)]
+
+
+def cheap_square(i: int) -> int:
+    return i * i
+
+
 def test_train_objects_trains_the_shared_steps_first(monkeypatch, tmp_path):
     """In-process (workers=1): with the EEF steps not cached, one object per modality goes first."""
     calls: list[tuple[str, str]] = []
