@@ -44,7 +44,7 @@ from skilladapt.protocols import Frame
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
 from skilladapt.sim.proxies import protocol_rig
-from skilladapt.sim.robot import SimRobot
+from skilladapt.sim.robot import SimRobot, reference_posture_move
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
 from skilladapt.types import F64
 
@@ -53,7 +53,9 @@ MODALITIES = ("rgb", "depth", "rgbd")
 SEG_FILES = (".json", ".safetensors")
 #: bump when the simulated collection itself changes (so cached datasets made by older code are not reused):
 #: 2 = the honest rig's paired collections replay one joint sequence (2026-12-16)
-DATA_VERSION = 2
+#: 3 = every sample's IK starts from the reference posture (sim.robot.reference_posture_move): a resumed
+#:     collection's postures no longer follow another path than the uninterrupted one's (2026-12-17)
+DATA_VERSION = 3
 #: beside the models: the scene and object they were trained on (rig_description)
 RIG_FILE = "rig.json"
 
@@ -375,13 +377,14 @@ def _ensure(
             seed = stream_seed("collect", held or "eef", modality, scene.seed, cfg.collect.seed)  # its own noise
             # the method sees the Robot / Camera protocols only (sim.proxies); the robot's own errors
             # (encoder noise, arrivals) are drawn per collection too
-            robot, camera = protocol_rig(
-                SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
-            )
+            sim_robot = SimRobot(world, noise_seed=stream_seed("robot", seed))
+            robot, camera = protocol_rig(sim_robot, SimCamera(world, modality, seed=seed))
             common: dict[str, Any] = {
                 "config": cfg.collect,
                 "R_world_eef": world.T_world_ref,
-                "move": robot.teleport_eef_to,
+                # a sample's posture depends on its target alone: the two collections pair posture
+                # for posture, and a resumed collection continues as if never stopped
+                "move": reference_posture_move(sim_robot, world.T_world_ref),
                 "rig": rig_description(scene, held),  # in the manifest; a resume under another rig is refused
             }
             if held is None:

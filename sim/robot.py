@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -504,15 +504,20 @@ class SimRobot:
 
     # ---- extras --------------------------------------------------------------------------------
 
-    def teleport_eef_to(self, T_world_eef: NDArray[np.float64]) -> F64:
+    def teleport_eef_to(self, T_world_eef: NDArray[np.float64], *, ik_from: NDArray[np.float64] | None = None) -> F64:
         """Kinematic move (no dynamics): IK on the nominal model, set the joints (plus the arrival
         error), ``mj_forward``. With ``realism.robot_time`` the robot's clock advances by the time
         the move would take (:func:`joint_move_time`), else no time passes.
 
-        Returns the commanded joint positions (the controller's coordinates). Raises
-        :class:`UnreachablePoseError`."""
+        ``ik_from``: the joints (controller coordinates) the IK starts from, instead of the arm's
+        current ones: the posture then depends on the target alone, not on the path
+        (:func:`reference_posture_move`). Returns the commanded joint positions (the controller's
+        coordinates). Raises :class:`UnreachablePoseError`."""
         T = se3.check_rigid(T_world_eef, "T_world_eef")
         q_from = self.world.arm_qpos + self.joint_offset_rad
+        if ik_from is not None:
+            q = self.ik.solve_or_raise(T, np.asarray(ik_from, float))
+            return self._teleport_to(q, q_from)
         last = self._teleport_q
         if last is not None and float(np.max(np.abs(last - q_from))) < TELEPORT_WARM_START_TOL_RAD:
             # the controller starts IK from its own last command while the arm is still there (the
@@ -521,7 +526,9 @@ class SimRobot:
             # for posture (a warm start off by the arrival error can take the redundant arm's IK
             # to another elbow posture)
             q_from = last
-        q = self.ik.solve_or_raise(T, q_from)
+        return self._teleport_to(self.ik.solve_or_raise(T, q_from), q_from)
+
+    def _teleport_to(self, q: F64, q_from: F64) -> F64:
         self.world.set_arm_qpos(q - self.joint_offset_rad + self._arrival_error())
         self._teleport_q = q
         if self.realism.robot_time:
@@ -653,3 +660,21 @@ def time_ik(world: SimWorld, n: int = 50, seed: int = 0) -> dict[str, float]:
         iters.append(r.iterations)
         ok += r.success
     return {"ik_ms": 1e3 * float(np.mean(times)), "ik_iters": float(np.mean(iters)), "ik_success": ok / n}
+
+
+def reference_posture_move(robot: SimRobot, T_world_ref: NDArray[np.float64]) -> Callable[[NDArray[np.float64]], None]:
+    """The kinematic move of the simulated collections: every target's IK starts from the posture
+    the arm takes at ``T_world_ref`` (solved from the arm's posture as built), so a sample's posture
+    depends on its target alone, not on the moves before it.
+
+    Paired collections rely on it: the EEF-only and the object collection reach a sample in the
+    same posture, and so does a collection resumed from its journal (with the arm's own IK warm
+    start, a resumed session's postures differed from the uninterrupted one's by ~3 rad)."""
+    q_ref = robot.ik.solve_or_raise(
+        se3.check_rigid(T_world_ref, "T_world_ref"), robot.world.arm_qpos + robot.joint_offset_rad
+    )
+
+    def move(T_world_eef: NDArray[np.float64]) -> None:  # returns nothing: joints are not in the protocol
+        robot.teleport_eef_to(T_world_eef, ik_from=q_ref)
+
+    return move

@@ -19,7 +19,11 @@ full range), so that the fine model ``g`` has a dense subset near the identity w
 collection (a subset of a uniform box would hold ``fine_scale⁶`` of the data: far too little).
 
 Sample ``i`` draws its displacement from ``np.random.default_rng([seed, i, attempt])``, so a resumed
-collection produces the same dataset as an uninterrupted one.
+collection visits the same poses as an uninterrupted one. A redundant arm must also *stand* alike at
+each of them, for the paired collections' frames to differ by the object alone: ``move`` has to
+reach a pose in a posture that depends on the pose, not on the moves before it (the simulator's
+collections solve IK from the reference posture, :func:`skilladapt.sim.robot.reference_posture_move`;
+a real arm's ``move_eef_to`` should do the same, or replay the first collection's joints).
 
 Robot time. The dataset's manifest records ``extra["robot_time_s"]``: how far the robot's clock
 (:meth:`Robot.now`) advanced during the collection, from the first move to the return to the

@@ -321,9 +321,10 @@ def test_paired_collections_visit_the_same_joint_sequence_despite_their_own_erro
     from skilladapt.sim.robot import SimRobot
     from skilladapt.sim.scene import SceneConfig, build_world
 
-    with build_world(SceneConfig()) as w1, build_world(
-        SceneConfig(), obj=get_object("hammer"), T_eef_obj=reference_grasp("hammer")
-    ) as w2:
+    with (
+        build_world(SceneConfig()) as w1,
+        build_world(SceneConfig(), obj=get_object("hammer"), T_eef_obj=reference_grasp("hammer")) as w2,
+    ):
         r1, r2 = SimRobot(w1, noise_seed=1), SimRobot(w2, noise_seed=2)
         R = w1.T_world_ref
         r1.teleport_eef_to(R)
@@ -333,3 +334,57 @@ def test_paired_collections_visit_the_same_joint_sequence_despite_their_own_erro
             N = sample_displacement(0, i, DEFAULT_RANGES, DEFAULT_RANGES.scaled(0.25), 0.35)
             worst = max(worst, float(np.abs(r1.teleport_eef_to(R @ N) - r2.teleport_eef_to(R @ N)).max()))
         assert worst < 1e-9, worst
+
+
+def _postures(root, stop_after=None, *, n=40):
+    """Collect ``n`` EEF-only samples into ``root`` with the simulated collection's move, stopped by an
+    interrupt after ``stop_after`` moves and resumed from the journal; the joints after every move."""
+    from skilladapt.learning.collect import collect
+    from skilladapt.sim.camera import SimCamera
+    from skilladapt.sim.robot import SimRobot, reference_posture_move
+    from skilladapt.sim.scene import SceneConfig, build_world
+
+    q: dict[bytes, np.ndarray] = {}
+    for limit in (stop_after, None) if stop_after is not None else (None,):
+        with build_world(SceneConfig()) as world:
+            robot = SimRobot(world, noise_seed=1)
+            sim_move = reference_posture_move(robot, world.T_world_ref)
+            calls = [0]
+
+            def move(T, world=world, sim_move=sim_move, calls=calls, limit=limit):
+                calls[0] += 1
+                if limit is not None and calls[0] > limit:
+                    raise KeyboardInterrupt
+                sim_move(T)
+                q[np.round(T, 9).tobytes()] = np.array(world.arm_qpos, float)
+
+            camera = SimCamera(world, "rgb", seed=2)
+            try:
+                collect(
+                    robot,
+                    camera,
+                    root,
+                    n_samples=n,
+                    kind="eef",
+                    object_name="eef",
+                    R_world_eef=world.T_world_ref,
+                    move=move,
+                    progress=False,
+                    chunk_size=8,
+                )
+            except KeyboardInterrupt:
+                assert limit is not None
+    return q
+
+
+def test_a_resumed_collection_reaches_every_sample_in_the_same_posture(tmp_path):
+    """A collection stopped part-way and resumed from its journal puts the arm in the posture the
+    uninterrupted one had at every sample: the paired EEF-only collection was made straight through,
+    and a pair of frames only pairs if the arm stands alike in both (with IK warm-started from the
+    previous move, the resumed postures differed by ~3 rad and the object segmenter learned the arm)."""
+    straight = _postures(tmp_path / "a")
+    resumed = _postures(tmp_path / "b", stop_after=21)
+    common = set(straight) & set(resumed)
+    assert len(common) >= 40
+    worst = max(float(np.abs(straight[k] - resumed[k]).max()) for k in common)
+    assert worst < 0.01, worst  # the arrival errors differ (another session's stream), the posture does not
