@@ -57,6 +57,9 @@ from skilladapt.types import F64
 
 #: the confidence below which the demo reports that a refusing adapter would not run the skill
 REFUSE_BELOW = 0.5  # GraspAdapter's default min_confidence: the confidence model's calibrated thresholds
+#: an alignment below REFUSE_BELOW is asked again from other EEF start poses this many times before it is
+#: refused (GraspAdapter realign_attempts: what the refusal's message tells a user to do)
+REALIGN_ATTEMPTS = 2
 
 
 def _task_view(world: SimWorld, T_world_fixture: F64, size: tuple[int, int] = (240, 320)) -> Any:
@@ -149,7 +152,7 @@ def run_demo(
         dm, dd = _grasp_change(S, D)
         print(f"[3] skill grasp set; the deployment grasp will differ from it by {dm:.0f} mm / {dd:.0f} deg")
 
-        adapter = GraspAdapter({object_name: aligner}, min_confidence=REFUSE_BELOW)
+        adapter = GraspAdapter({object_name: aligner}, min_confidence=REFUSE_BELOW, realign_attempts=REALIGN_ATTEMPTS)
         refused: dict[str, str] = {}  # which alignment the adapter refused, and why
 
         def aligned(which: str, run: Any) -> Any:
