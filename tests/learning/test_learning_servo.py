@@ -118,3 +118,123 @@ def test_servo_in_streaming_mode_converges():
     a = al.align(robot, cam)
     e = se3.inverse(se3.inverse(grasp)) @ a.X_eef
     assert np.linalg.norm(e[:3, 3]) < 0.002
+
+
+# --------------------------------------------------------------------------------------------
+# a goal outside the trained range: the prior and the cascade (skilladapt.learning.align.cascade)
+# --------------------------------------------------------------------------------------------
+
+WIDE = Ranges((0.11, 0.015, 0.04), (0.8, 1.6, 0.2))
+#: 75° about E y and 4 cm along E x: beyond RANGES (0.8 rad ≈ 46°), inside WIDE
+FAR_GRASP = se3.from_xyz_rotvec([0.04, 0.0, 0.01, 0.0, np.deg2rad(75.0), 0.05])
+
+
+class BiasedPredictor(ExactPredictor):
+    """An exact predictor over ``ranges`` whose every prediction is off by a fixed ``bias``
+    (what a model trained over a wide range does at the edge of it)."""
+
+    def __init__(self, robot, grasp, R_world_eef, ranges, bias=None, **kw):
+        super().__init__(robot, grasp, R_world_eef, **kw)
+        self.ranges = ranges
+        self.bias = se3.identity() if bias is None else bias
+
+    def predict(self, frame, mask):
+        return super().predict(frame, mask) @ self.bias
+
+
+def _err(X, grasp):
+    e = se3.inverse(se3.inverse(grasp)) @ X
+    return float(np.linalg.norm(e[:3, 3])), float(np.rad2deg(se3.geodesic_angle(e[:3, :3])))
+
+
+NARROW_NOISE = (0.0003, float(np.deg2rad(0.1)))
+
+
+def _narrow(robot, grasp, noise=NARROW_NOISE):
+    R = sr.DEFAULT_R_WORLD_EEF
+    f = BiasedPredictor(robot, grasp, R, RANGES, noise_m=noise[0] * 3, noise_rad=noise[1] * 3, seed=1)
+    g = BiasedPredictor(robot, grasp, R, RANGES, noise_m=noise[0], noise_rad=noise[1], seed=2)
+    return VisualServoAligner(FullMask(), f, g, ServoConfig(time_budget_s=5.0))
+
+
+def _wide(robot, grasp, bias):
+    R = sr.DEFAULT_R_WORLD_EEF
+    f = BiasedPredictor(robot, grasp, R, WIDE, bias=bias)
+    return VisualServoAligner(FullMask(), f, None, ServoConfig(time_budget_s=5.0, max_step_rad=np.deg2rad(12.0)))
+
+
+BIAS = se3.from_xyz_rotvec([0.004, -0.002, 0.003, 0.0, np.deg2rad(3.0), np.deg2rad(1.0)])
+
+
+def test_narrow_models_alone_cannot_reach_a_goal_beyond_their_range():
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    al = _narrow(robot, FAR_GRASP)
+    try:
+        _, ddeg = _err(al.align(robot, cam).X_eef, FAR_GRASP)
+    except AlignmentError:
+        return  # stopping is as good a failure here
+    assert ddeg > 10.0, "the goal clip should hold it inside its range"
+
+
+def test_a_prior_centres_the_servo_so_narrow_models_finish_far_from_the_reference():
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    al = _narrow(robot, FAR_GRASP)
+    prior = se3.inverse(FAR_GRASP) @ se3.from_xyz_rotvec([0.008, 0.003, -0.005, 0.05, -0.08, 0.03])
+    a = al.align(robot, cam, prior=prior)
+    dm, ddeg = _err(a.X_eef, FAR_GRASP)
+    assert dm < 0.0015 and ddeg < 0.3
+    # it started at R · prior, not at the reference pose
+    assert robot.n_moves >= 1
+    with pytest.raises(Exception, match="prior"):
+        al.align(robot, cam, prior=np.eye(3))
+
+
+def test_a_cascade_is_as_precise_as_the_narrow_models_beyond_their_range():
+    from skilladapt.learning.align.cascade import CascadeAligner
+
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    outer_alone = _wide(robot, FAR_GRASP, BIAS).align(robot, cam)
+    dm_o, ddeg_o = _err(outer_alone.X_eef, FAR_GRASP)
+    assert dm_o > 0.003 and ddeg_o > 2.0  # the wide model's bias stays in its own answer
+
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    cascade = CascadeAligner(_wide(robot, FAR_GRASP, BIAS), _narrow(robot, FAR_GRASP), time_budget_s=5.0)
+    assert isinstance(cascade, Aligner)
+    a = cascade.align(robot, cam)
+    dm, ddeg = _err(a.X_eef, FAR_GRASP)
+    assert dm < 0.0015 and ddeg < 0.3
+    assert a.info["aligner"] == "cascade" and "inner_failure" not in a.info
+    assert a.info["robot_seconds"] <= 5.0 + 0.3
+    assert "iterations" in a.info["outer"]
+
+
+def test_a_cascade_falls_back_to_the_outer_answer_when_the_inner_stage_fails():
+    from skilladapt.learning.align.cascade import CascadeAligner
+
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    inner = _narrow(robot, FAR_GRASP)
+    inner.segmenter = FullMask(area=5)  # the object looks lost to the inner stage's segmenter
+    inner.reference_area_px = 100.0
+    cascade = CascadeAligner(_wide(robot, FAR_GRASP, BIAS), inner)
+    a = cascade.align(robot, cam)
+    assert "lost" in a.info["inner_failure"]
+    dm, ddeg = _err(a.X_eef, FAR_GRASP)
+    assert dm < 0.012 and ddeg < 6.0  # the outer's (biased) answer, not the identity
+
+
+def test_a_cascade_refuses_model_sets_with_different_reference_poses_and_bad_budgets():
+    from skilladapt.errors import InvalidInputError
+    from skilladapt.learning.align.cascade import CascadeAligner
+
+    robot = sr.SyntheticRobot()
+    outer, inner = _wide(robot, FAR_GRASP, BIAS), _narrow(robot, FAR_GRASP)
+    with pytest.raises(InvalidInputError, match="outer_budget_s"):
+        CascadeAligner(outer, inner, time_budget_s=2.0, outer_budget_s=3.0)
+    inner.R_world_eef = inner.R_world_eef @ se3.from_xyz_rotvec([0.01, 0, 0, 0, 0, 0])
+    with pytest.raises(InvalidInputError, match="reference pose"):
+        CascadeAligner(outer, inner)

@@ -165,14 +165,19 @@ class VisualServoAligner:
         return CorrectionBounds(s * float(np.linalg.norm(r.translation_m)), s * float(np.linalg.norm(r.rotation_rad)))
 
     # ---------------------------------------------------------------------------------------
-    def _clip_to_range(self, X: F64) -> F64:
+    def _clip_to_range(self, X: F64, prior: F64 | None = None) -> F64:
+        """``X`` clipped per axis to ``clip_scale`` × the coarse range, centred on ``prior`` when
+        given (the box holds ``X · prior⁻¹``: the object's apparent displacement at the prior)."""
         r = self.coarse.ranges
         lim = np.concatenate([r.translation_m, r.rotation_rad]) * self.config.clip_scale
-        v = se3.to_xyz_rotvec(X)
-        return se3.from_xyz_rotvec(np.clip(v, -lim, lim))
+        if prior is None:
+            return se3.from_xyz_rotvec(np.clip(se3.to_xyz_rotvec(X), -lim, lim))
+        v = se3.to_xyz_rotvec(X @ se3.inverse(prior))
+        return se3.from_xyz_rotvec(np.clip(v, -lim, lim)) @ prior
 
-    def _inside(self, X: F64, scale: float) -> bool:
-        return bool(self.coarse.ranges.contains(X[None], margin=scale)[0])
+    def _inside(self, X: F64, scale: float, prior: F64 | None = None) -> bool:
+        N = X if prior is None else X @ se3.inverse(prior)
+        return bool(self.coarse.ranges.contains(N[None], margin=scale)[0])
 
     def predict(self, frame: Frame, model: AlignmentModel) -> tuple[F64, float]:
         """(p_t, segmented object area in px) for one frame."""
@@ -185,7 +190,9 @@ class VisualServoAligner:
         inp = mask & ~e if self.config.mask_reference_eef and e is not None and e.shape == mask.shape else mask
         return model.predict(frame, inp), mask
 
-    def signals(self, robot: Robot, camera: Camera, X: F64, ref_area: float | None) -> dict[str, float]:
+    def signals(
+        self, robot: Robot, camera: Camera, X: F64, ref_area: float | None, prior: F64 | None = None
+    ) -> dict[str, float]:
         """The confidence signals of an answer ``X`` with the EEF at its final pose
         (:mod:`skilladapt.learning.confidence`): one more frame, segmented, through f."""
         frame = camera.capture()
@@ -193,7 +200,7 @@ class VisualServoAligner:
         p_f, mask = self._predict_masked(frame, self.coarse)
         out: dict[str, float] = {}
         if self.fine is not None:
-            E = se3.inverse(X) @ self._clip_to_range(p_f @ P)
+            E = se3.inverse(X) @ self._clip_to_range(p_f @ P, prior)
             out["fg_mm"] = float(np.linalg.norm(E[:3, 3]) * 1000)
             out["fg_deg"] = float(np.rad2deg(se3.geodesic_angle(E[:3, :3])))
         area = float(mask.sum())
@@ -232,7 +239,9 @@ class VisualServoAligner:
         info["failure"] = why
         return AlignmentError(f"visual servoing stopped: {why}")
 
-    def _dither(self, robot: Robot, camera: Camera, T_end: F64, model: AlignmentModel, R_inv: F64) -> list[F64]:
+    def _dither(
+        self, robot: Robot, camera: Camera, T_end: F64, model: AlignmentModel, R_inv: F64, prior: F64 | None
+    ) -> list[F64]:
         cfg = self.config
         rng = np.random.default_rng(12345)
         out: list[F64] = []
@@ -243,22 +252,31 @@ class VisualServoAligner:
             except UnreachablePoseError:
                 continue
             p, _ = self.predict(camera.capture(), model)
-            out.append(self._clip_to_range(p @ (R_inv @ robot.eef_pose())))
+            out.append(self._clip_to_range(p @ (R_inv @ robot.eef_pose()), prior))
         return out
 
-    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None) -> Alignment:
+    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None, prior: F64 | None = None) -> Alignment:
         """Servo to the alignment; ``start_offset`` (x, y, z m, rotation vector rad in the EEF
         frame, or a 4x4) starts from another pose near the reference (asking again: the network
-        sees other views)."""
+        sees other views).
+
+        ``prior`` (4x4): an estimate of the goal ``X`` from another aligner (the coarse stage of a
+        :class:`~skilladapt.learning.align.cascade.CascadeAligner`). The servo then starts at
+        ``R · prior`` (times ``start_offset``), and the goal clip, the divergence test and the
+        workspace are centred on it: these models need the object's apparent displacement, not
+        ``X`` itself, inside their trained range."""
         cfg = self.config
         R = self.R_world_eef
         R_inv = se3.inverse(R)
+        if prior is not None:
+            prior = se3.check_rigid(np.asarray(prior, dtype=np.float64), "prior")
+        start = R if prior is None else R @ prior
         if start_offset is None:
-            robot.move_eef_to(R)
+            robot.move_eef_to(start)
         else:
             O = np.asarray(start_offset, dtype=np.float64)
             O = se3.check_rigid(O, "start_offset") if O.shape == (4, 4) else se3.from_xyz_rotvec(O)
-            robot.move_eef_to(R @ O)
+            robot.move_eef_to(start @ O)
         t0 = robot.now()
         wall0 = time.perf_counter()
         model = self.coarse
@@ -284,7 +302,7 @@ class VisualServoAligner:
                 model, phase, phase_first, growing, last_size = self.fine, "fine", None, 0, np.inf
             T = robot.eef_pose()
             P = R_inv @ T
-            if not self.workspace.contains(P[None])[0]:
+            if not self.workspace.contains((P if prior is None else P @ se3.inverse(prior))[None])[0]:
                 raise self._stop(
                     robot, f"the EEF left the servo workspace (P_t = {se3.to_xyz_rotvec(P).round(3)})", info
                 )
@@ -299,9 +317,9 @@ class VisualServoAligner:
             # eq. 9: V = P⁻¹ · p · P = P⁻¹ · X_est. The goal X lies in the trained range by
             # assumption, so the estimate is clipped to it (per axis) before stepping.
             X_raw = p @ P
-            X_est = self._clip_to_range(X_raw)
+            X_est = self._clip_to_range(X_raw, prior)
             V = se3.inverse(P) @ X_est
-            far = not self._inside(X_raw, cfg.diverge_range_scale)
+            far = not self._inside(X_raw, cfg.diverge_range_scale, prior)
             outside = outside + 1 if far else 0
             if outside >= cfg.diverge_steps:
                 raise self._stop(
@@ -350,12 +368,12 @@ class VisualServoAligner:
         X_pose = R_inv @ T_end
         recent = estimates[-cfg.average_last :] if estimates else [X_pose]
         if cfg.dither > 0 and estimates:
-            recent = recent + self._dither(robot, camera, T_end, dither_model, R_inv)
+            recent = recent + self._dither(robot, camera, T_end, dither_model, R_inv, prior)
         X = X_pose if cfg.final == "pose" else se3.project_to_se3(_mean_pose(recent))
         spread_m = float(np.mean([np.linalg.norm((se3.inverse(X) @ E)[:3, 3]) for E in recent]))
         spread_r = float(np.mean([se3.geodesic_angle((se3.inverse(X) @ E)[:3, :3]) for E in recent]))
         signals = {"spread_mm": spread_m * 1000, "spread_deg": float(np.rad2deg(spread_r))}
-        signals.update(self.signals(robot, camera, X, ref_area))
+        signals.update(self.signals(robot, camera, X, ref_area, prior))
         conf, flags = self.confidence_model.score(signals)
         info.update(
             iterations=it + 1,

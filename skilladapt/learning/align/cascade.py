@@ -1,0 +1,112 @@
+"""A cascade over grasp ranges: a wide-range model brings the grasp into a narrow model's range.
+
+Models trained over a wide range of grasp changes (``wide`` preset: up to 90°) cover every grasp a
+skill may meet but are less precise than models trained over a narrow one (``default``: ±45°); the
+narrow ones are precise but cannot start from a grasp outside their range. A
+:class:`CascadeAligner` runs both, with nothing for the user to choose:
+
+1. the *outer* (wide) aligner servos with its coarse model f alone, from the reference pose, until
+   f's steps fall below its own switch tolerances (it has brought the grasp near the goal) or its
+   share of the budget (``outer_budget_s``) is spent; its answer is the *prior*;
+2. the *inner* (narrow) aligner servos from ``R · prior`` with its own models (f then g as
+   calibrated), its goal clip, divergence test and workspace centred on the prior
+   (:meth:`VisualServoAligner.align`'s ``prior``): its models need the object's apparent
+   displacement at the current pose, not the grasp change itself, inside their trained range. It
+   gets what is left of the total budget (``time_budget_s``), at most its own configured budget.
+
+The answer is the inner aligner's, with its confidence. If the inner stage fails (an
+:class:`~skilladapt.errors.AlignmentError`: object lost, divergence) the outer stage's answer is
+returned, with the failure in ``info["inner_failure"]``; an outer failure is raised as it is.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from skilladapt.adaptation.aligner import Alignment
+from skilladapt.errors import AlignmentError, InvalidInputError
+from skilladapt.learning.align.servo import VisualServoAligner
+from skilladapt.protocols import Camera, Robot
+
+
+class CascadeAligner:
+    """:class:`~skilladapt.adaptation.aligner.Aligner`: ``outer`` (wide range, f alone) then
+    ``inner`` (narrow range, from the outer's estimate). Both must share the reference pose.
+
+    Capabilities (:mod:`skilladapt.adaptation.aligner`): ``R_world_eef``, ``correction_bounds`` (the
+    outer's: the cascade can answer anywhere in the outer's range), ``camera_reference`` (the
+    inner's, else the outer's), restartable (``start_offset`` starts the outer stage elsewhere)."""
+
+    accepts_start_offset = True
+
+    def __init__(
+        self,
+        outer: VisualServoAligner,
+        inner: VisualServoAligner,
+        *,
+        time_budget_s: float = 5.0,
+        outer_budget_s: float = 3.0,
+    ) -> None:
+        if not np.allclose(outer.R_world_eef, inner.R_world_eef, atol=1e-6):
+            raise InvalidInputError(
+                "a cascade's two model sets must share the reference pose R_world_eef; they differ "
+                f"(outer {np.round(outer.R_world_eef[:3, 3], 4)}, inner {np.round(inner.R_world_eef[:3, 3], 4)})"
+            )
+        if not (np.isfinite(time_budget_s) and np.isfinite(outer_budget_s) and 0 < outer_budget_s < time_budget_s):
+            raise InvalidInputError(
+                f"a cascade needs 0 < outer_budget_s < time_budget_s; got {outer_budget_s} and {time_budget_s}"
+            )
+        oc = outer.config
+        # f alone, done once its steps are as small as the point where it would hand over to g
+        outer_cfg = replace(
+            oc, time_budget_s=float(outer_budget_s), tol_m=oc.switch_tol_m, tol_rad=oc.switch_tol_rad, dither=0
+        )
+        self.outer = VisualServoAligner(
+            outer.segmenter,
+            outer.coarse,
+            None,
+            outer_cfg,
+            reference_area_px=outer.reference_area_px,
+            eef_reference_mask=outer.eef_reference_mask,
+            object_reference_mask=outer.object_reference_mask,
+            confidence_model=outer.confidence_model,
+            reference_depth_m=outer.reference_depth_m,
+        )
+        self.outer.camera_reference = outer.camera_reference
+        self.inner = inner
+        self.time_budget_s = float(time_budget_s)
+        self.outer_budget_s = float(outer_budget_s)
+        self.R_world_eef = inner.R_world_eef.copy()
+        self.camera_reference: Any = inner.camera_reference or outer.camera_reference
+
+    @property
+    def correction_bounds(self) -> Any:
+        return self.outer.correction_bounds
+
+    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None) -> Alignment:
+        t0 = robot.now()
+        first = self.outer.align(robot, camera, start_offset=start_offset)
+        used = robot.now() - t0
+        left = min(self.inner.config.time_budget_s, self.time_budget_s - used)
+        info: dict[str, Any] = {
+            "aligner": "cascade",
+            "outer": {k: v for k, v in first.info.items() if k != "history"},
+        }
+        if left <= 0:
+            info["inner_failure"] = "no time left after the outer stage"
+            return Alignment(first.X_eef, first.confidence, {**first.info, **info})
+        # a shallow copy with the time left (the shared aligner is never mutated: thread-safe)
+        inner = copy.copy(self.inner)
+        inner.config = replace(self.inner.config, time_budget_s=float(left))
+        try:
+            second = inner.align(robot, camera, prior=first.X_eef)
+        except AlignmentError as e:
+            info["inner_failure"] = str(e)
+            return Alignment(first.X_eef, first.confidence, {**first.info, **info})
+        out = {**second.info, **info}
+        out["robot_seconds"] = round(robot.now() - t0, 4)
+        return Alignment(second.X_eef, second.confidence, out)
