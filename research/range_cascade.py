@@ -27,16 +27,34 @@ def wide(object_name: str, modality: str) -> Any:
     return learned_provider(object_name, modality, preset="wide")
 
 
-def _cascade(object_name: str, modality: str, outer_budget_s: float) -> Any:
+def _cascade(object_name: str, modality: str, outer_budget_s: float, inner_budget_s: float | None = None) -> Any:
     outer, _ = learned_provider(object_name, modality, preset="wide")
     inner, segment = learned_provider(object_name, modality, preset="default")
-    return CascadeAligner(outer, inner, time_budget_s=BUDGET_S, outer_budget_s=outer_budget_s), segment  # type: ignore[arg-type]
+    cascade = CascadeAligner(
+        outer,  # type: ignore[arg-type]
+        inner,  # type: ignore[arg-type]
+        time_budget_s=BUDGET_S,
+        outer_budget_s=outer_budget_s,
+        inner_budget_s=inner_budget_s,
+    )
+    return cascade, segment
 
 
 def cascade(object_name: str, modality: str) -> Any:
+    """The outer stage at most 3 s, the inner one what is left, at most its own 2 s."""
     return _cascade(object_name, modality, 3.0)
 
 
 def cascade2(object_name: str, modality: str) -> Any:
-    """The outer stage gets at most 2 s (the inner one 3 s, of which it uses its own 2 s budget)."""
+    """The outer stage at most 2 s, the inner one what is left, at most its own 2 s."""
     return _cascade(object_name, modality, 2.0)
+
+
+def cascade2_3(object_name: str, modality: str) -> Any:
+    """The outer stage at most 2 s, the inner one all that is left (about 3 s)."""
+    return _cascade(object_name, modality, 2.0, 3.0)
+
+
+def cascade1_4(object_name: str, modality: str) -> Any:
+    """The outer stage at most 1.5 s, the inner one all that is left (about 3.5 s)."""
+    return _cascade(object_name, modality, 1.5, 3.5)

@@ -42,7 +42,7 @@ from skilladapt.io import atomic_write_json
 from skilladapt.learning.align.servo import VisualServoAligner
 from skilladapt.learning.confidence import SIGNALS, ConfidenceModel, flag_rates, is_bad
 from skilladapt.learning.emulate import DisplacedRobot
-from skilladapt.learning.pipeline import load_aligner
+from skilladapt.learning.pipeline import load_servo_aligner
 from skilladapt.protocols import Frame
 from skilladapt.sim import splits
 from skilladapt.sim.camera import Modality, SimCamera, stream_seed
@@ -204,7 +204,7 @@ def run(
     root: Path = DEFAULT_ROOT,
 ) -> dict[str, Any]:
     model_dir = ensure_models(object_name, modality, preset=preset, root=root)
-    aligner = load_aligner(model_dir)
+    aligner = load_servo_aligner(model_dir)
     sym = true_object_symmetry(object_name)  # scoring: errors judged up to the true symmetry
     others = [o for o in (unseen if unseen is not None else DEFAULT_UNSEEN) if o != object_name]
     if unseen is None:
@@ -274,7 +274,7 @@ def run(
     for other_mod in ("depth", "rgb"):
         if other_mod == modality or not models_ready(ModelPaths(Path(root), object_name, other_mod, preset)):
             continue
-        wrong = load_aligner(ModelPaths(Path(root), object_name, other_mod, preset).models)
+        wrong = load_servo_aligner(ModelPaths(Path(root), object_name, other_mod, preset).models)
         world = world_with(object_name, R_grasp)
         try:
             robot = SimRobot(world, noise_seed=stream_seed("robot", "confidence wrong", other_mod, modality, seed))

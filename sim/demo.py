@@ -23,7 +23,6 @@ import argparse
 import json
 import shutil
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +35,7 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_from_grasps
 from skilladapt.geometry.metrics import pose_errors
 from skilladapt.io import atomic_write_json
-from skilladapt.learning.pipeline import load_aligner
+from skilladapt.learning.pipeline import load_servo_aligner
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.grasp import GraspSampler
 from skilladapt.sim.learning import (
@@ -129,9 +128,9 @@ def run_demo(
             f"{seg['object_segmenter_iou']['mean']:.2f}, its training targets {seg['targets_iou']['mean']:.2f} "
             f"({100 * seg['targets']['paired_fraction']:.0f} % paired)"
         )
-    aligner = load_aligner(model_dir)
+    aligner = load_servo_aligner(model_dir)
     if servo_budget_s is not None:  # the preset's servo, with another time budget
-        aligner.config = replace(aligner.config, time_budget_s=float(servo_budget_s))
+        aligner = aligner.with_time_budget(float(servo_budget_s))
 
     rng = np.random.default_rng(seed)
     T_fix = task.sample_fixture_pose(rng)

@@ -40,6 +40,7 @@ from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.io import atomic_write_json
 from skilladapt.learning import pipeline
 from skilladapt.learning.bundle import BUNDLE, bundle_member, read_bundle, write_bundle
+from skilladapt.learning.cascade_set import CASCADE_PRESET, INNER, ensure_cascade, is_cascade
 from skilladapt.protocols import Frame
 from skilladapt.sim.camera import SimCamera, stream_seed
 from skilladapt.sim.objects import get_object
@@ -322,6 +323,15 @@ def ensure_models(
 
     object_name = resolve_object(object_name)
     scene = scene or SceneConfig()
+    if preset == CASCADE_PRESET:  # two model sets in one directory (skilladapt.learning.cascade_set)
+        if config is not None:
+            raise InvalidInputError("the cascade preset trains the wide and default presets; it takes no config")
+        return ensure_cascade(
+            lambda p: ensure_models(
+                object_name, modality, preset=p, root=root, scene=scene, progress=progress, device=device
+            ),
+            modality,
+        )
     cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     if models_ready(paths):
         _update_servo(paths.models, cfg)
@@ -590,6 +600,8 @@ def object_segmenter(model_dir: Path) -> Callable[[Frame], NDArray[np.bool_]]:
     from skilladapt.learning.segment.train import Segmenter
 
     model_dir = Path(model_dir)
+    if is_cascade(model_dir):  # the inner (finishing) set's segmenter
+        model_dir = model_dir / INNER
     b = read_bundle(model_dir)
     seg = Segmenter.load(
         bundle_member(model_dir, b.segmenter, "segmenter"), role="object", object_name=b.object, modality=b.modality

@@ -173,8 +173,10 @@ def test_models_list_show_and_export(tmp_path, capsys):
     assert np.isfinite(models.describe(done).bytes)
 
 
-def test_the_preset_choices_are_the_pipelines():
+def test_the_preset_choices_are_the_pipelines_and_the_cascade_of_two_of_them():
     from skilladapt.commands.learn import PRESET_NAMES
+    from skilladapt.learning.cascade_set import CASCADE_PRESET, INNER_PRESET, OUTER_PRESET
     from skilladapt.learning.presets import PRESETS
 
-    assert sorted(PRESET_NAMES) == sorted(PRESETS)
+    assert sorted(PRESET_NAMES) == sorted([*PRESETS, CASCADE_PRESET])
+    assert {OUTER_PRESET, INNER_PRESET} <= set(PRESETS)

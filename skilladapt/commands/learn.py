@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +29,17 @@ from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
 from skilladapt.geometry.metrics import transform_error
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
+from skilladapt.learning.cascade_set import (
+    CASCADE_PRESET,
+    INNER,
+    INNER_PRESET,
+    OUTER,
+    OUTER_PRESET,
+    cascade_models_dir,
+    cascade_ready,
+    ensure_cascade,
+    is_cascade,
+)
 from skilladapt.protocols import MODALITIES
 
 if TYPE_CHECKING:
@@ -38,7 +48,7 @@ if TYPE_CHECKING:
 DEFAULT_MODELS_ROOT = Path("artifacts/models")
 #: the presets of skilladapt.learning.presets (named here so building the parser does not import torch;
 #: tests/test_cli.py keeps the two in step)
-PRESET_NAMES = ("default", "tiny", "wide")
+PRESET_NAMES = ("default", "tiny", "wide", CASCADE_PRESET)
 PREV_CONFIDENCE = "confidence.prev.json"
 
 
@@ -53,6 +63,12 @@ def object_name(rig: Rig, name: str) -> str:
 
 
 def model_dir(rig: Rig, obj: str, modality: str, preset: str, root: Path) -> Path:
+    if preset == CASCADE_PRESET:  # beside its two members, wherever the rig keeps them
+        return cascade_models_dir(
+            model_dir(rig, obj, modality, OUTER_PRESET, root),
+            model_dir(rig, obj, modality, INNER_PRESET, root),
+            modality,
+        )
     f = getattr(rig, "model_dir", None)
     if f is not None:
         return Path(f(obj, modality, preset, root))
@@ -60,7 +76,10 @@ def model_dir(rig: Rig, obj: str, modality: str, preset: str, root: Path) -> Pat
 
 
 def models_ready(rig: Rig, model_dir: Path) -> bool:
-    """A bundle, complete (no model cut short by an opt-in training budget); the rig's own check if it has one."""
+    """A bundle, complete (no model cut short by an opt-in training budget); the rig's own check if it has one.
+    A cascade: its manifest and both members complete."""
+    if is_cascade(model_dir):
+        return cascade_ready(model_dir)
     f = getattr(rig, "models_ready", None)
     if f is not None:
         return bool(f(model_dir))
@@ -83,6 +102,11 @@ def _config(preset: str, modality: str) -> pipeline.PipelineConfig:
 def ensure_datasets(rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool) -> tuple[Path, Path]:
     from skilladapt.learning import pipeline
 
+    if preset == CASCADE_PRESET:
+        raise InvalidInputError(
+            "the cascade preset collects twice (its wide and default members): collect with --preset wide and "
+            "--preset default, or run train --preset cascade, which collects what is missing"
+        )
     f = getattr(rig, "ensure_datasets", None)
     if f is not None:
         eef, data = f(obj, modality, preset, root, progress)
@@ -116,9 +140,12 @@ def _calibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str, devic
 def ensure_models(
     rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool, device: str | None = None
 ) -> Path:
-    """``device`` (None: the CPU) reaches a rig's own ``ensure_models`` as ``device=`` only when given."""
+    """``device`` (None: the CPU) reaches a rig's own ``ensure_models`` as ``device=`` only when given.
+    The cascade preset trains its two members (each as its preset would) and puts them together."""
     from skilladapt.learning import pipeline
 
+    if preset == CASCADE_PRESET:
+        return ensure_cascade(lambda p: ensure_models(rig, obj, modality, p, root, progress, device), modality)
     f = getattr(rig, "ensure_models", None)
     if f is not None:
         return Path(f(obj, modality, preset, root, progress, **_device_kw(device)))
@@ -137,7 +164,13 @@ def ensure_models(
 def recalibrate(
     rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
 ) -> None:
-    """The confidence calibration again; the previous ``confidence.json`` is kept as ``confidence.prev.json``."""
+    """The confidence calibration again; the previous ``confidence.json`` is kept as ``confidence.prev.json``.
+    A cascade: each member is calibrated again, then copied into it again."""
+    if preset == CASCADE_PRESET:
+        for p in (OUTER_PRESET, INNER_PRESET):
+            recalibrate(rig, model_dir(rig, obj, modality, p, root), obj, modality, p, root, device)
+        ensure_cascade(lambda p: model_dir(rig, obj, modality, p, root), modality)
+        return
     conf = mdir / CONFIDENCE
     if conf.exists():
         os.replace(conf, mdir / PREV_CONFIDENCE)
@@ -278,10 +311,21 @@ def train(rig: Rig, args: argparse.Namespace) -> int:
     device = check_device(args.device)
     obj = object_name(rig, args.object)
     mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress, device)
+    if is_cascade(mdir):
+        print(f"models: {mdir} (a cascade: the {OUTER_PRESET} set, then the {INNER_PRESET} set)")
+        for member, preset in ((OUTER, OUTER_PRESET), (INNER, INNER_PRESET)):
+            print(f"[{member}: {preset}]")
+            _train_report(rig, mdir / member)
+        return 0
+    print(f"models: {mdir}")
+    _train_report(rig, mdir)
+    return 0
+
+
+def _train_report(rig: Rig, mdir: Path) -> None:
     t = _timings(mdir)
     steps = ("collect_eef_s", "collect_object_s", "eef_segmenter_s", "segmenters_s", "alignment_s", "calibrate_s")
     steps += ("collect_eef_robot_s", "collect_object_robot_s")  # the collections' robot time (not compute)
-    print(f"models: {mdir}")
     if t:
         print(
             "time: "
@@ -298,7 +342,6 @@ def train(rig: Rig, args: argparse.Namespace) -> int:
     report = getattr(rig, "train_report", None)
     for line in report(mdir) if report is not None else []:
         print(line)
-    return 0
 
 
 def _not_trained(args: argparse.Namespace, obj: str) -> int:
@@ -320,7 +363,7 @@ def align(rig: Rig, args: argparse.Namespace) -> int:
         return _not_trained(args, obj)
     aligner = pipeline.load_aligner(mdir, **_device_kw(device))
     if args.servo_budget is not None:
-        aligner.config = replace(aligner.config, time_budget_s=float(args.servo_budget))
+        aligner = aligner.with_time_budget(float(args.servo_budget))
     with rig.station(obj, args.modality, "align") as st:
         robot = st.robot
         t0 = robot.now()
@@ -345,7 +388,7 @@ def print_alignment(a: Any, aligner: Any, robot_s: float, truth: Any, obj: str, 
         "X_rotvec_deg": np.degrees(xyz_rot[3:]).tolist(),
         "confidence": a.confidence,
         "flags": list(a.info.get("flags", [])),
-        "servo_models": "f->g" if aligner.fine is not None else "f",
+        "servo_models": str(aligner.servo_models),
         "robot_seconds": robot_s,
     }
     if truth is not None:
@@ -383,9 +426,17 @@ def calibrate(rig: Rig, args: argparse.Namespace) -> int:
     if not models_ready(rig, mdir):
         return _not_trained(args, obj)
     recalibrate(rig, mdir, obj, args.modality, args.preset, args.artifacts, device)
-    before, after = _calibration_summary(mdir / PREV_CONFIDENCE), _calibration_summary(mdir / CONFIDENCE)
-    print(f"{obj} {args.modality}: before: {before}  after: {after}")
-    print(f"models: {mdir} (the previous calibration kept as {PREV_CONFIDENCE})")
+    members = (
+        [(p, model_dir(rig, obj, args.modality, p, args.artifacts)) for p in (OUTER_PRESET, INNER_PRESET)]
+        if args.preset == CASCADE_PRESET
+        else [(args.preset, mdir)]
+    )
+    for preset, d in members:
+        before, after = _calibration_summary(d / PREV_CONFIDENCE), _calibration_summary(d / CONFIDENCE)
+        print(f"{obj} {args.modality} ({preset}): before: {before}  after: {after}")
+        print(f"models: {d} (the previous calibration kept as {PREV_CONFIDENCE})")
+    if args.preset == CASCADE_PRESET:
+        print(f"cascade: {mdir} (both members copied in again)")
     return 0
 
 

@@ -16,7 +16,7 @@ from skilladapt.learning.align.calibrate import emulated_alignments, fit_confide
 from skilladapt.learning.align.variants import ServoModels
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, write_bundle
 from skilladapt.learning.confidence import ConfidenceModel
-from skilladapt.learning.loader import load_aligner
+from skilladapt.learning.loader import load_servo_aligner
 from skilladapt.protocols import Camera, Robot
 
 log = logging.getLogger(__name__)
@@ -52,9 +52,9 @@ def calibrate_confidence(
         symmetry = Symmetry.from_json(bundle.symmetry)
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise CorruptStateError(f"{bpath}: malformed symmetry ({type(e).__name__}: {e})") from e
-    full = load_aligner(model_dir, fine=True, device=device)
+    full = load_servo_aligner(model_dir, fine=True, device=device)
     variants = (
-        {ServoModels.F_G: full, ServoModels.F: load_aligner(model_dir, fine=False, device=device)}
+        {ServoModels.F_G: full, ServoModels.F: load_servo_aligner(model_dir, fine=False, device=device)}
         if full.fine is not None
         else {ServoModels.F: full}
     )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -15,6 +16,7 @@ import torch
 from skilladapt.errors import CorruptStateError, InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.io import MAX_JSON_BYTES, read_json
+from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.model import AlignmentModel
 from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
 from skilladapt.learning.bundle import (
@@ -28,6 +30,7 @@ from skilladapt.learning.bundle import (
     load_mask,
     read_bundle,
 )
+from skilladapt.learning.cascade_set import INNER, OUTER, is_cascade, read_cascade
 from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.learning.device import resolve_device
 from skilladapt.learning.segment.train import Segmenter
@@ -43,14 +46,49 @@ def load_aligner(
     servo: ServoConfig | None = None,
     fine: bool | None = None,
     device: str | torch.device | None = None,
-) -> VisualServoAligner:
-    """The :class:`VisualServoAligner` of a trained model directory (verifies every file).
+) -> VisualServoAligner | CascadeAligner:
+    """The aligner of a trained model directory (verifies every file): a :class:`VisualServoAligner`,
+    or for a cascade model set (:mod:`skilladapt.learning.cascade_set`) a :class:`CascadeAligner`
+    of its two members.
 
     ``fine``: end the servo with the fine model g (True) or use f alone (False); None follows the
     bundle's ``use_fine``, chosen at calibration (:func:`calibrate_confidence`), g when unset.
+    ``servo`` and ``fine`` apply to a cascade's inner (finishing) set.
     ``device``: where the networks run (:func:`skilladapt.learning.device.resolve_device`: ``"cpu"``,
     the default, ``"cuda"``, ``"auto"`` for CUDA when present)."""
     model_dir = Path(model_dir)
+    if is_cascade(model_dir):
+        m = read_cascade(model_dir)
+        kw: dict[str, Any] = {"object_name": object_name, "modality": modality, "device": device}
+        outer = load_servo_aligner(model_dir / OUTER, **kw)
+        inner = load_servo_aligner(model_dir / INNER, servo=servo, fine=fine, **kw)
+        if (outer.coarse.object_name, outer.coarse.spec.modality) != (
+            inner.coarse.object_name,
+            inner.coarse.spec.modality,
+        ):
+            raise CorruptStateError(
+                f"{model_dir}: the cascade's two model sets are for different objects or modalities"
+            )
+        return CascadeAligner(outer, inner, time_budget_s=m.time_budget_s, outer_budget_s=m.outer_budget_s)
+    return load_servo_aligner(
+        model_dir, object_name=object_name, modality=modality, servo=servo, fine=fine, device=device
+    )
+
+
+def load_servo_aligner(
+    model_dir: Path,
+    *,
+    object_name: str | None = None,
+    modality: str | None = None,
+    servo: ServoConfig | None = None,
+    fine: bool | None = None,
+    device: str | torch.device | None = None,
+) -> VisualServoAligner:
+    """The :class:`VisualServoAligner` of one trained model directory (not a cascade); the options
+    as :func:`load_aligner`'s."""
+    model_dir = Path(model_dir)
+    if is_cascade(model_dir):
+        raise InvalidInputError(f"{model_dir} is a cascade model set: load it with load_aligner")
     dev = resolve_device(device)
     bpath = model_dir / BUNDLE
     b = read_bundle(model_dir)

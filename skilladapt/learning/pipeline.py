@@ -6,7 +6,8 @@
     robot + camera --collect_object--> object dataset  (per object, reference grasp held)
     train_segmenters(object_ds, eef_ds, model_dir)     -> eef_segmenter, object_segmenter
     train_alignment(object_ds, model_dir)              -> f (coarse), g (fine), bundle.json
-    load_aligner(model_dir)                            -> VisualServoAligner (an Aligner)
+    load_aligner(model_dir)                            -> VisualServoAligner (an Aligner); of a
+                                                          cascade set, a CascadeAligner
 
     calibrate_confidence(model_dir, robot, camera)     -> confidence.json, the bundle's use_fine
 
@@ -50,6 +51,7 @@ from skilladapt.learning.checkpoint import remove_checkpoint
 from skilladapt.learning.collect import DEFAULT_FINE_SCALE, MoveFn, collect
 from skilladapt.learning.dataset import Dataset
 from skilladapt.learning.loader import load_aligner as load_aligner
+from skilladapt.learning.loader import load_servo_aligner as load_servo_aligner
 from skilladapt.learning.modelio import InputSpec
 from skilladapt.learning.presets import PRESETS as PRESETS
 from skilladapt.learning.presets import TINY_RANGES as TINY_RANGES

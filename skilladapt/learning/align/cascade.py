@@ -7,12 +7,13 @@ narrow ones are precise but cannot start from a grasp outside their range. A
 
 1. the *outer* (wide) aligner servos with its coarse model f alone, from the reference pose, until
    f's steps fall below its own switch tolerances (it has brought the grasp near the goal) or its
-   share of the budget (``outer_budget_s``) is spent; its answer is the *prior*;
+   share of the budget (``outer_budget_s``, robot seconds) is spent; its answer is the *prior*;
 2. the *inner* (narrow) aligner servos from ``R · prior`` with its own models (f then g as
    calibrated), its goal clip, divergence test and workspace centred on the prior
    (:meth:`VisualServoAligner.align`'s ``prior``): its models need the object's apparent
    displacement at the current pose, not the grasp change itself, inside their trained range. It
-   gets what is left of the total budget (``time_budget_s``), at most its own configured budget.
+   gets what is left of the total budget (``time_budget_s``), at most ``inner_budget_s`` (default:
+   its own configured budget).
 
 The answer is the inner aligner's, with its confidence. If the inner stage fails (an
 :class:`~skilladapt.errors.AlignmentError`: object lost, divergence) the outer stage's answer is
@@ -49,7 +50,8 @@ class CascadeAligner:
         inner: VisualServoAligner,
         *,
         time_budget_s: float = 5.0,
-        outer_budget_s: float = 3.0,
+        outer_budget_s: float = 2.0,
+        inner_budget_s: float | None = None,
     ) -> None:
         if not np.allclose(outer.R_world_eef, inner.R_world_eef, atol=1e-6):
             raise InvalidInputError(
@@ -80,8 +82,31 @@ class CascadeAligner:
         self.inner = inner
         self.time_budget_s = float(time_budget_s)
         self.outer_budget_s = float(outer_budget_s)
+        if inner_budget_s is not None and not (np.isfinite(inner_budget_s) and inner_budget_s > 0):
+            raise InvalidInputError(f"a cascade's inner_budget_s must be > 0 (or None); got {inner_budget_s}")
+        #: the inner stage's budget (default: its own configured one), cut to what the total leaves
+        self.inner_budget_s = float(inner.config.time_budget_s if inner_budget_s is None else inner_budget_s)
         self.R_world_eef = inner.R_world_eef.copy()
         self.camera_reference: Any = inner.camera_reference or outer.camera_reference
+
+    def with_time_budget(self, seconds: float) -> CascadeAligner:
+        """A copy with a total budget of ``seconds``, each stage's share scaled alike."""
+        if not (np.isfinite(seconds) and seconds > 0):
+            raise InvalidInputError(f"a servo time budget must be > 0 s; got {seconds}")
+        k = float(seconds) / self.time_budget_s
+        out = copy.copy(self)
+        out.time_budget_s, out.outer_budget_s, out.inner_budget_s = (
+            float(seconds),
+            self.outer_budget_s * k,
+            self.inner_budget_s * k,
+        )
+        out.outer = self.outer.with_time_budget(self.outer_budget_s * k)
+        return out
+
+    @property
+    def servo_models(self) -> str:
+        """What it servos with, for reports: the wide set's f, then the inner set's models."""
+        return f"wide f, then {self.inner.servo_models}"
 
     @property
     def correction_bounds(self) -> Any:
@@ -91,7 +116,7 @@ class CascadeAligner:
         t0 = robot.now()
         first = self.outer.align(robot, camera, start_offset=start_offset)
         used = robot.now() - t0
-        left = min(self.inner.config.time_budget_s, self.time_budget_s - used)
+        left = min(self.inner_budget_s, self.time_budget_s - used)
         info: dict[str, Any] = {
             "aligner": "cascade",
             "outer": {k: v for k, v in first.info.items() if k != "history"},

@@ -24,8 +24,9 @@ command at its current pose) and raises :class:`AlignmentError`.
 
 from __future__ import annotations
 
+import copy
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
@@ -33,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skilladapt.adaptation.aligner import Alignment
-from skilladapt.errors import AlignmentError, UnreachablePoseError
+from skilladapt.errors import AlignmentError, InvalidInputError, UnreachablePoseError
 from skilladapt.geometry import se3
 from skilladapt.learning.align.model import AlignmentModel
 from skilladapt.learning.align.variants import ServoModels as ServoModels  # re-exported
@@ -163,6 +164,14 @@ class VisualServoAligner:
         r = self.coarse.ranges
         s = 2.0 * self.config.clip_scale
         return CorrectionBounds(s * float(np.linalg.norm(r.translation_m)), s * float(np.linalg.norm(r.rotation_rad)))
+
+    def with_time_budget(self, seconds: float) -> VisualServoAligner:
+        """A copy that servos for ``seconds`` of robot time (the models are shared, not copied)."""
+        if not (np.isfinite(seconds) and seconds > 0):
+            raise InvalidInputError(f"a servo time budget must be > 0 s; got {seconds}")
+        out = copy.copy(self)
+        out.config = replace(self.config, time_budget_s=float(seconds))
+        return out
 
     # ---------------------------------------------------------------------------------------
     def _clip_to_range(self, X: F64, prior: F64 | None = None) -> F64:

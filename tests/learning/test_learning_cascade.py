@@ -1,0 +1,127 @@
+"""A cascade model set (skilladapt.learning.cascade_set): written, read back as a CascadeAligner, refused if broken."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.learning.align.cascade import CascadeAligner
+from skilladapt.learning.align.servo import VisualServoAligner
+from skilladapt.learning.cascade_set import (
+    CASCADE,
+    INNER,
+    OUTER,
+    cascade_models_dir,
+    cascade_ready,
+    ensure_cascade,
+    is_cascade,
+    read_cascade,
+    write_cascade,
+)
+from skilladapt.learning.loader import load_aligner, load_servo_aligner
+
+
+@pytest.fixture
+def members(tiny_models, tmp_path):
+    """Two members in the layout the caches use (<object>/<run>/models), copies of the tiny models."""
+    import shutil
+
+    src, _ = tiny_models
+    out = []
+    for run in ("rgb-wide-aaaa", "rgb-default-bbbb"):
+        d = tmp_path / "hammer" / run / "models"
+        shutil.copytree(src, d)
+        out.append(d)
+    return out
+
+
+def test_a_cascade_directory_loads_as_a_cascade_of_its_two_members(members):
+    outer, inner = members
+    dest = cascade_models_dir(outer, inner, "rgb")
+    assert dest.parent.parent == outer.parent.parent and dest.parent.name.startswith("rgb-cascade-")
+    assert not is_cascade(dest)
+    write_cascade(dest, outer, inner, time_budget_s=5.0, outer_budget_s=2.0)
+    assert is_cascade(dest) and cascade_ready(dest)
+    assert (dest / OUTER / "bundle.json").is_file() and (dest / INNER / "bundle.json").is_file()
+    al = load_aligner(dest)
+    assert isinstance(al, CascadeAligner)
+    assert (al.time_budget_s, al.outer_budget_s) == (5.0, 2.0)
+    assert al.outer.fine is None  # the outer stage runs f alone
+    np.testing.assert_allclose(al.R_world_eef, load_servo_aligner(inner).R_world_eef)
+    assert isinstance(load_aligner(inner), VisualServoAligner)  # a plain model dir is what it was
+    with pytest.raises(InvalidInputError, match="cascade"):
+        load_servo_aligner(dest)
+    half = al.with_time_budget(2.5)
+    assert (half.time_budget_s, half.outer_budget_s, half.outer.config.time_budget_s) == (2.5, 1.0, 1.0)
+    assert al.time_budget_s == 5.0  # a copy: the loaded one is unchanged
+
+
+def test_writing_again_copies_only_when_a_member_changed(members):
+    outer, inner = members
+    dest = cascade_models_dir(outer, inner, "rgb")
+    write_cascade(dest, outer, inner)
+    copied = dest / INNER / "bundle.json"
+    os.utime(copied, (1, 1))
+    write_cascade(dest, outer, inner)
+    assert copied.stat().st_mtime == 1, "an unchanged member was copied again"
+    # a recalibration changes the member's confidence.json: the copy is redone
+    (inner / "confidence.json").write_text(json.dumps({"recalibrated": True}))
+    write_cascade(dest, outer, inner)
+    assert copied.stat().st_mtime != 1
+    assert json.loads((dest / INNER / "confidence.json").read_text()) == {"recalibrated": True}
+
+
+def test_ensure_cascade_trains_the_wide_then_the_default_member(members):
+    outer, inner = members
+    asked = []
+
+    def train(preset):
+        asked.append(preset)
+        return {"wide": outer, "default": inner}[preset]
+
+    dest = ensure_cascade(train, "rgb")
+    assert asked == ["wide", "default"]
+    assert dest == cascade_models_dir(outer, inner, "rgb") and cascade_ready(dest)
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda d: d.update(outer_budget_s=6.0), "below time_budget_s"),
+        (lambda d: d.update(time_budget_s=float("nan")), "positive number"),
+        (lambda d: d.update(time_budget_s=True), "positive number"),
+        (lambda d: d.update(version=99), "version"),
+        (lambda d: d.update(format="something else"), "not a cascade manifest"),
+        (lambda d: d.update(members=["a", "b"]), "members"),
+    ],
+)
+def test_a_broken_manifest_is_refused_saying_what_is_wrong(members, edit, match):
+    outer, inner = members
+    dest = write_cascade(cascade_models_dir(outer, inner, "rgb"), outer, inner)
+    d = json.loads((dest / CASCADE).read_text())
+    edit(d)
+    (dest / CASCADE).write_text(json.dumps(d))
+    with pytest.raises(CorruptStateError, match=match):
+        read_cascade(dest)
+    with pytest.raises(CorruptStateError, match=match):
+        load_aligner(dest)
+    assert not cascade_ready(dest)
+
+
+def test_a_missing_member_or_bad_inputs_are_refused(members, tmp_path):
+    outer, inner = members
+    dest = write_cascade(cascade_models_dir(outer, inner, "rgb"), outer, inner)
+    (dest / OUTER / "bundle.json").unlink()
+    with pytest.raises(CorruptStateError, match="outer model set is missing"):
+        load_aligner(dest)
+    with pytest.raises(InvalidInputError, match="not a trained model directory"):
+        write_cascade(tmp_path / "c", tmp_path / "nothing", inner)
+    with pytest.raises(InvalidInputError, match="outer_budget_s"):
+        write_cascade(tmp_path / "c", outer, inner, time_budget_s=2.0, outer_budget_s=2.0)
+    # a rewrite repairs the broken copy
+    write_cascade(dest, outer, inner)
+    assert isinstance(load_aligner(dest), CascadeAligner)
