@@ -53,8 +53,3 @@ def cascade2(object_name: str, modality: str) -> Any:
 def cascade2_3(object_name: str, modality: str) -> Any:
     """The outer stage at most 2 s, the inner one all that is left (about 3 s)."""
     return _cascade(object_name, modality, 2.0, 3.0)
-
-
-def cascade1_4(object_name: str, modality: str) -> Any:
-    """The outer stage at most 1.5 s, the inner one all that is left (about 3.5 s)."""
-    return _cascade(object_name, modality, 1.5, 3.5)

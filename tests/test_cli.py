@@ -131,6 +131,20 @@ def test_align_without_models_says_how_to_train(user_rig, tmp_path, capsys):
     assert "skilladapt train --object box" in capsys.readouterr().out
 
 
+def test_the_cascade_preset_lives_beside_its_members_and_is_not_collected_as_one(user_rig, tmp_path, capsys):
+    from skilladapt.commands.learn import model_dir
+
+    rig = rigs.make_rig(f"{user_rig}:make", {})
+    d = model_dir(rig, "box", "rgb", "cascade", tmp_path)
+    assert d.parent.parent == model_dir(rig, "box", "rgb", "wide", tmp_path).parent.parent
+    assert d.parent.name.startswith("rgb-cascade-") and d.name == "models"
+    argv = ["--rig", f"{user_rig}:make", "--object", "box", "--models-root", str(tmp_path), "--preset", "cascade"]
+    assert cli.main(["align", *argv]) == 2
+    assert "skilladapt train --object box --modality rgb --preset cascade" in capsys.readouterr().out
+    assert cli.main(["collect", *argv]) == 2
+    assert "--preset wide and --preset default" in capsys.readouterr().err
+
+
 def _model_set(root, obj="box", modality="rgb", folder="rgb-tiny-0123abcd", calibrated=True):
     d = root / obj / folder / "models"
     d.mkdir(parents=True)
