@@ -326,12 +326,15 @@ def ensure_models(
     if preset == CASCADE_PRESET:  # two model sets in one directory (skilladapt.learning.cascade_set)
         if config is not None:
             raise InvalidInputError("the cascade preset trains the wide and default presets; it takes no config")
-        return ensure_cascade(
+        mdir = ensure_cascade(
             lambda p: ensure_models(
                 object_name, modality, preset=p, root=root, scene=scene, progress=progress, device=device
             ),
             modality,
         )
+        if not (mdir / pipeline.CONFIDENCE).exists():
+            _calibrate_cascade(mdir, object_name, modality, scene, device)
+        return mdir
     cfg, paths = _run_paths(object_name, modality, preset, root, config, scene)
     if models_ready(paths):
         _update_servo(paths.models, cfg)
@@ -572,6 +575,21 @@ def _finish(
         t["total_s"] = _total_s(t)
         atomic_write_json(paths.timings, t)
     _evaluate_segmentation(paths, object_name, scene)
+
+
+def _calibrate_cascade(mdir: Path, object_name: str, modality: str, scene: SceneConfig, device: str | None) -> None:
+    """The cascade's own confidence calibration on the simulated rig (timed into its timings.json)."""
+    world = _world(scene, object_name)
+    try:
+        seed = stream_seed("calibrate cascade", object_name, modality, scene.seed)
+        robot, camera = protocol_rig(
+            SimRobot(world, noise_seed=stream_seed("robot", seed)), SimCamera(world, modality, seed=seed)
+        )
+        t0 = time.perf_counter()
+        pipeline.calibrate_cascade(mdir, robot, camera, device=device)
+        atomic_write_json(mdir / "timings.json", {"calibrate_s": time.perf_counter() - t0})
+    finally:
+        world.close()
 
 
 def _evaluate_segmentation(paths: ModelPaths, object_name: str, scene: SceneConfig, n: int = 60) -> None:

@@ -137,6 +137,13 @@ def _calibrate(rig: Rig, mdir: Path, obj: str, modality: str, preset: str, devic
         pipeline.calibrate_confidence(mdir, st.robot, st.camera, n=n, **_device_kw(device))
 
 
+def _calibrate_cascade(rig: Rig, mdir: Path, obj: str, modality: str, device: str | None) -> None:
+    from skilladapt.learning import pipeline
+
+    with rig.station(obj, modality, "calibrate") as st:
+        pipeline.calibrate_cascade(mdir, st.robot, st.camera, **_device_kw(device))
+
+
 def ensure_models(
     rig: Rig, obj: str, modality: str, preset: str, root: Path, progress: bool, device: str | None = None
 ) -> Path:
@@ -145,7 +152,10 @@ def ensure_models(
     from skilladapt.learning import pipeline
 
     if preset == CASCADE_PRESET:
-        return ensure_cascade(lambda p: ensure_models(rig, obj, modality, p, root, progress, device), modality)
+        mdir = ensure_cascade(lambda p: ensure_models(rig, obj, modality, p, root, progress, device), modality)
+        if not (mdir / CONFIDENCE).exists():
+            _calibrate_cascade(rig, mdir, obj, modality, device)
+        return mdir
     f = getattr(rig, "ensure_models", None)
     if f is not None:
         return Path(f(obj, modality, preset, root, progress, **_device_kw(device)))
@@ -165,11 +175,12 @@ def recalibrate(
     rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
 ) -> None:
     """The confidence calibration again; the previous ``confidence.json`` is kept as ``confidence.prev.json``.
-    A cascade: each member is calibrated again, then copied into it again."""
+    A cascade: each member is calibrated again, copied into it again, then the cascade itself."""
     if preset == CASCADE_PRESET:
         for p in (OUTER_PRESET, INNER_PRESET):
             recalibrate(rig, model_dir(rig, obj, modality, p, root), obj, modality, p, root, device)
-        ensure_cascade(lambda p: model_dir(rig, obj, modality, p, root), modality)
+        ensure_cascade(lambda p: model_dir(rig, obj, modality, p, root), modality)  # copied again
+        _calibrate_cascade(rig, mdir, obj, modality, device)  # and the cascade itself
         return
     conf = mdir / CONFIDENCE
     if conf.exists():

@@ -10,9 +10,10 @@ import dataclasses
 import logging
 from pathlib import Path
 
-from skilladapt.errors import AlignmentError, CorruptStateError
+from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
 from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.learning.align.calibrate import emulated_alignments, fit_confidence, selection_score
+from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.variants import ServoModels
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, write_bundle
 from skilladapt.learning.confidence import ConfidenceModel
@@ -75,5 +76,68 @@ def calibrate_confidence(
     model.calibration["servo_models"] = chosen.value
     model.calibration["n_per_variant"] = n
     model.calibration["selection_scores"] = scores
+    model.save(model_dir / CONFIDENCE)
+    return model
+
+
+#: the share of the outer (wide) set's trained range a cascade's calibration draws its grasps from
+CASCADE_CALIBRATION_SCALE = 0.8
+
+
+def calibrate_cascade(
+    model_dir: Path,
+    robot: Robot,
+    camera: Camera,
+    *,
+    n: int = 48,
+    seed: int = 0,
+    strict: bool = False,
+    device: str | None = None,
+) -> ConfidenceModel:
+    """Calibrate a cascade model set's own confidence (``confidence.json`` at its top, which
+    :func:`load_aligner` gives the :class:`~skilladapt.learning.align.cascade.CascadeAligner`).
+
+    The members' calibrations draw grasps near the reference (±2.5 cm / ±15°), where the fingers
+    hide the object as in training; a cascade answers grasps up to the wide set's range, and its
+    signals there (the reference-mask overlap above all) look worse on right answers. This runs the
+    same self-supervised procedure (:func:`calibrate_confidence`) on the whole cascade, with ``n``
+    emulated grasps drawn from :data:`CASCADE_CALIBRATION_SCALE` × the outer set's trained range.
+    The object must be held at its reference grasp. Failure handling as :func:`calibrate_confidence`."""
+    from skilladapt.learning.cascade_set import INNER, is_cascade
+    from skilladapt.learning.loader import load_aligner
+
+    model_dir = Path(model_dir)
+    if not is_cascade(model_dir):
+        raise InvalidInputError(f"{model_dir} is not a cascade model set (no cascade.json)")
+    bundle = read_bundle(model_dir / INNER)
+    try:
+        symmetry = Symmetry.from_json(bundle.symmetry)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CorruptStateError(f"{model_dir / INNER / BUNDLE}: malformed symmetry ({type(e).__name__}: {e})") from e
+    aligner = load_aligner(model_dir, device=device)
+    if not isinstance(aligner, CascadeAligner):  # is_cascade said it is one
+        raise CorruptStateError(f"{model_dir}: did not load as a cascade")
+    r = aligner.outer.coarse.ranges.scaled(CASCADE_CALIBRATION_SCALE)
+    records = emulated_alignments(
+        aligner,
+        robot,
+        camera,
+        n=n,
+        seed=seed,
+        translation_m=r.translation_m,
+        rotation_rad=r.rotation_rad,
+        symmetry=symmetry,
+    )
+    try:
+        model = fit_confidence(records)
+    except AlignmentError as e:
+        if strict:
+            raise
+        log.warning("confidence calibration of the cascade %s failed: %s", model_dir, e)
+        model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
+    model.calibration["records"] = records  # kept either way: what a failed calibration saw
+    model.calibration["servo_models"] = aligner.servo_models
+    model.calibration["n_per_variant"] = n
+    model.calibration["grasp_range"] = {"translation_m": list(r.translation_m), "rotation_rad": list(r.rotation_rad)}
     model.save(model_dir / CONFIDENCE)
     return model

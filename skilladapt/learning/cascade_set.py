@@ -3,6 +3,7 @@
 ::
 
     cascade.json        format, version, the servo budgets, a fingerprint of each member
+    confidence.json     the cascade's own confidence calibration (calibrate_cascade; optional)
     outer/              a complete model directory (bundle.json, ...) of the ``wide`` preset
     inner/              a complete model directory of the ``default`` preset
 
@@ -14,7 +15,8 @@ shipped), and ``cascade.json`` names no path at all, so nothing in it can point 
 manifest is written last, atomically: a directory without it is not a cascade, and a copy cut
 short by a crash is redone. :func:`write_cascade` skips the copy when the members' fingerprints
 (their ``bundle.json`` and ``confidence.json`` bytes) match, and redoes it when a member was
-retrained or recalibrated.
+retrained or recalibrated (and then drops the cascade's own calibration, which was of the old
+members).
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from skilladapt.errors import CorruptStateError, InvalidInputError, SkillAdaptEr
 from skilladapt.io import MAX_JSON_BYTES, atomic_write_json, read_bytes, read_json
 
 CASCADE = "cascade.json"
+#: the cascade's own confidence calibration (skilladapt.learning.calibration.calibrate_cascade)
+CONFIDENCE = "confidence.json"
 OUTER = "outer"
 INNER = "inner"
 #: the preset name that trains both members and writes the cascade (not a pipeline config)
@@ -164,6 +168,7 @@ def write_cascade(
             return dest
     dest.mkdir(parents=True, exist_ok=True)
     (dest / CASCADE).unlink(missing_ok=True)  # not a cascade until both copies are whole
+    (dest / CONFIDENCE).unlink(missing_ok=True)  # the cascade's own calibration was of the old members
     _copy_member(Path(outer_models), dest / OUTER)
     _copy_member(Path(inner_models), dest / INNER)
     atomic_write_json(dest / CASCADE, want.to_json())

@@ -69,7 +69,13 @@ def load_aligner(
             raise CorruptStateError(
                 f"{model_dir}: the cascade's two model sets are for different objects or modalities"
             )
-        return CascadeAligner(outer, inner, time_budget_s=m.time_budget_s, outer_budget_s=m.outer_budget_s)
+        return CascadeAligner(
+            outer,
+            inner,
+            time_budget_s=m.time_budget_s,
+            outer_budget_s=m.outer_budget_s,
+            confidence_model=_confidence(model_dir),
+        )
     return load_servo_aligner(
         model_dir, object_name=object_name, modality=modality, servo=servo, fine=fine, device=device
     )
@@ -123,13 +129,7 @@ def load_servo_aligner(
     se3.check_rigid(f.R_world_eef, "R_world_eef")
     eef_ref = load_mask(model_dir / EEF_REFERENCE_MASK, seg.spec.resolution)
     obj_ref = load_mask(model_dir / OBJECT_REFERENCE_MASK, seg.spec.resolution)
-    conf = None
-    cpath = model_dir / CONFIDENCE
-    if cpath.exists() or cpath.is_symlink():
-        d = read_json(cpath, MAX_JSON_BYTES, "confidence model")
-        if not isinstance(d, dict):
-            raise CorruptStateError(f"{cpath} is not a confidence model (not a JSON object)")
-        conf = ConfidenceModel.from_json(d, str(cpath))
+    conf = _confidence(model_dir)
     aligner = VisualServoAligner(
         seg,
         f,
@@ -148,3 +148,14 @@ def load_servo_aligner(
 
         aligner.camera_reference = CameraReference.load(model_dir / CAMERA_REFERENCE)
     return aligner
+
+
+def _confidence(model_dir: Path) -> ConfidenceModel | None:
+    """The calibrated confidence model of a model (or cascade) directory, None if uncalibrated."""
+    cpath = model_dir / CONFIDENCE
+    if not (cpath.exists() or cpath.is_symlink()):
+        return None
+    d = read_json(cpath, MAX_JSON_BYTES, "confidence model")
+    if not isinstance(d, dict):
+        raise CorruptStateError(f"{cpath} is not a confidence model (not a JSON object)")
+    return ConfidenceModel.from_json(d, str(cpath))

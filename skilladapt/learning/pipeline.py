@@ -46,6 +46,7 @@ from skilladapt.learning.bundle import bundle_complete as bundle_complete
 from skilladapt.learning.bundle import read_bundle as read_bundle
 from skilladapt.learning.bundle import save_mask as save_mask
 from skilladapt.learning.bundle import write_bundle as write_bundle
+from skilladapt.learning.calibration import calibrate_cascade as calibrate_cascade
 from skilladapt.learning.calibration import calibrate_confidence as calibrate_confidence
 from skilladapt.learning.checkpoint import remove_checkpoint
 from skilladapt.learning.collect import DEFAULT_FINE_SCALE, MoveFn, collect

@@ -125,3 +125,33 @@ def test_a_missing_member_or_bad_inputs_are_refused(members, tmp_path):
     # a rewrite repairs the broken copy
     write_cascade(dest, outer, inner)
     assert isinstance(load_aligner(dest), CascadeAligner)
+
+
+def test_a_cascade_is_calibrated_on_its_own_over_the_wide_range_and_scores_with_it(members):
+    import synthetic_rig as sr
+
+    from skilladapt.learning.calibration import CASCADE_CALIBRATION_SCALE, calibrate_cascade
+
+    outer, inner = members
+    dest = write_cascade(cascade_models_dir(outer, inner, "rgb"), outer, inner)
+    with pytest.raises(InvalidInputError, match="not a cascade"):
+        calibrate_cascade(inner, *sr.make_rig(), n=3)
+    robot, camera = sr.make_rig()
+    model = calibrate_cascade(dest, robot, camera, n=6)
+    assert (dest / "confidence.json").is_file()
+    wide = load_servo_aligner(outer).coarse.ranges.scaled(CASCADE_CALIBRATION_SCALE)
+    np.testing.assert_allclose(model.calibration["grasp_range"]["rotation_rad"], wide.rotation_rad)
+    assert len([r for r in model.calibration["records"] if not r.get("reference")]) == 6
+    al = load_aligner(dest)
+    assert isinstance(al, CascadeAligner) and al.confidence_model is not None
+    assert al.confidence_model.source == model.source
+    a = al.align(*sr.make_rig())
+    if "inner_failure" not in a.info:  # the inner answer is judged by the cascade's calibration
+        assert a.info["confidence_model"] == model.source
+    # a member changed: the copy is redone and the cascade's calibration, of the old members, dropped
+    from skilladapt.learning.confidence import ConfidenceModel
+
+    ConfidenceModel(source="recalibrated").save(inner / "confidence.json")
+    write_cascade(dest, outer, inner)
+    assert not (dest / "confidence.json").exists()
+    assert load_aligner(dest).confidence_model is None

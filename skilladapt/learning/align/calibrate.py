@@ -32,6 +32,7 @@ from skilladapt.errors import AlignmentError, InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.geometry.metrics import transform_error
 from skilladapt.geometry.symmetry import Symmetry
+from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.servo import VisualServoAligner
 from skilladapt.learning.confidence import BAD_DEG, BAD_MM, ConfidenceModel, calibrate, is_bad
 from skilladapt.learning.emulate import DisplacedRobot
@@ -44,7 +45,7 @@ CALIBRATION_ROTATION_RAD = tuple(float(np.deg2rad(a)) for a in (15.0, 15.0, 5.0)
 
 
 def emulated_alignments(
-    aligner: VisualServoAligner,
+    aligner: VisualServoAligner | CascadeAligner,
     robot: Robot,
     camera: Camera,
     *,

@@ -15,7 +15,9 @@ narrow ones are precise but cannot start from a grasp outside their range. A
    gets what is left of the total budget (``time_budget_s``), at most ``inner_budget_s`` (default:
    its own configured budget).
 
-The answer is the inner aligner's, with its confidence. If the inner stage fails (an
+The answer is the inner aligner's, with its confidence, judged by the cascade's own calibration
+when it has one (:func:`skilladapt.learning.calibration.calibrate_cascade`: the members' are
+calibrated on grasps near the reference only). If the inner stage fails (an
 :class:`~skilladapt.errors.AlignmentError`: object lost, divergence) the outer stage's answer is
 returned, with the failure in ``info["inner_failure"]``; an outer failure is raised as it is.
 """
@@ -31,6 +33,7 @@ import numpy as np
 from skilladapt.adaptation.aligner import Alignment
 from skilladapt.errors import AlignmentError, InvalidInputError
 from skilladapt.learning.align.servo import VisualServoAligner
+from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.protocols import Camera, Robot
 
 
@@ -52,6 +55,7 @@ class CascadeAligner:
         time_budget_s: float = 5.0,
         outer_budget_s: float = 2.0,
         inner_budget_s: float | None = None,
+        confidence_model: ConfidenceModel | None = None,
     ) -> None:
         if not np.allclose(outer.R_world_eef, inner.R_world_eef, atol=1e-6):
             raise InvalidInputError(
@@ -86,6 +90,8 @@ class CascadeAligner:
             raise InvalidInputError(f"a cascade's inner_budget_s must be > 0 (or None); got {inner_budget_s}")
         #: the inner stage's budget (default: its own configured one), cut to what the total leaves
         self.inner_budget_s = float(inner.config.time_budget_s if inner_budget_s is None else inner_budget_s)
+        #: the cascade's own calibration (``calibrate_cascade``); None: the inner set's scores stand
+        self.confidence_model = confidence_model
         self.R_world_eef = inner.R_world_eef.copy()
         self.camera_reference: Any = inner.camera_reference or outer.camera_reference
 
@@ -134,4 +140,9 @@ class CascadeAligner:
             return Alignment(first.X_eef, first.confidence, {**first.info, **info})
         out = {**second.info, **info}
         out["robot_seconds"] = round(robot.now() - t0, 4)
-        return Alignment(second.X_eef, second.confidence, out)
+        conf = second.confidence
+        if self.confidence_model is not None:  # the same signals, judged by the cascade's calibration
+            signals = second.info.get("signals", {})
+            conf, out["flags"] = self.confidence_model.score(signals if isinstance(signals, dict) else {})
+            out["confidence_model"] = self.confidence_model.source
+        return Alignment(second.X_eef, conf, out)
