@@ -157,6 +157,28 @@ def _model_set(root, obj="box", modality="rgb", folder="rgb-tiny-0123abcd", cali
     return d
 
 
+def test_a_cascade_is_listed_shown_and_exported_as_one_model_set(tmp_path, capsys):
+    from skilladapt.learning.cascade_set import cascade_models_dir, write_cascade
+
+    root = tmp_path / "models"
+    outer = _model_set(root, folder="rgb-wide-0123abcd")
+    inner = _model_set(root, folder="rgb-default-4567abcd")
+    dest = write_cascade(cascade_models_dir(outer, inner, "rgb"), outer, inner)
+    found = models.find(root)
+    assert sorted(m.preset for m in found) == ["cascade", "default", "wide"]  # members not listed twice
+    c = next(m for m in found if m.preset == "cascade")
+    assert c.path == dest and c.object == "box" and not c.complete and not c.calibrated  # its own: none yet
+    (dest / "confidence.json").write_text(json.dumps({"source": "calibrated", "calibration": {}}))
+    assert models.select(root, "box:rgb:cascade").complete
+    assert cli.main(["models", "show", "box:rgb:cascade", "--models-root", str(root)]) == 0
+    assert "a cascade" in capsys.readouterr().out
+    out = models.export(models.select(root, "box:rgb:cascade"), tmp_path / "exported")
+    assert (out / "cascade.json").is_file() and (out / "inner" / "bundle.json").is_file()
+    assert not (out / "outer" / "f.ckpt.json").exists()  # checkpoints left out, members included
+    with tarfile.open(models.export(models.select(root, "box:rgb:cascade"), tmp_path / "c.tar.gz")) as tar:
+        assert "box-rgb-cascade/outer/f.safetensors" in tar.getnames()
+
+
 def test_models_list_show_and_export(tmp_path, capsys):
     root = tmp_path / "models"
     done = _model_set(root)

@@ -21,6 +21,7 @@ from typing import Any
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
+from skilladapt.learning.cascade_set import CASCADE_PRESET, INNER, OUTER, cascade_ready, is_cascade, read_cascade
 
 #: files a model set does not need on the robot (training checkpoints, superseded files, partial writes)
 _LEFT_OUT = (".ckpt.", ".prev", ".tmp", ".part")
@@ -67,8 +68,23 @@ def _calibrated(conf: Path) -> bool:
     return not (isinstance(cal, dict) and cal.get("failed"))
 
 
+def _describe_cascade(path: Path) -> ModelSet:
+    """A cascade model set as one entry: the inner member's object and modality, preset ``cascade``;
+    complete when both members are and the cascade's own confidence is calibrated."""
+    try:
+        read_cascade(path)
+        b = read_bundle(path / INNER)
+    except SkillAdaptError as exc:
+        return ModelSet(path, "?", "?", CASCADE_PRESET, False, False, 0, error=str(exc))
+    calibrated = _calibrated(path / CONFIDENCE)
+    size = _size(path) + _size(path / OUTER) + _size(path / INNER)
+    return ModelSet(path, b.object, b.modality, CASCADE_PRESET, cascade_ready(path) and calibrated, calibrated, size)
+
+
 def describe(path: Path) -> ModelSet:
     path = Path(path)
+    if is_cascade(path):
+        return _describe_cascade(path)
     try:
         b = read_bundle(path)
     except SkillAdaptError as exc:
@@ -90,16 +106,19 @@ def find(root: Path) -> list[ModelSet]:
     root = Path(root)
     if not root.is_dir():
         return []
-    found = [describe(b.parent) for b in root.rglob(BUNDLE) if ".tmp" not in b.parent.as_posix()]
+    dirs = {b.parent for b in root.rglob(BUNDLE) if ".tmp" not in b.parent.as_posix()}
+    # a cascade's members are listed as the cascade (its cascade.json is one folder up)
+    dirs = {d.parent if d.name in (OUTER, INNER) and is_cascade(d.parent) else d for d in dirs}
+    found = [describe(d) for d in dirs]
     return sorted(found, key=lambda m: (m.object, m.modality, m.preset, str(m.path)))
 
 
 def select(root: Path, model: str) -> ModelSet:
     """A model set by path, or by ``OBJECT[:MODALITY[:PRESET]]`` (the one complete match under ``root``)."""
     p = Path(model)
-    if (p / BUNDLE).exists():
+    if (p / BUNDLE).exists() or is_cascade(p):
         return describe(p)
-    if (p / "models" / BUNDLE).exists():
+    if (p / "models" / BUNDLE).exists() or is_cascade(p / "models"):
         return describe(p / "models")
     want = model.split(":")
     if len(want) > 3:
@@ -150,6 +169,18 @@ def cmd_show(args: argparse.Namespace) -> int:
     if m.error:
         print(f"{m.path}: {m.error}")
         return 2
+    if is_cascade(m.path):
+        man = read_cascade(m.path)
+        print(f"{m.path}")
+        print(f"object {m.object}, modality {m.modality}, a cascade; complete: {'yes' if m.complete else 'no'}")
+        print(
+            f"  servo budget {man.time_budget_s} s, of which the outer ({OUTER}/) stage at most {man.outer_budget_s} s"
+        )
+        conf = m.path / CONFIDENCE
+        if conf.exists():
+            print(f"  confidence: {json.loads(conf.read_text()).get('source')}")
+        print(f"members: {m.path / OUTER}, {m.path / INNER} (skilladapt models show on each)")
+        return 0
     bundle = read_bundle(m.path)
     b = bundle.to_json()
     if args.json:
@@ -174,9 +205,12 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def _files(path: Path) -> list[Path]:
+    """The files to ship, relative to ``path`` (a cascade's members' too, under ``outer/``, ``inner/``)."""
+    folders = [Path(".")] + ([Path(OUTER), Path(INNER)] if is_cascade(path) else [])
     return [
-        f
-        for f in sorted(path.iterdir())
+        rel / f.name
+        for rel in folders
+        for f in sorted((path / rel).iterdir())
         if f.is_file() and not f.is_symlink() and not any(s in f.name for s in _LEFT_OUT)
     ]
 
@@ -199,7 +233,7 @@ def export(m: ModelSet, dest: Path, *, force: bool = False) -> Path:
         tmp = dest.with_name(dest.name + ".part")
         with tarfile.open(tmp, "w:gz") as tar:
             for f in files:
-                tar.add(f, arcname=f"{name}/{f.name}", recursive=False)
+                tar.add(m.path / f, arcname=f"{name}/{f.as_posix()}", recursive=False)
         tmp.replace(dest)
         return dest
     if dest.exists():
@@ -208,7 +242,8 @@ def export(m: ModelSet, dest: Path, *, force: bool = False) -> Path:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     for f in files:
-        shutil.copy2(f, tmp / f.name)
+        (tmp / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(m.path / f, tmp / f)
     tmp.rename(dest)
     return dest
 
