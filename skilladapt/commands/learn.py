@@ -327,6 +327,8 @@ def train(rig: Rig, args: argparse.Namespace) -> int:
         for member, preset in ((OUTER, OUTER_PRESET), (INNER, INNER_PRESET)):
             print(f"[{member}: {preset}]")
             _train_report(rig, mdir / member)
+        own = json.loads((mdir / CONFIDENCE).read_text()) if (mdir / CONFIDENCE).exists() else {}
+        print(f"the cascade's own confidence: {own.get('source', 'not calibrated')}")
         return 0
     print(f"models: {mdir}")
     _train_report(rig, mdir)
@@ -447,7 +449,10 @@ def calibrate(rig: Rig, args: argparse.Namespace) -> int:
         print(f"{obj} {args.modality} ({preset}): before: {before}  after: {after}")
         print(f"models: {d} (the previous calibration kept as {PREV_CONFIDENCE})")
     if args.preset == CASCADE_PRESET:
-        print(f"cascade: {mdir} (both members copied in again)")
+        print(
+            f"cascade: {mdir} (both members copied in again); its own calibration: "
+            f"{_calibration_summary(mdir / CONFIDENCE)}"
+        )
     return 0
 
 
