@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from pathlib import Path
+from typing import Any
 
 from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
 from skilladapt.geometry.symmetry import Symmetry
@@ -49,10 +50,7 @@ def calibrate_confidence(
     model_dir = Path(model_dir)
     bpath = model_dir / BUNDLE
     bundle = read_bundle(model_dir)
-    try:
-        symmetry = Symmetry.from_json(bundle.symmetry)
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise CorruptStateError(f"{bpath}: malformed symmetry ({type(e).__name__}: {e})") from e
+    symmetry = _symmetry(bundle, bpath)
     full = load_servo_aligner(model_dir, fine=True, device=device)
     variants = (
         {ServoModels.F_G: full, ServoModels.F: load_servo_aligner(model_dir, fine=False, device=device)}
@@ -65,19 +63,34 @@ def calibrate_confidence(
     if bundle.fine:
         write_bundle(model_dir, dataclasses.replace(bundle, use_fine=chosen is ServoModels.F_G))
     records = runs[chosen]
-    try:
-        model = fit_confidence(records)
+    model = _fit(records, f"{model_dir}", strict)
+    if not model.calibration.get("failed"):
         model.calibration["records"] = records
-    except AlignmentError as e:
-        if strict:
-            raise
-        log.warning("confidence calibration of %s failed: %s", model_dir, e)
-        model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
     model.calibration["servo_models"] = chosen.value
     model.calibration["n_per_variant"] = n
     model.calibration["selection_scores"] = scores
     model.save(model_dir / CONFIDENCE)
     return model
+
+
+def _symmetry(bundle: Any, where: Path) -> Symmetry | None:
+    """The bundle's declared symmetry; a malformed one is :class:`CorruptStateError`."""
+    try:
+        return Symmetry.from_json(bundle.symmetry)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CorruptStateError(f"{where}: malformed symmetry ({type(e).__name__}: {e})") from e
+
+
+def _fit(records: list[dict[str, Any]], what: str, strict: bool) -> ConfidenceModel:
+    """Thresholds from the records, or (too few right, and not ``strict``) the uncalibrated
+    defaults saying why, logged."""
+    try:
+        return fit_confidence(records)
+    except AlignmentError as e:
+        if strict:
+            raise
+        log.warning("confidence calibration of %s failed: %s", what, e)
+        return ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
 
 
 #: the share of the outer (wide) set's trained range a cascade's calibration draws its grasps from
@@ -109,11 +122,7 @@ def calibrate_cascade(
     model_dir = Path(model_dir)
     if not is_cascade(model_dir):
         raise InvalidInputError(f"{model_dir} is not a cascade model set (no cascade.json)")
-    bundle = read_bundle(model_dir / INNER)
-    try:
-        symmetry = Symmetry.from_json(bundle.symmetry)
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise CorruptStateError(f"{model_dir / INNER / BUNDLE}: malformed symmetry ({type(e).__name__}: {e})") from e
+    symmetry = _symmetry(read_bundle(model_dir / INNER), model_dir / INNER / BUNDLE)
     aligner = load_aligner(model_dir, device=device)
     if not isinstance(aligner, CascadeAligner):  # is_cascade said it is one
         raise CorruptStateError(f"{model_dir}: did not load as a cascade")
@@ -128,13 +137,7 @@ def calibrate_cascade(
         rotation_rad=r.rotation_rad,
         symmetry=symmetry,
     )
-    try:
-        model = fit_confidence(records)
-    except AlignmentError as e:
-        if strict:
-            raise
-        log.warning("confidence calibration of the cascade %s failed: %s", model_dir, e)
-        model = ConfidenceModel(source=f"UNCALIBRATED: calibration failed ({e})", calibration={"failed": True})
+    model = _fit(records, f"the cascade {model_dir}", strict)
     model.calibration["records"] = records  # kept either way: what a failed calibration saw
     model.calibration["servo_models"] = aligner.servo_models
     model.calibration["n_per_variant"] = n

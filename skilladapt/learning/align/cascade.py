@@ -68,21 +68,12 @@ class CascadeAligner:
             )
         oc = outer.config
         # f alone, done once its steps are as small as the point where it would hand over to g
-        outer_cfg = replace(
+        # (a shallow copy: the models, masks and camera reference are shared with ``outer``)
+        self.outer = copy.copy(outer)
+        self.outer.fine = None
+        self.outer.config = replace(
             oc, time_budget_s=float(outer_budget_s), tol_m=oc.switch_tol_m, tol_rad=oc.switch_tol_rad, dither=0
         )
-        self.outer = VisualServoAligner(
-            outer.segmenter,
-            outer.coarse,
-            None,
-            outer_cfg,
-            reference_area_px=outer.reference_area_px,
-            eef_reference_mask=outer.eef_reference_mask,
-            object_reference_mask=outer.object_reference_mask,
-            confidence_model=outer.confidence_model,
-            reference_depth_m=outer.reference_depth_m,
-        )
-        self.outer.camera_reference = outer.camera_reference
         self.inner = inner
         self.time_budget_s = float(time_budget_s)
         self.outer_budget_s = float(outer_budget_s)
@@ -130,11 +121,9 @@ class CascadeAligner:
         if left <= 0:
             info["inner_failure"] = "no time left after the outer stage"
             return Alignment(first.X_eef, first.confidence, {**first.info, **info})
-        # a shallow copy with the time left (the shared aligner is never mutated: thread-safe)
-        inner = copy.copy(self.inner)
-        inner.config = replace(self.inner.config, time_budget_s=float(left))
+        # a copy with the time left (the shared aligner is never mutated: thread-safe)
         try:
-            second = inner.align(robot, camera, prior=first.X_eef)
+            second = self.inner.with_time_budget(float(left)).align(robot, camera, prior=first.X_eef)
         except AlignmentError as e:
             info["inner_failure"] = str(e)
             return Alignment(first.X_eef, first.confidence, {**first.info, **info})
