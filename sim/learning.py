@@ -39,6 +39,7 @@ from skilladapt.geometry import se3
 from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.io import atomic_write_json
 from skilladapt.learning import pipeline
+from skilladapt.learning.augment import hash_view
 from skilladapt.learning.bundle import BUNDLE, bundle_member, read_bundle, write_bundle
 from skilladapt.learning.cascade_set import CASCADE_PRESET, INNER, ensure_cascade, is_cascade
 from skilladapt.protocols import Frame
@@ -161,8 +162,11 @@ def config_hash(config: pipeline.PipelineConfig | dict[str, Any], modality: str 
         d.pop("depth_window_m", None)  # depth normalisation: nothing an RGB model learns from
     d.pop("calibration_n", None)  # how the confidence is calibrated after training: not what is learned
     d.pop("servo", None)  # applied when the models are loaded (ensure_models updates the bundle's copy)
-    d.get("coarse", {}).pop("budget_s", None)  # a budget only caps time: not what is learned
-    d.get("fine", {}).pop("budget_s", None)
+    for role in ("coarse", "fine"):
+        train = d.get(role, {})
+        train.pop("budget_s", None)  # a budget only caps time: not what is learned
+        if isinstance(train.get("augment"), dict):
+            train["augment"] = hash_view(train["augment"])
     d.get("segmenter", {}).pop("budget_s", None)
     return hashlib.sha256(json.dumps([d, modality], sort_keys=True).encode()).hexdigest()[:8]
 

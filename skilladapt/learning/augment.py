@@ -4,7 +4,9 @@ For a batch of crops ``x`` (n, C, s, s) with object masks ``m`` (n, s, s) from t
 segmenter and the EEF's mask at the reference pose ``e`` (s, s):
 
 1. **EEF occlusion at the reference pose**: the object is kept only where ``m & ~e``: what the
-   fingers will hide at test time (the EEF sits at the reference pose there) is hidden now.
+   fingers will hide at test time (the EEF sits at the reference pose there) is hidden now. Some
+   masks are shifted (the EEF is elsewhere while servoing) and, opt-in, rotated (at a grasp turned
+   about the closing axis the fingers cross the object at another angle).
 2. **Background replacement**: everything else becomes a random background, so the network ignores
    whatever shows up where the object was occluded during collection. Backgrounds are procedural
    (value noise, gradients, random shapes, colour textures) or crops of the user's photos
@@ -23,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -46,6 +49,27 @@ class AugmentConfig:
     p_depth_dropout: float = 0.05
     p_occlusion_jitter: float = 0.6  # shift the reference EEF mask ...
     occlusion_shift_frac: float = 0.15  # ... by up to this fraction of the crop
+    #: rotate the reference EEF mask about its centroid (before the shift) by up to
+    #: ``occlusion_rotate_deg``: at a grasp turned about the closing axis the fingers cross the object
+    #: at another angle than in any training image. Opt-in (0: off; see :func:`hash_view`)
+    p_occlusion_rotate: float = 0.0
+    occlusion_rotate_deg: float = 90.0
+
+
+#: options added after models were trained without them, each with the values that mean "off": an
+#: option that is off is left out of the hashes, so those models keep their caches and checkpoints
+_OPT_IN_OFF: tuple[dict[str, float], ...] = ({"p_occlusion_rotate": 0.0, "occlusion_rotate_deg": 90.0},)
+
+
+def hash_view(augment: dict[str, Any]) -> dict[str, Any]:
+    """``augment`` (an :class:`AugmentConfig` as a dict) as the caches hash it: an opt-in option that
+    is off, with its parameters at their defaults, is dropped (it hashes as before it existed)."""
+    out = dict(augment)
+    for off in _OPT_IN_OFF:
+        if all(out.get(k) == v for k, v in off.items()):
+            for k in off:
+                out.pop(k, None)
+    return out
 
 
 def procedural_backgrounds(n: int, size: int, seed: int = 0) -> NDArray[np.float32]:
@@ -158,6 +182,32 @@ def _shift(mask: torch.Tensor, g: torch.Generator, p: float, max_frac: float) ->
     return out
 
 
+def _rotate(mask: torch.Tensor, g: torch.Generator, p: float, max_deg: float) -> torch.Tensor:
+    """Rotate some masks (n, 1, s, s) about their centroids by up to ±``max_deg`` (nearest pixel)."""
+    if p <= 0.0:
+        return mask  # no draws: the stream (and so the models) stay as without the option
+    n, s = mask.shape[0], mask.shape[-1]
+    pick = torch.rand(n, generator=g) < p
+    ang = (torch.rand(n, generator=g) * 2 - 1) * math.radians(max_deg) * pick.float()
+    # affine_grid's normalised coordinates, pixel centres at (2i + 1) / s - 1 (align_corners=False)
+    coords = (torch.arange(s, dtype=torch.float32) * 2 + 1) / s - 1
+    w = mask[:, 0].float()
+    total = w.sum((1, 2)).clamp_min(1e-6)
+    cy = (w.sum(2) * coords).sum(1) / total
+    cx = (w.sum(1) * coords).sum(1) / total
+    c, sn = torch.cos(ang), torch.sin(ang)
+    # output pixel q samples the input at A q + b, with A a rotation and b = centre - A centre
+    theta = torch.stack(
+        [
+            torch.stack([c, -sn, cx - (c * cx - sn * cy)], dim=1),
+            torch.stack([sn, c, cy - (sn * cx + c * cy)], dim=1),
+        ],
+        dim=1,
+    )
+    grid = F.affine_grid(theta, [n, 1, s, s], align_corners=False)
+    return F.grid_sample(mask.float(), grid, mode="nearest", padding_mode="zeros", align_corners=False)
+
+
 def augment_batch(
     x: torch.Tensor,
     obj_mask: torch.Tensor,
@@ -171,6 +221,7 @@ def augment_batch(
     ``obj_mask`` (n, s, s) bool/float, ``eef_ref_mask`` (s, s), ``backgrounds`` (m, 3, s, s)."""
     n, C, s, _ = x.shape
     e = eef_ref_mask.float().view(1, 1, s, s).expand(n, 1, s, s)
+    e = _rotate(e, g, cfg.p_occlusion_rotate, cfg.occlusion_rotate_deg)
     e = _shift(e, g, cfg.p_occlusion_jitter, cfg.occlusion_shift_frac)
     vis = obj_mask.float().view(n, 1, s, s) * (1 - e)
     parts = []

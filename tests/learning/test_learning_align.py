@@ -53,6 +53,42 @@ def test_augmentation_occludes_replaces_background_and_jitters(tmp_path):
     assert photos.shape[1:] == (3, 16, 16)
 
 
+def test_occlusion_rotation_turns_the_reference_eef_mask_about_its_centroid():
+    from skilladapt.learning.augment import _rotate
+
+    m = torch.zeros(1, 1, 33, 33)
+    m[0, 0, 15:18, 6:27] = 1.0  # a horizontal bar through the centre, 3 x 21 px
+    g = torch.Generator().manual_seed(0)
+    assert torch.equal(_rotate(m, g, 0.0, 90.0), m)
+    assert torch.equal(g.get_state(), torch.Generator().manual_seed(0).get_state())  # off: no draws
+    turned = _rotate(m.repeat(64, 1, 1, 1), g, 1.0, 90.0)
+    ys, xs = torch.meshgrid(torch.arange(33.0), torch.arange(33.0), indexing="ij")
+    area = turned.sum((1, 2, 3))
+    assert ((area - 63).abs() <= 12).all()  # nearest-pixel rotation keeps the area
+    cy = (turned[:, 0] * ys).sum((1, 2)) / area
+    cx = (turned[:, 0] * xs).sum((1, 2)) / area
+    assert ((cy - 16).abs() < 1.0).all() and ((cx - 16).abs() < 1.0).all()  # about the centroid
+    # the bar's direction: second moments; angles spread over ±90°, so many bars end up steep
+    vy = (turned[:, 0] * (ys - 16) ** 2).sum((1, 2)) / area
+    vx = (turned[:, 0] * (xs - 16) ** 2).sum((1, 2)) / area
+    assert (vy > vx).float().mean() > 0.3 and (vx > vy).float().mean() > 0.3
+
+
+def test_an_opt_in_augmentation_that_is_off_hashes_as_before_it_existed():
+    from dataclasses import asdict
+
+    from skilladapt.learning.augment import hash_view
+
+    off = asdict(AugmentConfig())
+    assert "p_occlusion_rotate" not in hash_view(off) and "occlusion_rotate_deg" not in hash_view(off)
+    assert hash_view(off) == {k: v for k, v in off.items() if k not in ("p_occlusion_rotate", "occlusion_rotate_deg")}
+    on = asdict(AugmentConfig(p_occlusion_rotate=0.5))
+    assert hash_view(on) == on
+    a = AlignTrainConfig().fingerprint()
+    assert AlignTrainConfig(augment=AugmentConfig(p_occlusion_rotate=0.5)).fingerprint() != a
+    assert AlignTrainConfig(augment=AugmentConfig(occlusion_rotate_deg=45.0)).fingerprint() != a
+
+
 def _rig_training_set(n, ranges, cfg):
     from skilladapt.learning.collect import collect
 

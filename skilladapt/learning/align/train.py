@@ -42,6 +42,7 @@ from skilladapt.learning.align.model import AlignArch, AlignmentModel, AlignNet,
 from skilladapt.learning.augment import (
     AugmentConfig,
     augment_batch,
+    hash_view,
     load_photo_backgrounds,
     procedural_backgrounds,
     test_time_input,
@@ -91,6 +92,7 @@ class AlignTrainConfig:
         d = asdict(self)
         d.pop("budget_s")  # a resumed run may be given more time
         d.pop("epochs")
+        d["augment"] = hash_view(d["augment"])
         return hashlib.sha256((json.dumps(d, sort_keys=True, default=str) + extra).encode()).hexdigest()[:16]
 
 
