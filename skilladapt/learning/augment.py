@@ -51,7 +51,8 @@ class AugmentConfig:
     occlusion_shift_frac: float = 0.15  # ... by up to this fraction of the crop
     #: rotate the reference EEF mask about its centroid (before the shift) by up to
     #: ``occlusion_rotate_deg``: at a grasp turned about the closing axis the fingers cross the object
-    #: at another angle than in any training image. Opt-in (0: off; see :func:`hash_view`)
+    #: at another angle than in any training image. Opt-in (0: off; see :func:`hash_view`): on the
+    #: peg's RGB models (p 0.5, ±90°) it did not pay, alone or in the range cascade (research/README.md)
     p_occlusion_rotate: float = 0.0
     occlusion_rotate_deg: float = 90.0
 
