@@ -24,7 +24,8 @@ grasps, lighting and noise draws)::
 * ``default_planar``, ``cascade_planar``: the whole parallel-jaw prior for a handle that does not
   roll in the fingers (every object but the glass): the pads fix the handle's plane, so grasps
   differ only by a translation in the E x-z plane and a turn about E y. X is projected onto that
-  family (E y translation zero; the rotation replaced by the turn about E y nearest to it).
+  family (E y translation zero; the rotation replaced by the turn about E y nearest to it), with
+  the product's ``PlanarGrasps("y")``.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from skilladapt.adaptation.aligner import Alignment
-from skilladapt.geometry import se3
+from skilladapt.geometry.grasp_family import PlanarGrasps
 from skilladapt.protocols import Camera, Robot
 from skilladapt.sim.experiments.methods import learned_provider
 
@@ -61,20 +62,23 @@ class CentredAligner:
         return getattr(self.aligner, name)
 
 
-class PlanarAligner(CentredAligner):
-    """Also the rotation projected onto turns about the closing axis (the nearest in the Frobenius norm)."""
+class PlanarAligner:
+    """Any aligner, its ``X`` projected onto the parallel-jaw family (the product's
+    :class:`skilladapt.geometry.grasp_family.PlanarGrasps`; ``GraspAdapter(grasp_families=...)`` does the
+    same to every alignment it records)."""
+
+    def __init__(self, aligner: Any, family: PlanarGrasps | None = None) -> None:
+        self.aligner = aligner
+        self.family = family or PlanarGrasps("y")
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
-        a = super().align(robot, camera)
-        X = a.X_eef.copy()
-        R = X[:3, :3].copy()
-        # argmax_θ trace(R_y(θ)ᵀ R): tan θ = (R02 − R20) / (R00 + R22)
-        th = float(np.arctan2(R[0, 2] - R[2, 0], R[0, 0] + R[2, 2]))
-        c, s = np.cos(th), np.sin(th)
-        X[:3, :3] = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-        info = dict(a.info)
-        info["off_plane_deg"] = round(float(np.degrees(se3.geodesic_angle(X[:3, :3].T @ R))), 3)
-        return Alignment(X, a.confidence, info)
+        a = self.aligner.align(robot, camera)
+        dm, dr = self.family.deviation(a.X_eef)
+        info = dict(a.info) | {"dropped_mm": round(dm * 1000.0, 3), "dropped_deg": round(float(np.degrees(dr)), 3)}
+        return Alignment(self.family.project(a.X_eef), a.confidence, info)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.aligner, name)
 
 
 def default_centred(object_name: str, modality: str) -> Any:

@@ -48,8 +48,10 @@ from skilladapt.geometry.commands import CommandKind as CommandKind
 from skilladapt.geometry.correction import (
     corrective_transform,
 )
+from skilladapt.geometry.grasp_family import PlanarGrasps, check_grasp_family
 from skilladapt.protocols import Camera, Robot
 from skilladapt.safety import DEFAULT_GUARD, CorrectionBounds, check_confidence, combined_confidence
+from skilladapt.types import F64
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +89,10 @@ class GraspAdapter:
     robot last given to :meth:`deploy` / :meth:`record_skill_grasp`, else ``time.monotonic``).
     ``max_correction_age_s``: corrections older than this (robot time) are refused by :meth:`adapt`
     and every guarded route.
+    ``grasp_families``: per object, what the gripper lets differ between two of its grasps
+    (:class:`skilladapt.geometry.grasp_family.PlanarGrasps`: parallel jaws on a handle that does not
+    roll); every alignment of that object, measured or given, is projected onto the family before it
+    is recorded (what it dropped is in its ``info["grasp_family"]``). Default: none declared.
     """
 
     def __init__(
@@ -99,6 +105,7 @@ class GraspAdapter:
         camera_check: bool = True,
         clock: Callable[[], float] | None = None,
         max_correction_age_s: float = DEFAULT_MAX_CORRECTION_AGE_S,
+        grasp_families: Mapping[str, PlanarGrasps] | None = None,
     ) -> None:
         if realign_attempts < 0:
             raise InvalidInputError(f"realign_attempts must be >= 0; got {realign_attempts}")
@@ -122,8 +129,15 @@ class GraspAdapter:
         self.camera_check = bool(camera_check)
         self._clock = clock
         self.rejected_alignments: list[Alignment] = []
+        self._grasp_families: dict[str, PlanarGrasps] = {}
         for name, aligner in (aligners or {}).items():
             self.add_object(name, aligner)
+        if grasp_families is not None and not isinstance(grasp_families, Mapping):
+            raise InvalidInputError(
+                f"grasp_families must map object names to grasp families; got {type(grasp_families).__name__}"
+            )
+        for name, family in (grasp_families or {}).items():
+            self.set_grasp_family(name, family)
 
     # ---------------------------------------------------------------- time
     def clock(self) -> float:
@@ -153,6 +167,38 @@ class GraspAdapter:
                 f"aligner for {name!r} must implement align(robot, camera) -> Alignment; got {type(aligner).__name__}"
             )
         self._aligners[name] = aligner
+
+    def set_grasp_family(self, obj: str, family: PlanarGrasps | None) -> None:
+        """Declare (or, with None, withdraw) the grasp family of a registered object: its later
+        alignments are projected onto it (those recorded already are kept as they are)."""
+        self.aligner(obj)
+        checked = check_grasp_family(family, f"grasp family of {obj!r}")
+        if checked is None:
+            self._grasp_families.pop(obj, None)
+        else:
+            self._grasp_families[obj] = checked
+
+    def grasp_family(self, obj: str) -> PlanarGrasps | None:
+        return self._grasp_families.get(obj)
+
+    def _in_family(self, obj: str, X: F64, info: Mapping[str, Any] | None) -> tuple[F64, dict[str, Any]]:
+        """``X`` projected onto ``obj``'s grasp family (if one is declared), and the info saying what went."""
+        out = dict(info or {})
+        family = self._grasp_families.get(obj)
+        if family is None:
+            return X, out
+        dropped_m, dropped_rad = family.deviation(X)
+        out["grasp_family"] = family.to_json() | {
+            "dropped_mm": round(dropped_m * 1000.0, 3),
+            "dropped_deg": round(math.degrees(dropped_rad), 3),
+        }
+        return family.project(X), out
+
+    def _as_recorded(self, obj: str, result: Alignment, rec: AlignmentRecord) -> Alignment:
+        """The aligner's answer as the adapter recorded it (projected when ``obj`` has a grasp family)."""
+        if obj not in self._grasp_families:
+            return result
+        return Alignment(rec.X_eef.copy(), result.confidence, dict(rec.info))
 
     @property
     def objects(self) -> tuple[str, ...]:
@@ -243,7 +289,7 @@ class GraspAdapter:
         self.aligner(obj)  # fail fast on an unknown object, before moving the robot
         result = self._run_aligner(obj, robot, camera)
         self.set_skill_alignment(skill, obj, result.X_eef, confidence=result.confidence, info=result.info)
-        return result
+        return self._as_recorded(obj, result, self._skills[skill])
 
     def set_skill_alignment(
         self, skill: str, obj: str, S_X: ArrayLike, *, confidence: float = 1.0, info: Mapping[str, Any] | None = None
@@ -254,7 +300,8 @@ class GraspAdapter:
         self.aligner(obj)
         X = se3.check_rigid(S_X, f"S_X of skill {skill!r}")
         conf = check_confidence(confidence, 0.0, f"skill alignment of {skill!r}")
-        self._skills[skill] = AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}))
+        X, kept = self._in_family(obj, X, info)
+        self._skills[skill] = AlignmentRecord(obj, X.copy(), conf, self.clock(), kept)
         log.info("skill %s: skill grasp of %s recorded", skill, obj)
 
     def deploy(self, obj: str, robot: Robot, camera: Camera) -> Alignment:
@@ -262,7 +309,7 @@ class GraspAdapter:
         self.aligner(obj)
         result = self._run_aligner(obj, robot, camera)
         self.set_deployment_alignment(obj, result.X_eef, confidence=result.confidence, info=result.info)
-        return result
+        return self._as_recorded(obj, result, self._deployments[obj])
 
     def set_deployment_alignment(
         self, obj: str, D_X: ArrayLike, *, confidence: float = 1.0, info: Mapping[str, Any] | None = None
@@ -271,9 +318,10 @@ class GraspAdapter:
         self.aligner(obj)
         X = se3.check_rigid(D_X, f"D_X of object {obj!r}")
         conf = check_confidence(confidence, 0.0, f"deployment alignment of {obj!r}")
+        X, kept = self._in_family(obj, X, info)
         gid = self._grasp_counter.get(obj, 0) + 1
         self._grasp_counter[obj] = gid
-        self._deployments[obj] = AlignmentRecord(obj, X.copy(), conf, self.clock(), dict(info or {}), gid)
+        self._deployments[obj] = AlignmentRecord(obj, X.copy(), conf, self.clock(), kept, gid)
         log.info("object %s: deployment grasp %d recorded", obj, gid)
         return gid
 

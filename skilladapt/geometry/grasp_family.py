@@ -1,0 +1,87 @@
+"""Grasp families: what a gripper lets differ between two grasps of the same tool.
+
+A parallel-jaw gripper that closes on a handle which cannot roll between its pads fixes three of
+the six DoF of the grasp: the handle lies in the pads' plane and is centred between them. Two such
+grasps of one tool differ only by a translation in the plane normal to the closing axis (a slide
+along the handle, a deeper or shallower grip) and a turn about the closing axis: the group SE(2) of
+that plane. Since ``X = R_eef_obj · grasp⁻¹`` of a grasp in the family is in it, and so is
+``C = S_X⁻¹ · D_X`` (a subgroup), an alignment estimated with noise in the three fixed DoF can be
+projected onto the family: this is a declaration about the gripper and the tool, like a symmetry,
+not something learned. It does not hold for a handle that rolls in the fingers (a round handle
+under little grip force), for a suction cup, or for a tool held off-centre; declare nothing there.
+
+:class:`PlanarGrasps` ``project`` is the nearest member of the family: the translation along the
+closing axis dropped, the rotation replaced by the turn about the closing axis nearest to it in the
+Frobenius norm. Frames: everything here is in the EEF frame E; ``closing_axis`` names the E axis the
+fingers close along (the Sawyer's: ``"y"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.types import F64
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class PlanarGrasps:
+    """The grasps of a parallel-jaw gripper on a handle that does not roll: SE(2) normal to ``closing_axis``."""
+
+    closing_axis: str = "y"
+
+    def __post_init__(self) -> None:
+        if self.closing_axis not in _AXES:
+            raise InvalidInputError(
+                f"closing_axis must be one of 'x', 'y', 'z' (an EEF axis); got {self.closing_axis!r}"
+            )
+
+    @property
+    def _k(self) -> int:
+        return _AXES[self.closing_axis]
+
+    def project(self, X_eef: ArrayLike) -> F64:
+        """The member of the family nearest to ``X_eef`` (4x4): no translation along the closing axis,
+        the rotation the turn about it nearest to ``X_eef``'s rotation."""
+        X = se3.check_rigid(X_eef, "X_eef (an alignment or a corrective transform)").copy()
+        k = self._k
+        i, j = (k + 1) % 3, (k + 2) % 3  # (i, j, k) a cyclic order: the turn about k maps i to j
+        R = X[:3, :3]
+        # argmax_θ trace(R_k(θ)ᵀ R) for a turn R_k(θ) about axis k: tan θ = (R_ji − R_ij) / (R_ii + R_jj)
+        th = float(np.arctan2(R[j, i] - R[i, j], R[i, i] + R[j, j]))
+        w = np.zeros(3)
+        w[k] = th
+        X[:3, :3] = se3.so3_exp(w)
+        X[k, 3] = 0.0
+        return X
+
+    def deviation(self, X_eef: ArrayLike) -> tuple[float, float]:
+        """How far ``X_eef`` is from the family: (translation in m, rotation in rad) that
+        :meth:`project` drops."""
+        X = se3.check_rigid(X_eef, "X_eef")
+        P = self.project(X)
+        E = se3.inverse(P) @ X
+        return float(np.linalg.norm(E[:3, 3])), float(se3.geodesic_angle(E[:3, :3]))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"family": "planar", "closing_axis": self.closing_axis}
+
+    @staticmethod
+    def from_json(d: Any) -> PlanarGrasps:
+        if not isinstance(d, dict) or d.get("family") != "planar":
+            raise InvalidInputError(f"a grasp family must be {{'family': 'planar', 'closing_axis': ...}}; got {d!r}")
+        return PlanarGrasps(str(d.get("closing_axis", "y")))
+
+
+def check_grasp_family(family: Any, what: str) -> PlanarGrasps | None:
+    """``family`` if it is a grasp family (or None), else a typed error naming ``what``."""
+    if family is None or isinstance(family, PlanarGrasps):
+        return family
+    raise InvalidInputError(f"{what}: a grasp family must be PlanarGrasps or None; got {type(family).__name__}")

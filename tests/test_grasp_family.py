@@ -1,0 +1,131 @@
+"""Grasp families: the planar family of a parallel-jaw grasp, its projection, and the adapter's use of it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mock_rig import BlankCamera, KinematicRobot
+from strategies import rigid
+
+from skilladapt.adaptation.adapter import GraspAdapter
+from skilladapt.adaptation.aligner import FixedAligner
+from skilladapt.errors import InvalidInputError
+from skilladapt.geometry import se3
+from skilladapt.geometry.correction import corrective_transform
+from skilladapt.geometry.grasp_family import PlanarGrasps
+
+SETTINGS = settings(max_examples=60, deadline=None)
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def member(axis: str, theta: float, a: float, b: float) -> np.ndarray:
+    """A grasp change of the planar family: a turn about ``axis`` and a translation normal to it."""
+    k = AXES[axis]
+    w, t = np.zeros(3), np.zeros(3)
+    w[k] = theta
+    t[(k + 1) % 3], t[(k + 2) % 3] = a, b
+    return se3.make(se3.so3_exp(w), t)
+
+
+planar_args = st.tuples(
+    st.sampled_from(["x", "y", "z"]),
+    st.floats(-3.0, 3.0),
+    st.floats(-0.2, 0.2),
+    st.floats(-0.2, 0.2),
+)
+
+
+@SETTINGS
+@given(planar_args)
+def test_members_of_the_family_are_left_as_they_are(args):
+    axis, theta, a, b = args
+    X = member(axis, theta, a, b)
+    assert np.allclose(PlanarGrasps(axis).project(X), X, atol=1e-9)
+    dm, dr = PlanarGrasps(axis).deviation(X)
+    assert dm < 1e-9 and dr < 1e-6
+
+
+@SETTINGS
+@given(planar_args, planar_args)
+def test_the_family_is_closed_under_the_corrective_transform(s, d):
+    """C = S_X⁻¹ · D_X of two members is a member: projecting the alignments keeps C in the family."""
+    axis = s[0]
+    S, D = member(axis, *s[1:]), member(axis, *d[1:])
+    C = corrective_transform(S, D)
+    assert np.allclose(PlanarGrasps(axis).project(C), C, atol=1e-9)
+
+
+@SETTINGS
+@given(rigid(max_translation=0.3), st.sampled_from(["x", "y", "z"]))
+def test_the_projection_is_a_member_idempotent_and_the_nearest_turn(X, axis):
+    fam = PlanarGrasps(axis)
+    P = fam.project(X)
+    k = AXES[axis]
+    assert abs(P[k, 3]) == 0.0 and np.allclose(
+        P[:3, 3][[i for i in range(3) if i != k]], X[:3, 3][[i for i in range(3) if i != k]]
+    )
+    assert np.allclose(P[:3, k], np.eye(3)[k], atol=1e-9)  # a turn about the closing axis
+    assert np.allclose(fam.project(P), P, atol=1e-9)
+    # no other turn about the axis is closer to X's rotation (Frobenius)
+    best = np.linalg.norm(P[:3, :3] - X[:3, :3])
+    for th in np.linspace(-np.pi, np.pi, 73):
+        w = np.zeros(3)
+        w[k] = th
+        assert best <= np.linalg.norm(se3.so3_exp(w) - X[:3, :3]) + 1e-9
+
+
+def test_noise_off_the_family_is_removed():
+    rng = np.random.default_rng(3)
+    X = member("y", 0.8, 0.05, -0.01)
+    noisy = X @ se3.exp(np.concatenate([rng.normal(0, 0.003, 3), rng.normal(0, 0.02, 3)]))
+    P = PlanarGrasps("y").project(noisy)
+    before = se3.inverse(X) @ noisy
+    after = se3.inverse(X) @ P
+    assert np.linalg.norm(after[:3, 3]) < np.linalg.norm(before[:3, 3])
+    assert se3.geodesic_angle(after[:3, :3]) < se3.geodesic_angle(before[:3, :3])
+
+
+def test_bad_declarations_are_refused():
+    with pytest.raises(InvalidInputError, match="closing_axis"):
+        PlanarGrasps("w")
+    with pytest.raises(InvalidInputError, match="grasp family"):
+        PlanarGrasps.from_json({"family": "suction"})
+    assert PlanarGrasps.from_json(PlanarGrasps("z").to_json()) == PlanarGrasps("z")
+    with pytest.raises(InvalidInputError, match="grasp famil"):
+        GraspAdapter({"hammer": FixedAligner(np.eye(4))}, grasp_families={"hammer": "planar"})  # type: ignore[dict-item]
+    with pytest.raises(InvalidInputError, match="grasp_families"):
+        GraspAdapter({"hammer": FixedAligner(np.eye(4))}, grasp_families=[("hammer", PlanarGrasps())])  # type: ignore[arg-type]
+
+
+def test_the_adapter_projects_every_alignment_of_a_declared_object():
+    S = member("y", 0.3, 0.02, 0.0)
+    D = member("y", -0.9, -0.04, 0.006)
+    off = se3.exp(np.array([0.001, 0.004, -0.002, 0.03, 0.0, -0.02]))  # noise in the fixed DoF and others
+    robot, camera = KinematicRobot(), BlankCamera()
+    plain = GraspAdapter({"hammer": FixedAligner(S @ off)}, min_confidence=0.0, camera_check=False)
+    declared = GraspAdapter(
+        {"hammer": FixedAligner(S @ off)},
+        min_confidence=0.0,
+        camera_check=False,
+        grasp_families={"hammer": PlanarGrasps("y")},
+    )
+    for adapter in (plain, declared):
+        adapter.record_skill_grasp("nail", "hammer", robot, camera)
+        adapter.set_deployment_alignment("hammer", D @ off)
+    C_true = corrective_transform(S, D)
+    err = {
+        name: se3.inverse(C_true) @ a.correction("nail").C_eef for name, a in (("plain", plain), ("declared", declared))
+    }
+    assert np.linalg.norm(err["declared"][:3, 3]) < np.linalg.norm(err["plain"][:3, 3])
+    assert se3.geodesic_angle(err["declared"][:3, :3]) < se3.geodesic_angle(err["plain"][:3, :3])
+    C = declared.correction("nail").C_eef
+    assert np.allclose(PlanarGrasps("y").project(C), C, atol=1e-9)  # C in the family
+    a = declared.record_skill_grasp("nail", "hammer", robot, camera)  # what is returned is what is recorded
+    assert a.X_eef[1, 3] == 0.0 and a.info["grasp_family"]["dropped_mm"] > 0
+    assert plain.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] != 0.0
+    declared.set_grasp_family("hammer", None)  # withdrawn: later alignments as measured
+    assert declared.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] != 0.0
+    with pytest.raises(Exception, match="unknown object"):
+        declared.set_grasp_family("spoon", PlanarGrasps())
