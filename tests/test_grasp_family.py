@@ -123,7 +123,7 @@ def test_the_adapter_projects_every_alignment_of_a_declared_object():
     C = declared.correction("nail").C_eef
     assert np.allclose(PlanarGrasps("y").project(C), C, atol=1e-9)  # C in the family
     a = declared.record_skill_grasp("nail", "hammer", robot, camera)  # what is returned is what is recorded
-    assert a.X_eef[1, 3] == 0.0 and a.info["grasp_family"]["dropped_mm"] > 0
+    assert a.X_eef[1, 3] == 0.0 and a.info["grasp_family_dropped_mm"] > 0
     assert plain.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] != 0.0
     declared.set_grasp_family("hammer", None)  # withdrawn: later alignments as measured
     assert declared.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] != 0.0

@@ -127,6 +127,15 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         "(default: the default rig; rows are labelled @scene-<fingerprint>)",
     )
     p.add_argument(
+        "--grasp-family",
+        choices=("none", "planar"),
+        default="none",
+        help="planar: declare the parallel-jaw grasp family (skilladapt.geometry.grasp_family.PlanarGrasps, "
+        "closing axis E y) of every object whose handle does not roll in the fingers (not the glass); every "
+        "method's alignments are projected onto it (GraspAdapter grasp_families); rows are labelled +planar "
+        "(default none: nothing declared)",
+    )
+    p.add_argument(
         "--provider",
         default=None,
         metavar="MODULE:FUNC",
@@ -251,6 +260,9 @@ def _run(args: argparse.Namespace) -> int:
     labels = _labels(methods, preset, args.oracle_masks)
     if scene is not None:  # another rig: other models, other trials (the label keys the cache)
         labels = {m: f"{lab}@scene-{scene_fingerprint(scene)}" for m, lab in labels.items()}
+    grasp_family = getattr(args, "grasp_family", "none")
+    if grasp_family != "none":  # the same models, other corrections: other trials
+        labels = {m: f"{lab}+{grasp_family}" for m, lab in labels.items()}
     run_seed = splits.run_seed_of(args)
     device = _device(args.device)
     needs_models = any(m in LEARNED for m in methods) or (
@@ -270,6 +282,7 @@ def _run(args: argparse.Namespace) -> int:
         "mask_source": "oracle" if args.oracle_masks else "learned",
         "scene": scene,
         "tool_files": tool_files,
+        "grasp_family": None if grasp_family == "none" else grasp_family,
     }
     if exp == "accuracy":
         subjects = [resolve_object(o) for o in args.objects]
@@ -364,6 +377,7 @@ def _run(args: argparse.Namespace) -> int:
             "subjects": subjects,
             "objects": objects,
             "preset": preset,
+            "grasp_family": grasp_family,
             "mask_source": options["mask_source"],
             "n_records": len(records),
             "code": codes,
@@ -379,6 +393,7 @@ def _run(args: argparse.Namespace) -> int:
         "run_seed": run_seed,
         "command": md_cmd,
         "preset": preset,
+        "grasp_family": grasp_family,
         "code": codes,
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "n_records": len(records),

@@ -20,6 +20,7 @@ from typing import Any
 from skilladapt.adaptation.adapter import GraspAdapter
 from skilladapt.errors import SkillAdaptError
 from skilladapt.geometry import se3
+from skilladapt.geometry.grasp_family import PlanarGrasps
 from skilladapt.sim.experiments.methods import CAMERA_MODALITY, LEARNED, MethodContext, build_aligner
 from skilladapt.sim.experiments.runner import TrialSpec, worker_cache
 from skilladapt.sim.proxies import protocol_rig
@@ -37,6 +38,17 @@ def method_context(spec: TrialSpec) -> MethodContext:
     if ctx is None:
         ctx = cache.contexts[key] = MethodContext(provider, mask_source)
     return ctx
+
+
+def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGrasps]:
+    """What the trial declares of the gripper and the tool (``--grasp-family``): with ``planar``, the
+    Sawyer's parallel jaws (closing axis E y) on a handle that does not roll, for every object but
+    those whose grasps may roll it (a round handle or a symmetry about the handle: the glass)."""
+    from skilladapt.sim.grasp import is_round_handle
+
+    if spec.options.get("grasp_family") != "planar" or is_round_handle(world.obj):
+        return {}
+    return {world.obj.name: PlanarGrasps("y")}
 
 
 def camera_for(world: Any, method: str, seed: list[int]) -> Any:
@@ -80,7 +92,12 @@ def align_pair(
         # rule (GraspAdapter's default min_confidence) is studied on its own by skilladapt.sim.confidence
         # every alignment is measured: no confidence gate, no camera check (the emulated protocol moves
         # the arm away from the reference view on purpose; the check is scored apart: sim.rig_check)
-        adapter = GraspAdapter({world.obj.name: aligner}, min_confidence=0.0, camera_check=False)
+        adapter = GraspAdapter(
+            {world.obj.name: aligner},
+            min_confidence=0.0,
+            camera_check=False,
+            grasp_families=declared_grasp_families(spec, world),
+        )
         if spec.method in LEARNED:  # the learned method receives the Robot / Camera protocols only
             robot, camera = protocol_rig(robot, camera)
         t0 = robot.now()

@@ -92,7 +92,8 @@ class GraspAdapter:
     ``grasp_families``: per object, what the gripper lets differ between two of its grasps
     (:class:`skilladapt.geometry.grasp_family.PlanarGrasps`: parallel jaws on a handle that does not
     roll); every alignment of that object, measured or given, is projected onto the family before it
-    is recorded (what it dropped is in its ``info["grasp_family"]``). Default: none declared.
+    is recorded (``info["grasp_family"]``, and what it dropped in ``info["grasp_family_dropped_mm"]`` /
+    ``["grasp_family_dropped_deg"]``). Default: none declared.
     """
 
     def __init__(
@@ -188,10 +189,9 @@ class GraspAdapter:
         if family is None:
             return X, out
         dropped_m, dropped_rad = family.deviation(X)
-        out["grasp_family"] = family.to_json() | {
-            "dropped_mm": round(dropped_m * 1000.0, 3),
-            "dropped_deg": round(math.degrees(dropped_rad), 3),
-        }
+        out["grasp_family"] = f"planar, closing axis E {family.closing_axis}"
+        out["grasp_family_dropped_mm"] = round(dropped_m * 1000.0, 3)
+        out["grasp_family_dropped_deg"] = round(math.degrees(dropped_rad), 3)
         return family.project(X), out
 
     def _as_recorded(self, obj: str, result: Alignment, rec: AlignmentRecord) -> Alignment:

@@ -242,6 +242,33 @@ def test_quick_task_run_end_to_end(tmp_path, capsys):
     assert "(0 run now" in capsys.readouterr().out
 
 
+def test_a_declared_grasp_family_reaches_every_method_and_labels_the_rows(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.sim.experiments.cli import main
+    from skilladapt.sim.experiments.common import declared_grasp_families
+
+    argv = ["tasks", "--methods", "icp", "oracle", "--tasks", "hammer", "--trials", "1", "--oracle-masks",
+            "--grasp-family", "planar", "--out", str(tmp_path), "--no-progress", "--workers", "1"]
+    assert main(argv) == 0
+    d = tmp_path / "tasks"
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["grasp_family"] == "planar" and set(summary["summary"]["hammer"]) == {
+        "icp@oracle_masks+planar", "oracle+planar"}
+    recs = [json.loads(line) for line in (d / "trials.jsonl").read_text().splitlines()]
+    fam = PlanarGrasps("y")
+    for r in recs:  # ICP's C too: the family is the gripper's, every method's alignments are projected
+        assert fam.deviation(np.asarray(r["C_est"]))[0] < 1e-9 and fam.deviation(np.asarray(r["C_est"]))[1] < 1e-6
+        assert not r["aligned"] or r["deploy_info"]["grasp_family"].startswith("planar")
+    spec = TrialSpec("tasks", "replay", "glass", "icp", "icp", 0, (0,), {"grasp_family": "planar"})
+    glass = SimpleNamespace(obj=SimpleNamespace(name="glass", round_handle=None, symmetry_axis=np.array([1.0, 0, 0])))
+    hammer = SimpleNamespace(obj=SimpleNamespace(name="hammer", round_handle=None, symmetry_axis=None))
+    assert declared_grasp_families(spec, glass) == {}  # its grasps may roll it: nothing declared
+    assert declared_grasp_families(spec, hammer) == {"hammer": fam}
+    assert declared_grasp_families(TrialSpec("tasks", "replay", "hammer", "icp", "icp", 0, (0,)), hammer) == {}
+
+
 def test_register_adds_the_three_commands():
     import argparse
 
