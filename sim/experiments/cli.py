@@ -458,6 +458,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         a += ["--preset", args.preset]
     if args.provider:
         a += ["--provider", args.provider]
+    if getattr(args, "grasp_family", "none") != "none":
+        a += ["--grasp-family", args.grasp_family]
     if args.scene is not None:
         a += ["--scene", str(args.scene)]
     if args.device != "cpu":

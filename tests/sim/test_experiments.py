@@ -254,6 +254,7 @@ def test_a_declared_grasp_family_reaches_every_method_and_labels_the_rows(tmp_pa
     assert main(argv) == 0
     d = tmp_path / "tasks"
     summary = json.loads((d / "summary.json").read_text())
+    assert "--grasp-family planar" in summary["command"]  # the recorded command reproduces the run
     assert summary["grasp_family"] == "planar" and set(summary["summary"]["hammer"]) == {
         "icp@oracle_masks+planar", "oracle+planar"}
     recs = [json.loads(line) for line in (d / "trials.jsonl").read_text().splitlines()]
