@@ -73,9 +73,9 @@ class PlanarAligner:
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
         a = self.aligner.align(robot, camera)
-        dm, dr = self.family.deviation(a.X_eef)
+        X, dm, dr = self.family.split(a.X_eef)
         info = dict(a.info) | {"dropped_mm": round(dm * 1000.0, 3), "dropped_deg": round(float(np.degrees(dr)), 3)}
-        return Alignment(self.family.project(a.X_eef), a.confidence, info)
+        return Alignment(X, a.confidence, info)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.aligner, name)

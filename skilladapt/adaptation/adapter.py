@@ -188,11 +188,11 @@ class GraspAdapter:
         family = self._grasp_families.get(obj)
         if family is None:
             return X, out
-        dropped_m, dropped_rad = family.deviation(X)
+        projected, dropped_m, dropped_rad = family.split(X)
         out["grasp_family"] = f"planar, closing axis E {family.closing_axis}"
         out["grasp_family_dropped_mm"] = round(dropped_m * 1000.0, 3)
         out["grasp_family_dropped_deg"] = round(math.degrees(dropped_rad), 3)
-        return family.project(X), out
+        return projected, out
 
     def _as_recorded(self, obj: str, result: Alignment, rec: AlignmentRecord) -> Alignment:
         """The aligner's answer as the adapter recorded it (projected when ``obj`` has a grasp family)."""

@@ -62,13 +62,18 @@ class PlanarGrasps:
         X[k, 3] = 0.0
         return X
 
-    def deviation(self, X_eef: ArrayLike) -> tuple[float, float]:
-        """How far ``X_eef`` is from the family: (translation in m, rotation in rad) that
-        :meth:`project` drops."""
+    def split(self, X_eef: ArrayLike) -> tuple[F64, float, float]:
+        """:meth:`project` and what it drops, in one pass: (member, translation in m, rotation in rad)."""
         X = se3.check_rigid(X_eef, "X_eef")
         P = self.project(X)
         E = se3.inverse(P) @ X
-        return float(np.linalg.norm(E[:3, 3])), float(se3.geodesic_angle(E[:3, :3]))
+        return P, float(np.linalg.norm(E[:3, 3])), float(se3.geodesic_angle(E[:3, :3]))
+
+    def deviation(self, X_eef: ArrayLike) -> tuple[float, float]:
+        """How far ``X_eef`` is from the family: (translation in m, rotation in rad) that
+        :meth:`project` drops."""
+        _, dropped_m, dropped_rad = self.split(X_eef)
+        return dropped_m, dropped_rad
 
     def to_json(self) -> dict[str, Any]:
         return {"family": "planar", "closing_axis": self.closing_axis}
