@@ -209,6 +209,27 @@ def test_models_list_show_and_export(tmp_path, capsys):
     assert np.isfinite(models.describe(done).bytes)
 
 
+def test_models_declare_records_a_grasp_family_with_a_model_set(tmp_path, capsys):
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.learning.bundle import read_grasp_family
+
+    root = tmp_path / "models"
+    d = _model_set(root)
+    bundle = (d / "bundle.json").read_bytes()
+    assert cli.main(["models", "declare", "box", "--grasp-family", "planar", "--models-root", str(root)]) == 0
+    assert "planar, closing axis E y" in capsys.readouterr().out
+    assert read_grasp_family(d) == PlanarGrasps("y") and (d / "bundle.json").read_bytes() == bundle
+    assert cli.main(["models", "show", "box", "--models-root", str(root), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["grasp_family"] == {"family": "planar", "closing_axis": "y"}
+    argv = ["models", "declare", "box", "--grasp-family", "planar", "--closing-axis", "z", "--models-root", str(root)]
+    assert cli.main(argv) == 0 and read_grasp_family(d) == PlanarGrasps("z")
+    out = models.export(models.select(root, "box"), tmp_path / "robot")
+    assert (out / "grasp_family.json").is_file()  # it travels with the models
+    assert cli.main(["models", "declare", "box", "--grasp-family", "none", "--models-root", str(root)]) == 0
+    assert read_grasp_family(d) is None and "none declared" in capsys.readouterr().out
+    assert cli.main(["models", "declare", "nothing", "--grasp-family", "planar", "--models-root", str(root)]) == 2
+
+
 def test_the_preset_choices_are_the_pipelines_and_the_cascade_of_two_of_them():
     from skilladapt.commands.learn import PRESET_NAMES
     from skilladapt.learning.cascade_set import CASCADE_PRESET, INNER_PRESET, OUTER_PRESET

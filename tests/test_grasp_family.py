@@ -14,7 +14,12 @@ from skilladapt.adaptation.aligner import FixedAligner
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.geometry.correction import corrective_transform
-from skilladapt.geometry.grasp_family import PlanarGrasps
+from skilladapt.geometry.grasp_family import (
+    PlanarGrasps,
+    describe_grasp_family,
+    grasp_family_named,
+    project_with_info,
+)
 
 SETTINGS = settings(max_examples=60, deadline=None)
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -129,3 +134,49 @@ def test_the_adapter_projects_every_alignment_of_a_declared_object():
     assert declared.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] != 0.0
     with pytest.raises(Exception, match="unknown object"):
         declared.set_grasp_family("spoon", PlanarGrasps())
+
+
+class DeclaringAligner(FixedAligner):
+    """An aligner whose models declare a grasp family (what load_aligner gives from grasp_family.json)."""
+
+    def __init__(self, X_eef: np.ndarray, family: PlanarGrasps | None) -> None:
+        super().__init__(X_eef)
+        self.grasp_family = family
+
+
+def test_the_adapter_takes_the_family_its_aligner_declares_unless_told_otherwise():
+    S = member("y", 0.3, 0.02, 0.0) @ se3.exp(np.array([0.001, 0.004, -0.002, 0.03, 0.0, -0.02]))
+    robot, camera = KinematicRobot(), BlankCamera()
+    adapter = GraspAdapter({"hammer": DeclaringAligner(S, PlanarGrasps("y"))}, min_confidence=0.0, camera_check=False)
+    assert adapter.grasp_family("hammer") == PlanarGrasps("y")
+    a = adapter.record_skill_grasp("nail", "hammer", robot, camera)
+    assert a.X_eef[1, 3] == 0.0 and a.info["grasp_family"] == "planar, closing axis E y"
+    adapter.set_grasp_family("hammer", None)  # the adapter's own word wins: no family, whatever the models say
+    assert adapter.grasp_family("hammer") is None
+    assert adapter.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] != 0.0
+    adapter.use_model_grasp_family("hammer")
+    assert adapter.record_skill_grasp("nail", "hammer", robot, camera).X_eef[1, 3] == 0.0
+    told = GraspAdapter(
+        {"hammer": DeclaringAligner(S, PlanarGrasps("y"))},
+        min_confidence=0.0,
+        camera_check=False,
+        grasp_families={"hammer": PlanarGrasps("x")},
+    )
+    assert told.record_skill_grasp("nail", "hammer", robot, camera).X_eef[0, 3] == 0.0  # x, not the models' y
+    wrong = GraspAdapter({"hammer": DeclaringAligner(S, "planar")}, min_confidence=0.0, camera_check=False)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="declared by the aligner of 'hammer'"):
+        wrong.record_skill_grasp("nail", "hammer", robot, camera)
+
+
+def test_a_family_is_named_by_the_cli_and_projection_reports_what_it_drops():
+    assert grasp_family_named("none") is None
+    assert grasp_family_named("planar", "z") == PlanarGrasps("z")
+    with pytest.raises(InvalidInputError, match="none, planar"):
+        grasp_family_named("suction")
+    X = member("y", 0.4, 0.01, 0.02) @ se3.exp(np.array([0.0, 0.003, 0.0, 0.0, 0.0, 0.0]))
+    P, info = project_with_info(PlanarGrasps("y"), X, {"iterations": 3})
+    assert np.allclose(P, PlanarGrasps("y").project(X)) and info["iterations"] == 3
+    assert info["grasp_family_dropped_mm"] == pytest.approx(3.0, abs=1e-3) and info["grasp_family_dropped_deg"] == 0
+    same, info = project_with_info(None, X, {"iterations": 3})
+    assert np.array_equal(same, X) and info == {"iterations": 3}
+    assert "none declared" in describe_grasp_family(None) and "E y" in describe_grasp_family(PlanarGrasps())

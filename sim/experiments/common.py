@@ -40,14 +40,16 @@ def method_context(spec: TrialSpec) -> MethodContext:
     return ctx
 
 
-def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGrasps]:
+def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGrasps | None]:
     """What the trial declares of the gripper and the tool (``--grasp-family``): with ``planar``, the
     Sawyer's parallel jaws (closing axis E y) on a handle that does not roll, for every object but
-    those whose grasps may roll it (a round handle or a symmetry about the handle: the glass)."""
+    those whose grasps may roll it (a round handle or a symmetry about the handle: the glass).
+    Otherwise the object is declared to have none, so a family declared with the learned models
+    (``grasp_family.json``) does not reach one method and not the others."""
     from skilladapt.sim.grasp import is_round_handle
 
     if spec.options.get("grasp_family") != "planar" or is_round_handle(world.obj):
-        return {}
+        return {world.obj.name: None}
     return {world.obj.name: PlanarGrasps("y")}
 
 

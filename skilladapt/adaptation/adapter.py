@@ -48,7 +48,7 @@ from skilladapt.geometry.commands import CommandKind as CommandKind
 from skilladapt.geometry.correction import (
     corrective_transform,
 )
-from skilladapt.geometry.grasp_family import PlanarGrasps, check_grasp_family
+from skilladapt.geometry.grasp_family import PlanarGrasps, check_grasp_family, project_with_info
 from skilladapt.protocols import Camera, Robot
 from skilladapt.safety import DEFAULT_GUARD, CorrectionBounds, check_confidence, combined_confidence
 from skilladapt.types import F64
@@ -93,7 +93,9 @@ class GraspAdapter:
     (:class:`skilladapt.geometry.grasp_family.PlanarGrasps`: parallel jaws on a handle that does not
     roll); every alignment of that object, measured or given, is projected onto the family before it
     is recorded (``info["grasp_family"]``, and what it dropped in ``info["grasp_family_dropped_mm"]`` /
-    ``["grasp_family_dropped_deg"]``). Default: none declared.
+    ``["grasp_family_dropped_deg"]``). An object given None here has no family, whatever its models
+    declare. Default: the family its aligner declares (``grasp_family``: the one declared with its
+    models, ``skilladapt train --grasp-family``), else none.
     """
 
     def __init__(
@@ -106,7 +108,7 @@ class GraspAdapter:
         camera_check: bool = True,
         clock: Callable[[], float] | None = None,
         max_correction_age_s: float = DEFAULT_MAX_CORRECTION_AGE_S,
-        grasp_families: Mapping[str, PlanarGrasps] | None = None,
+        grasp_families: Mapping[str, PlanarGrasps | None] | None = None,
     ) -> None:
         if realign_attempts < 0:
             raise InvalidInputError(f"realign_attempts must be >= 0; got {realign_attempts}")
@@ -130,7 +132,7 @@ class GraspAdapter:
         self.camera_check = bool(camera_check)
         self._clock = clock
         self.rejected_alignments: list[Alignment] = []
-        self._grasp_families: dict[str, PlanarGrasps] = {}
+        self._grasp_families: dict[str, PlanarGrasps | None] = {}  # the adapter's own declarations
         for name, aligner in (aligners or {}).items():
             self.add_object(name, aligner)
         if grasp_families is not None and not isinstance(grasp_families, Mapping):
@@ -170,33 +172,33 @@ class GraspAdapter:
         self._aligners[name] = aligner
 
     def set_grasp_family(self, obj: str, family: PlanarGrasps | None) -> None:
-        """Declare (or, with None, withdraw) the grasp family of a registered object: its later
-        alignments are projected onto it (those recorded already are kept as they are)."""
+        """Declare the grasp family of a registered object, or with None declare that it has none
+        (whatever its models declare): its later alignments are projected onto it (those recorded
+        already are kept as they are). :meth:`use_model_grasp_family` undoes either."""
         self.aligner(obj)
-        checked = check_grasp_family(family, f"grasp family of {obj!r}")
-        if checked is None:
-            self._grasp_families.pop(obj, None)
-        else:
-            self._grasp_families[obj] = checked
+        self._grasp_families[obj] = check_grasp_family(family, f"grasp family of {obj!r}")
+
+    def use_model_grasp_family(self, obj: str) -> None:
+        """Forget the adapter's own declaration for ``obj``: its aligner's ``grasp_family`` applies again."""
+        self.aligner(obj)
+        self._grasp_families.pop(obj, None)
 
     def grasp_family(self, obj: str) -> PlanarGrasps | None:
-        return self._grasp_families.get(obj)
+        """The family ``obj``'s alignments are projected onto: the adapter's own declaration if it has
+        one, else the one its aligner declares (``grasp_family``), else None."""
+        if obj in self._grasp_families:
+            return self._grasp_families[obj]
+        return check_grasp_family(
+            capabilities(self.aligner(obj)).grasp_family, f"grasp_family declared by the aligner of {obj!r}"
+        )
 
     def _in_family(self, obj: str, X: F64, info: Mapping[str, Any] | None) -> tuple[F64, dict[str, Any]]:
         """``X`` projected onto ``obj``'s grasp family (if one is declared), and the info saying what went."""
-        out = dict(info or {})
-        family = self._grasp_families.get(obj)
-        if family is None:
-            return X, out
-        projected, dropped_m, dropped_rad = family.split(X)
-        out["grasp_family"] = f"planar, closing axis E {family.closing_axis}"
-        out["grasp_family_dropped_mm"] = round(dropped_m * 1000.0, 3)
-        out["grasp_family_dropped_deg"] = round(math.degrees(dropped_rad), 3)
-        return projected, out
+        return project_with_info(self.grasp_family(obj), X, info)
 
     def _as_recorded(self, obj: str, result: Alignment, rec: AlignmentRecord) -> Alignment:
         """The aligner's answer as the adapter recorded it (projected when ``obj`` has a grasp family)."""
-        if obj not in self._grasp_families:
+        if self.grasp_family(obj) is None:
             return result
         return Alignment(rec.X_eef.copy(), result.confidence, dict(rec.info))
 

@@ -13,6 +13,7 @@ protocol below (an attribute of that name) and read through :func:`capabilities`
   camera check views the scene from there);
 * :class:`HasCorrectionBounds` — ``correction_bounds``, the range of corrections it can produce;
 * :class:`HasCameraReference` — ``camera_reference``, the camera's view at collection;
+* :class:`HasGraspFamily` — ``grasp_family``, the grasp family declared with its models;
 * :class:`RestartableAligner` — ``accepts_start_offset = True`` and
   ``align(robot, camera, *, start_offset=None)``: it can be asked again from another EEF start pose
   (the adapter's ``realign_attempts``). An aligner whose ``align`` takes ``start_offset`` but does
@@ -54,7 +55,7 @@ class Aligner(Protocol):
 
     Optional capabilities the adapter and the motion-safety routes use when an aligner has them:
     :class:`HasReferencePose`, :class:`HasCorrectionBounds`, :class:`HasCameraReference`,
-    :class:`RestartableAligner` (read with :func:`capabilities`).
+    :class:`HasGraspFamily`, :class:`RestartableAligner` (read with :func:`capabilities`).
     """
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
@@ -91,6 +92,15 @@ class HasCameraReference(Protocol):
 
 
 @runtime_checkable
+class HasGraspFamily(Protocol):
+    """``grasp_family`` (:class:`skilladapt.geometry.grasp_family.PlanarGrasps`, or None): the grasp
+    family declared with its models (``grasp_family.json``); the adapter projects the object's
+    alignments onto it unless the adapter is told otherwise for that object."""
+
+    grasp_family: Any
+
+
+@runtime_checkable
 class RestartableAligner(Protocol):
     """An aligner that can start again from another EEF pose: ``accepts_start_offset`` is True and
     ``align`` takes ``start_offset`` (x, y, z m, rotation vector rad in the EEF frame, or a 4x4)."""
@@ -107,6 +117,7 @@ class AlignerCapabilities:
     reference_pose: NDArray[np.float64] | None = None
     correction_bounds: Any = None
     camera_reference: Any = None
+    grasp_family: Any = None
     restartable: bool = False
 
 
@@ -117,6 +128,7 @@ def capabilities(aligner: object) -> AlignerCapabilities:
         reference_pose=None if R is None else np.asarray(R, dtype=np.float64),
         correction_bounds=aligner.correction_bounds if isinstance(aligner, HasCorrectionBounds) else None,
         camera_reference=aligner.camera_reference if isinstance(aligner, HasCameraReference) else None,
+        grasp_family=aligner.grasp_family if isinstance(aligner, HasGraspFamily) else None,
         restartable=isinstance(aligner, RestartableAligner) and aligner.accepts_start_offset is True,
     )
 

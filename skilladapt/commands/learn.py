@@ -27,8 +27,21 @@ import numpy as np
 from skilladapt.commands.rig import Rig
 from skilladapt.errors import InvalidInputError, SkillAdaptError
 from skilladapt.geometry import se3
+from skilladapt.geometry.grasp_family import (
+    GRASP_FAMILY_NAMES,
+    describe_grasp_family,
+    grasp_family_named,
+    project_with_info,
+)
 from skilladapt.geometry.metrics import transform_error
-from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
+from skilladapt.learning.bundle import (
+    BUNDLE,
+    CONFIDENCE,
+    bundle_complete,
+    read_bundle,
+    read_grasp_family,
+    write_grasp_family,
+)
 from skilladapt.learning.cascade_set import (
     CASCADE_PRESET,
     INNER,
@@ -230,6 +243,20 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     if command == "train":
         p.add_argument(
+            "--grasp-family",
+            default=None,
+            choices=GRASP_FAMILY_NAMES,
+            help="declare with the models what the gripper lets differ between two grasps (planar: "
+            "parallel jaws on a handle that does not roll; none: withdraw it); load_aligner and "
+            "GraspAdapter then project the object's alignments onto it (default: keep what is declared)",
+        )
+        p.add_argument(
+            "--closing-axis",
+            default="y",
+            choices=("x", "y", "z"),
+            help="with --grasp-family planar: the EEF axis the fingers close along (default y, the Sawyer's)",
+        )
+        p.add_argument(
             "--objects",
             nargs="+",
             default=None,
@@ -310,7 +337,9 @@ def train_many(rig: Rig, args: argparse.Namespace) -> int:
         threads_per_task=args.threads_per_task,
     )
     for (obj, modality), mdir in sorted(out.items()):
-        print(f"models of {obj} ({modality}): {mdir}")
+        if args.grasp_family is not None:
+            write_grasp_family(mdir, grasp_family_named(args.grasp_family, args.closing_axis))
+        print(f"models of {obj} ({modality}): {mdir}; grasp family: {describe_grasp_family(read_grasp_family(mdir))}")
     return 0
 
 
@@ -321,7 +350,12 @@ def train(rig: Rig, args: argparse.Namespace) -> int:
         raise InvalidInputError("--ray-address goes with --objects (a single object trains where the command runs)")
     device = check_device(args.device)
     obj = object_name(rig, args.object)
+    family = None if args.grasp_family is None else grasp_family_named(args.grasp_family, args.closing_axis)
     mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress, device)
+    if args.grasp_family is not None:  # a declaration beside the models: nothing retrained or recalibrated
+        write_grasp_family(mdir, family)
+    declared = read_grasp_family(mdir)
+    print(f"grasp family: {describe_grasp_family(declared)}")
     if is_cascade(mdir):
         print(f"models: {mdir} (a cascade: the {OUTER_PRESET} set, then the {INNER_PRESET} set)")
         for member, preset in ((OUTER, OUTER_PRESET), (INNER, INNER_PRESET)):
@@ -387,8 +421,19 @@ def align(rig: Rig, args: argparse.Namespace) -> int:
             return 2
         robot_s = robot.now() - t0
         truth = st.truth_X
-    print_alignment(a, aligner, robot_s, truth, obj, args)
+    print_alignment(in_grasp_family(a, aligner.grasp_family), aligner, robot_s, truth, obj, args)
     return 0
+
+
+def in_grasp_family(a: Any, family: Any) -> Any:
+    """The alignment as a :class:`~skilladapt.adaptation.adapter.GraspAdapter` records it: projected
+    onto the family declared with the models (none: unchanged), what it dropped in ``info``."""
+    if family is None:
+        return a
+    from skilladapt.adaptation.aligner import Alignment
+
+    X, info = project_with_info(family, a.X_eef, a.info)
+    return Alignment(X, a.confidence, info)
 
 
 def print_alignment(a: Any, aligner: Any, robot_s: float, truth: Any, obj: str, args: argparse.Namespace) -> None:
@@ -404,6 +449,10 @@ def print_alignment(a: Any, aligner: Any, robot_s: float, truth: Any, obj: str, 
         "servo_models": str(aligner.servo_models),
         "robot_seconds": robot_s,
     }
+    if "grasp_family" in a.info:
+        out["grasp_family"] = a.info["grasp_family"]
+        out["grasp_family_dropped_mm"] = a.info["grasp_family_dropped_mm"]
+        out["grasp_family_dropped_deg"] = a.info["grasp_family_dropped_deg"]
     if truth is not None:
         out["error_mm"], out["error_deg"] = transform_error(a.X_eef, truth)
     t_mm, r_deg = np.round(out["X_xyz_mm"], 2).tolist(), np.round(out["X_rotvec_deg"], 2).tolist()
@@ -411,6 +460,11 @@ def print_alignment(a: Any, aligner: Any, robot_s: float, truth: Any, obj: str, 
         f"X: translation {t_mm} mm, rotation {r_deg}° (rotation vector, EEF frame); confidence {a.confidence:.2f}"
         + (f", flags {out['flags']}" if out["flags"] else "")
     )
+    if "grasp_family" in out:
+        print(
+            f"projected onto the grasp family declared with the models ({out['grasp_family']}): "
+            f"dropped {out['grasp_family_dropped_mm']:.2f} mm / {out['grasp_family_dropped_deg']:.2f}°"
+        )
     print(f"servo: {out['servo_models']}; {robot_s:.2f} s of robot time, the move to the reference pose included")
     if truth is not None:
         print(

@@ -1,4 +1,4 @@
-"""``skilladapt models list | show | export``: the trained model sets under a models root.
+"""``skilladapt models list | show | export | declare``: the trained model sets under a models root.
 
 A model set is a directory holding a ``bundle.json`` (:mod:`skilladapt.learning.bundle`); ``list``
 finds every one under ``--models-root`` (any layout: the simulator's ``<object>/<modality>-<preset>-<hash>/models``
@@ -6,7 +6,9 @@ or the core's ``<object>/<modality>-<preset>/models``) and prints its object, mo
 whether it is complete (every model trained to its planned steps, the confidence calibrated).
 ``show`` prints one bundle; ``export`` copies one set's files (checkpoints and temporary files
 left out) into a folder or a ``.tar.gz`` archive to copy to a robot, where
-:func:`skilladapt.learning.pipeline.load_aligner` reads it.
+:func:`skilladapt.learning.pipeline.load_aligner` reads it. ``declare`` records with one set the
+grasp family of its object (``grasp_family.json``: :func:`skilladapt.learning.bundle.write_grasp_family`),
+which ``load_aligner`` and the adapter then apply; nothing is retrained.
 """
 
 from __future__ import annotations
@@ -20,7 +22,15 @@ from pathlib import Path
 from typing import Any
 
 from skilladapt.errors import InvalidInputError, SkillAdaptError
-from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, bundle_complete, read_bundle
+from skilladapt.geometry.grasp_family import GRASP_FAMILY_NAMES, describe_grasp_family, grasp_family_named
+from skilladapt.learning.bundle import (
+    BUNDLE,
+    CONFIDENCE,
+    bundle_complete,
+    read_bundle,
+    read_grasp_family,
+    write_grasp_family,
+)
 from skilladapt.learning.cascade_set import CASCADE_PRESET, INNER, OUTER, cascade_ready, is_cascade, read_cascade
 
 #: files a model set does not need on the robot (training checkpoints, superseded files, partial writes)
@@ -179,12 +189,16 @@ def cmd_show(args: argparse.Namespace) -> int:
         conf = m.path / CONFIDENCE
         if conf.exists():
             print(f"  confidence: {json.loads(conf.read_text()).get('source')}")
+        print(f"  grasp family: {describe_grasp_family(read_grasp_family(m.path))}")
         print(f"members: {m.path / OUTER}, {m.path / INNER} (skilladapt models show on each)")
         return 0
     bundle = read_bundle(m.path)
     b = bundle.to_json()
+    family = read_grasp_family(m.path)
     if args.json:
-        print(json.dumps({"path": str(m.path), "complete": m.complete, "bundle": b}, indent=1, default=str))
+        out = {"path": str(m.path), "complete": m.complete, "bundle": b}
+        out["grasp_family"] = None if family is None else family.to_json()
+        print(json.dumps(out, indent=1, default=str))
         return 0
     print(f"{m.path}")
     print(f"object {m.object}, modality {m.modality}, preset {m.preset}; complete: {'yes' if m.complete else 'no'}")
@@ -197,6 +211,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         c = json.loads(conf.read_text())
         cal = c.get("calibration", {})
         print(f"  confidence: {c.get('source')}; servo models {cal.get('servo_models', 'f->g')}")
+    print(f"  grasp family: {describe_grasp_family(family)}")
     print("files:")
     for f in sorted(m.path.iterdir()):
         if f.is_file():
@@ -255,6 +270,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_declare(args: argparse.Namespace) -> int:
+    m = select(args.models_root, args.model)
+    if m.error:
+        print(f"{m.path}: {m.error}")
+        return 2
+    write_grasp_family(m.path, grasp_family_named(args.grasp_family, args.closing_axis))
+    print(f"{m.selector()} ({m.path}): grasp family {describe_grasp_family(read_grasp_family(m.path))}")
+    return 0
+
+
 def register(sub: Any, default_root: Path) -> None:
     p = sub.add_parser("models", help="list, show or export trained model sets", description=__doc__.splitlines()[0])
     ms = p.add_subparsers(dest="models_cmd", metavar="ACTION", required=True)
@@ -286,3 +311,19 @@ def register(sub: Any, default_root: Path) -> None:
     root(q)
     q.add_argument("--force", action="store_true", help="overwrite the destination; export an incomplete set")
     q.set_defaults(func=cmd_export)
+    q = ms.add_parser(
+        "declare",
+        help="declare with one model set what the gripper lets differ between two grasps (nothing retrained)",
+    )
+    q.add_argument("model", help=model_help)
+    q.add_argument(
+        "--grasp-family",
+        required=True,
+        choices=GRASP_FAMILY_NAMES,
+        help="planar: parallel jaws on a handle that does not roll (alignments projected onto it); none: withdraw",
+    )
+    q.add_argument(
+        "--closing-axis", default="y", choices=("x", "y", "z"), help="the EEF axis the fingers close along (default y)"
+    )
+    root(q)
+    q.set_defaults(func=cmd_declare)

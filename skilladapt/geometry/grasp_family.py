@@ -18,6 +18,8 @@ fingers close along (the Sawyer's: ``"y"``).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -75,6 +77,9 @@ class PlanarGrasps:
         _, dropped_m, dropped_rad = self.split(X_eef)
         return dropped_m, dropped_rad
 
+    def describe(self) -> str:
+        return f"planar, closing axis E {self.closing_axis}"
+
     def to_json(self) -> dict[str, Any]:
         return {"family": "planar", "closing_axis": self.closing_axis}
 
@@ -83,6 +88,42 @@ class PlanarGrasps:
         if not isinstance(d, dict) or d.get("family") != "planar":
             raise InvalidInputError(f"a grasp family must be {{'family': 'planar', 'closing_axis': ...}}; got {d!r}")
         return PlanarGrasps(str(d.get("closing_axis", "y")))
+
+
+#: the names a user gives a grasp family by (``skilladapt train --grasp-family``): none, or planar
+GRASP_FAMILY_NAMES = ("none", "planar")
+
+
+def grasp_family_named(name: str, closing_axis: str = "y") -> PlanarGrasps | None:
+    """The grasp family of a name in :data:`GRASP_FAMILY_NAMES` (``"none"``: None)."""
+    if name == "none":
+        return None
+    if name == "planar":
+        return PlanarGrasps(closing_axis)
+    raise InvalidInputError(f"a grasp family is one of {', '.join(GRASP_FAMILY_NAMES)}; got {name!r}")
+
+
+def project_with_info(
+    family: PlanarGrasps | None, X_eef: ArrayLike, info: Mapping[str, Any] | None = None
+) -> tuple[F64, dict[str, Any]]:
+    """``X_eef`` projected onto ``family`` (None: unchanged) and a copy of ``info`` saying what went:
+    ``grasp_family`` (its description), ``grasp_family_dropped_mm`` / ``_deg`` (flat scalars, so
+    trial records and JSON keep them)."""
+    out = dict(info or {})
+    if family is None:
+        return se3.check_rigid(X_eef, "X_eef"), out
+    X, dropped_m, dropped_rad = family.split(X_eef)
+    out["grasp_family"] = family.describe()
+    out["grasp_family_dropped_mm"] = round(dropped_m * 1000.0, 3)
+    out["grasp_family_dropped_deg"] = round(math.degrees(dropped_rad), 3)
+    return X, out
+
+
+def describe_grasp_family(family: PlanarGrasps | None) -> str:
+    """One line for a declared grasp family, or for none."""
+    if family is None:
+        return "none declared (alignments keep all six DoF)"
+    return f"{family.describe()} (alignments projected onto it)"
 
 
 def check_grasp_family(family: Any, what: str) -> PlanarGrasps | None:

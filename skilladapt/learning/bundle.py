@@ -8,6 +8,8 @@
     f.{json,safetensors}, g.{json,safetensors}     the coarse and fine alignment models
     eef_reference_mask.npy, object_reference_mask.npy   (H, W) bool masks of the reference frame
     confidence.json              the calibrated confidence model
+    grasp_family.json            the grasp family declared for the object (optional; any model
+                                 directory, a cascade's too: :func:`read_grasp_family`)
     f.ckpt.{json,safetensors}    a training checkpoint (only while a training is unfinished)
 
 Nothing in ``bundle.json`` is trusted: the models it names must be plain names inside the
@@ -37,7 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skilladapt.errors import CorruptStateError
+from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.geometry.grasp_family import PlanarGrasps, check_grasp_family
 from skilladapt.io import (
     MAX_ARRAY_BYTES,
     MAX_JSON_BYTES,
@@ -59,6 +62,7 @@ EEF_REFERENCE_MASK = "eef_reference_mask.npy"  # the EEF segmenter's mask on the
 OBJECT_REFERENCE_MASK = "object_reference_mask.npy"  # the object segmenter's mask on the reference frame
 CONFIDENCE = "confidence.json"  # the calibrated confidence model (calibrate_confidence)
 CAMERA_REFERENCE = "camera_reference"  # .png + .json: the camera's view at collection (camera_check)
+GRASP_FAMILY = "grasp_family.json"  # the grasp family declared for the object (write_grasp_family)
 
 
 BUNDLE_FORMAT = "skilladapt-bundle"
@@ -212,6 +216,34 @@ def write_bundle(model_dir: Path, bundle: Bundle) -> Path:
     if bundle.version > BUNDLE_VERSION:
         raise BundleVersionError(f"cannot write a version {bundle.version} bundle; this code writes {BUNDLE_VERSION}")
     return atomic_write_json(Path(model_dir) / BUNDLE, bundle.to_json())
+
+
+def read_grasp_family(model_dir: Path) -> PlanarGrasps | None:
+    """The grasp family declared with a model directory (plain or cascade), None when none is.
+
+    A declaration about the gripper and the tool, not something trained: it lives beside the models
+    (not in ``bundle.json``, whose bytes key the caches and a cascade's member fingerprints), so
+    declaring or withdrawing it never retrains or recalibrates anything. Malformed: CorruptStateError."""
+    path = Path(model_dir) / GRASP_FAMILY
+    if not path.exists() and not path.is_symlink():
+        return None
+    d = read_json(path, MAX_JSON_BYTES, "grasp family")
+    try:
+        return PlanarGrasps.from_json(d)
+    except InvalidInputError as e:
+        raise CorruptStateError(f"{path} is not a grasp family: {e}") from e
+
+
+def write_grasp_family(model_dir: Path, family: PlanarGrasps | None) -> Path:
+    """Declare ``family`` with the models in ``model_dir`` (atomically); None withdraws the declaration."""
+    checked = check_grasp_family(family, f"grasp family of {model_dir}")
+    path = Path(model_dir) / GRASP_FAMILY
+    if not Path(model_dir).is_dir():
+        raise InvalidInputError(f"{model_dir} is not a model directory; train the models first")
+    if checked is None:
+        path.unlink(missing_ok=True)
+        return path
+    return atomic_write_json(path, checked.to_json())
 
 
 def bundle_member(model_dir: Path, name: Any, what: str) -> Path:

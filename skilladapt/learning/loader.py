@@ -29,6 +29,7 @@ from skilladapt.learning.bundle import (
     checked_settings,
     load_mask,
     read_bundle,
+    read_grasp_family,
 )
 from skilladapt.learning.cascade_set import INNER, OUTER, is_cascade, read_cascade
 from skilladapt.learning.confidence import ConfidenceModel
@@ -55,7 +56,10 @@ def load_aligner(
     bundle's ``use_fine``, chosen at calibration (:func:`calibrate_confidence`), g when unset.
     ``servo`` and ``fine`` apply to a cascade's inner (finishing) set.
     ``device``: where the networks run (:func:`skilladapt.learning.device.resolve_device`: ``"cpu"``,
-    the default, ``"cuda"``, ``"auto"`` for CUDA when present)."""
+    the default, ``"cuda"``, ``"auto"`` for CUDA when present).
+    A grasp family declared with the models (``grasp_family.json``,
+    :func:`skilladapt.learning.bundle.write_grasp_family`) is the aligner's ``grasp_family``: a
+    :class:`~skilladapt.adaptation.adapter.GraspAdapter` projects the object's alignments onto it."""
     model_dir = Path(model_dir)
     if is_cascade(model_dir):
         m = read_cascade(model_dir)
@@ -69,13 +73,15 @@ def load_aligner(
             raise CorruptStateError(
                 f"{model_dir}: the cascade's two model sets are for different objects or modalities"
             )
-        return CascadeAligner(
+        cascade = CascadeAligner(
             outer,
             inner,
             time_budget_s=m.time_budget_s,
             outer_budget_s=m.outer_budget_s,
             confidence_model=_confidence(model_dir),
         )
+        cascade.grasp_family = read_grasp_family(model_dir)
+        return cascade
     return load_servo_aligner(
         model_dir, object_name=object_name, modality=modality, servo=servo, fine=fine, device=device
     )
@@ -147,6 +153,7 @@ def load_servo_aligner(
         from skilladapt.adaptation.camera_check import CameraReference
 
         aligner.camera_reference = CameraReference.load(model_dir / CAMERA_REFERENCE)
+    aligner.grasp_family = read_grasp_family(model_dir)
     return aligner
 
 

@@ -155,3 +155,30 @@ def test_a_cascade_is_calibrated_on_its_own_over_the_wide_range_and_scores_with_
     write_cascade(dest, outer, inner)
     assert not (dest / "confidence.json").exists()
     assert load_aligner(dest).confidence_model is None
+
+
+def test_a_grasp_family_declared_with_the_models_reaches_the_loaded_aligner(members):
+    """grasp_family.json beside a plain or a cascade model set: load_aligner's ``grasp_family``; declaring
+    it touches neither bundle.json nor a cascade's member fingerprints; a damaged file is refused."""
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.learning.bundle import BUNDLE, GRASP_FAMILY, read_grasp_family, write_grasp_family
+
+    outer, inner = members
+    dest = write_cascade(cascade_models_dir(outer, inner, "rgb"), outer, inner)
+    assert load_aligner(inner).grasp_family is None and load_aligner(dest).grasp_family is None
+    before = (inner / BUNDLE).read_bytes()
+    write_grasp_family(inner, PlanarGrasps("y"))
+    assert (inner / BUNDLE).read_bytes() == before
+    assert load_aligner(inner).grasp_family == PlanarGrasps("y")
+    assert load_aligner(inner).with_time_budget(2.0).grasp_family == PlanarGrasps("y")
+    write_grasp_family(dest, PlanarGrasps("x"))  # the cascade's own declaration, not its members'
+    assert load_aligner(dest).grasp_family == PlanarGrasps("x") and cascade_ready(dest)
+    assert write_cascade(dest, outer, inner) == dest and read_grasp_family(dest) == PlanarGrasps("x")
+    write_grasp_family(inner, None)  # withdrawn
+    assert not (inner / GRASP_FAMILY).exists() and load_aligner(inner).grasp_family is None
+    for bad in ('{"family": "suction"}', '{"family": "planar", "closing_axis": "w"}', "[1, 2"):
+        (inner / GRASP_FAMILY).write_text(bad)
+        with pytest.raises(CorruptStateError, match="grasp famil"):
+            load_aligner(inner)
+    with pytest.raises(InvalidInputError, match="not a model directory"):
+        write_grasp_family(inner / "absent", PlanarGrasps())

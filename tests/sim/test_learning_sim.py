@@ -157,6 +157,31 @@ def test_collect_train_and_align_commands_on_the_tiny_models(tiny_sim_models, tm
     assert "skilladapt train --object hammer --modality depth --preset tiny" in capsys.readouterr().out
 
 
+def test_a_grasp_family_declared_at_training_reaches_align(tiny_sim_models, tmp_path, capsys):
+    """``train --grasp-family planar`` declares it beside the cached models (nothing retrained); ``align``
+    then reports the alignment projected onto it; ``--grasp-family none`` withdraws it."""
+    from skilladapt.cli import main
+    from skilladapt.learning.bundle import read_grasp_family, write_grasp_family
+
+    model_dir, root = tiny_sim_models
+    common = ["--object", "hammer", "--preset", "tiny", "--artifacts", str(root), "--no-progress"]
+    try:
+        assert main(["train", *common, "--grasp-family", "planar"]) == 0
+        assert "grasp family: planar, closing axis E y" in capsys.readouterr().out
+        res = tmp_path / "align.json"
+        assert main(["align", *common, "--slide-mm", "10", "--pitch-deg", "8", "--json", str(res)]) == 0
+        assert "projected onto the grasp family declared with the models" in capsys.readouterr().out
+        r = json.loads(res.read_text())
+        assert r["grasp_family"] == "planar, closing axis E y" and r["grasp_family_dropped_mm"] >= 0
+        assert np.array(r["X_eef"])[1, 3] == 0.0  # no translation along the closing axis
+        assert main(["models", "show", str(model_dir)]) == 0
+        assert "grasp family: planar, closing axis E y" in capsys.readouterr().out
+        assert main(["train", *common, "--grasp-family", "none"]) == 0
+        assert "grasp family: none declared" in capsys.readouterr().out and read_grasp_family(model_dir) is None
+    finally:
+        write_grasp_family(model_dir, None)  # the session's shared models are left as they were
+
+
 def test_train_several_objects_at_once_through_ray(tiny_sim_models, capsys):
     """``skilladapt train --objects hammer wrench`` on a local Ray instance of 2 workers: the cached hammer
     is reused, the wrench trains in a worker (1 torch thread), both model folders are complete."""

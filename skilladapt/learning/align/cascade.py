@@ -43,7 +43,8 @@ class CascadeAligner:
 
     Capabilities (:mod:`skilladapt.adaptation.aligner`): ``R_world_eef``, ``correction_bounds`` (the
     outer's: the cascade can answer anywhere in the outer's range), ``camera_reference`` (the
-    inner's, else the outer's), restartable (``start_offset`` starts the outer stage elsewhere)."""
+    inner's, else the outer's), ``grasp_family`` (the cascade directory's, set by ``load_aligner``),
+    restartable (``start_offset`` starts the outer stage elsewhere)."""
 
     accepts_start_offset = True
 
@@ -85,6 +86,7 @@ class CascadeAligner:
         self.confidence_model = confidence_model
         self.R_world_eef = inner.R_world_eef.copy()
         self.camera_reference: Any = inner.camera_reference or outer.camera_reference
+        self.grasp_family: Any = None  # a PlanarGrasps declared with the cascade (load_aligner)
 
     def with_time_budget(self, seconds: float) -> CascadeAligner:
         """A copy with a total budget of ``seconds``, each stage's share scaled alike."""

@@ -112,7 +112,8 @@ class VisualServoAligner:
 
     It has every optional capability of :mod:`skilladapt.adaptation.aligner`: ``R_world_eef``,
     ``correction_bounds``, ``camera_reference`` (set by ``load_aligner`` when the models carry a
-    reference view) and ``align(..., start_offset=...)`` (``accepts_start_offset``)."""
+    reference view), ``grasp_family`` (set by ``load_aligner`` when one is declared with the models)
+    and ``align(..., start_offset=...)`` (``accepts_start_offset``)."""
 
     #: :class:`skilladapt.adaptation.aligner.RestartableAligner`: ``align`` takes ``start_offset``
     accepts_start_offset = True
@@ -140,6 +141,7 @@ class VisualServoAligner:
         self.R_world_eef = coarse.R_world_eef.copy()
         self.reference_area_px = reference_area_px
         self.camera_reference: Any = None  # a CameraReference stored with the models (load_aligner)
+        self.grasp_family: Any = None  # a PlanarGrasps declared with the models (load_aligner)
         ws = coarse.ranges.scaled(self.config.workspace_scale)
         fm, fr = self.config.workspace_floor_m, self.config.workspace_floor_rad
         self.workspace = Ranges(
