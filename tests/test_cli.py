@@ -39,7 +39,8 @@ def test_every_help_text_is_plain_and_lists_its_choices():
                 for c in action.choices:
                     assert str(c) in flat, f"{name}: {action.dest} does not list {c!r}"
     for want in ("skilladapt collect", "skilladapt train", "skilladapt align", "skilladapt calibrate",
-                 "skilladapt models list", "skilladapt models show", "skilladapt models export", "skilladapt version"):
+                 "skilladapt models list", "skilladapt models show", "skilladapt models export",
+                 "skilladapt models declare", "skilladapt version"):
         assert want in seen
 
 

@@ -254,7 +254,7 @@ def add_arguments(p: argparse.ArgumentParser, command: str) -> None:
             "--closing-axis",
             default="y",
             choices=("x", "y", "z"),
-            help="with --grasp-family planar: the EEF axis the fingers close along (default y, the Sawyer's)",
+            help="with --grasp-family planar: the EEF axis the fingers close along: x, y or z (default y)",
         )
         p.add_argument(
             "--objects",

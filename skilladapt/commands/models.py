@@ -323,7 +323,10 @@ def register(sub: Any, default_root: Path) -> None:
         help="planar: parallel jaws on a handle that does not roll (alignments projected onto it); none: withdraw",
     )
     q.add_argument(
-        "--closing-axis", default="y", choices=("x", "y", "z"), help="the EEF axis the fingers close along (default y)"
+        "--closing-axis",
+        default="y",
+        choices=("x", "y", "z"),
+        help="the EEF axis the fingers close along: x, y or z (default y)",
     )
     root(q)
     q.set_defaults(func=cmd_declare)
