@@ -213,12 +213,15 @@ def test_models_list_show_and_export(tmp_path, capsys):
 def test_models_declare_records_a_grasp_family_with_a_model_set(tmp_path, capsys):
     from skilladapt.geometry.grasp_family import PlanarGrasps
     from skilladapt.learning.bundle import read_grasp_family
+    from skilladapt.learning.confidence import ConfidenceModel
 
     root = tmp_path / "models"
     d = _model_set(root)
+    ConfidenceModel({"fg_mm": 3.0}, "calibrated", {"n_good": 9}).save(d / "confidence.json")  # without a family
     bundle = (d / "bundle.json").read_bytes()
     assert cli.main(["models", "declare", "box", "--grasp-family", "planar", "--models-root", str(root)]) == 0
-    assert "planar, closing axis E y" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "planar, closing axis E y" in out and "skilladapt calibrate --object box --modality rgb --preset tiny" in out
     assert read_grasp_family(d) == PlanarGrasps("y") and (d / "bundle.json").read_bytes() == bundle
     assert cli.main(["models", "show", "box", "--models-root", str(root), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["grasp_family"] == {"family": "planar", "closing_axis": "y"}
@@ -226,8 +229,10 @@ def test_models_declare_records_a_grasp_family_with_a_model_set(tmp_path, capsys
     assert cli.main(argv) == 0 and read_grasp_family(d) == PlanarGrasps("z")
     out = models.export(models.select(root, "box"), tmp_path / "robot")
     assert (out / "grasp_family.json").is_file()  # it travels with the models
+    capsys.readouterr()
     assert cli.main(["models", "declare", "box", "--grasp-family", "none", "--models-root", str(root)]) == 0
-    assert read_grasp_family(d) is None and "none declared" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert read_grasp_family(d) is None and "none declared" in out and "calibrate" not in out  # as calibrated
     assert cli.main(["models", "declare", "nothing", "--grasp-family", "planar", "--models-root", str(root)]) == 2
 
 

@@ -38,6 +38,7 @@ from skilladapt.learning.bundle import (
     BUNDLE,
     CONFIDENCE,
     bundle_complete,
+    calibrated_for_grasp_family,
     read_bundle,
     read_grasp_family,
     write_grasp_family,
@@ -182,6 +183,21 @@ def ensure_models(
     if not (mdir / CONFIDENCE).exists():
         _calibrate(rig, mdir, obj, modality, preset, device)
     return mdir
+
+
+def calibrate_for_grasp_family(
+    rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
+) -> bool:
+    """Calibrate the confidence again when it was calibrated with another grasp family than the one
+    declared with the models now (a cascade: its own calibration alone; the members declare none).
+    True when it did."""
+    if calibrated_for_grasp_family(mdir):
+        return False
+    if is_cascade(mdir):
+        _calibrate_cascade(rig, mdir, obj, modality, device)
+    else:
+        recalibrate(rig, mdir, obj, modality, preset, root, device)
+    return True
 
 
 def recalibrate(
@@ -339,6 +355,7 @@ def train_many(rig: Rig, args: argparse.Namespace) -> int:
     for (obj, modality), mdir in sorted(out.items()):
         if args.grasp_family is not None:
             write_grasp_family(mdir, grasp_family_named(args.grasp_family, args.closing_axis))
+        calibrate_for_grasp_family(rig, mdir, obj, modality, args.preset, args.artifacts)
         print(f"models of {obj} ({modality}): {mdir}; grasp family: {describe_grasp_family(read_grasp_family(mdir))}")
     return 0
 
@@ -352,10 +369,10 @@ def train(rig: Rig, args: argparse.Namespace) -> int:
     obj = object_name(rig, args.object)
     family = None if args.grasp_family is None else grasp_family_named(args.grasp_family, args.closing_axis)
     mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress, device)
-    if args.grasp_family is not None:  # a declaration beside the models: nothing retrained or recalibrated
+    if args.grasp_family is not None:  # a declaration beside the models: nothing retrained
         write_grasp_family(mdir, family)
-    declared = read_grasp_family(mdir)
-    print(f"grasp family: {describe_grasp_family(declared)}")
+    calibrate_for_grasp_family(rig, mdir, obj, args.modality, args.preset, args.artifacts, device)
+    print(f"grasp family: {describe_grasp_family(read_grasp_family(mdir))}")
     if is_cascade(mdir):
         print(f"models: {mdir} (a cascade: the {OUTER_PRESET} set, then the {INNER_PRESET} set)")
         for member, preset in ((OUTER, OUTER_PRESET), (INNER, INNER_PRESET)):

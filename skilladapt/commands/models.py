@@ -27,6 +27,7 @@ from skilladapt.learning.bundle import (
     BUNDLE,
     CONFIDENCE,
     bundle_complete,
+    calibrated_for_grasp_family,
     read_bundle,
     read_grasp_family,
     write_grasp_family,
@@ -277,6 +278,17 @@ def cmd_declare(args: argparse.Namespace) -> int:
         return 2
     write_grasp_family(m.path, grasp_family_named(args.grasp_family, args.closing_axis))
     print(f"{m.selector()} ({m.path}): grasp family {describe_grasp_family(read_grasp_family(m.path))}")
+    try:
+        stale = m.calibrated and not calibrated_for_grasp_family(m.path)
+    except SkillAdaptError as e:  # a confidence file this code cannot read: say so, the declaration stands
+        print(f"its confidence cannot be read ({e}); calibrate it again with skilladapt calibrate")
+        return 0
+    if stale:
+        print(
+            "its confidence was calibrated with another grasp family: calibrate it for this one with "
+            f"skilladapt calibrate --object {m.object} --modality {m.modality} --preset {m.preset} "
+            "(or skilladapt train, which does it)"
+        )
     return 0
 
 

@@ -9,7 +9,8 @@
     eef_reference_mask.npy, object_reference_mask.npy   (H, W) bool masks of the reference frame
     confidence.json              the calibrated confidence model
     grasp_family.json            the grasp family declared for the object (optional; any model
-                                 directory, a cascade's too: :func:`read_grasp_family`)
+                                 directory, a cascade's too: :func:`read_grasp_family`); the
+                                 confidence records the one it was calibrated with
     f.ckpt.{json,safetensors}    a training checkpoint (only while a training is unfinished)
 
 Nothing in ``bundle.json`` is trusted: the models it names must be plain names inside the
@@ -232,6 +233,18 @@ def read_grasp_family(model_dir: Path) -> PlanarGrasps | None:
         return PlanarGrasps.from_json(d)
     except InvalidInputError as e:
         raise CorruptStateError(f"{path} is not a grasp family: {e}") from e
+
+
+def calibrated_for_grasp_family(model_dir: Path) -> bool:
+    """Whether ``model_dir``'s confidence (``confidence.json``) was calibrated with the grasp family
+    declared with it now (none: without one); False when it is not calibrated."""
+    from skilladapt.learning.confidence import ConfidenceModel, calibrated_grasp_family
+
+    cpath = Path(model_dir) / CONFIDENCE
+    if not (cpath.exists() or cpath.is_symlink()):
+        return False
+    family = read_grasp_family(model_dir)
+    return calibrated_grasp_family(ConfidenceModel.load(cpath)) == (None if family is None else family.to_json())
 
 
 def write_grasp_family(model_dir: Path, family: PlanarGrasps | None) -> Path:

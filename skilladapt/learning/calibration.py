@@ -16,8 +16,8 @@ from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.learning.align.calibrate import emulated_alignments, fit_confidence, selection_score
 from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.variants import ServoModels
-from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, write_bundle
-from skilladapt.learning.confidence import ConfidenceModel
+from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, read_grasp_family, write_bundle
+from skilladapt.learning.confidence import GRASP_FAMILY_KEY, ConfidenceModel
 from skilladapt.learning.loader import load_servo_aligner
 from skilladapt.protocols import Camera, Robot
 
@@ -51,13 +51,17 @@ def calibrate_confidence(
     bpath = model_dir / BUNDLE
     bundle = read_bundle(model_dir)
     symmetry = _symmetry(bundle, bpath)
+    family = read_grasp_family(model_dir)
     full = load_servo_aligner(model_dir, fine=True, device=device)
     variants = (
         {ServoModels.F_G: full, ServoModels.F: load_servo_aligner(model_dir, fine=False, device=device)}
         if full.fine is not None
         else {ServoModels.F: full}
     )
-    runs = {k: emulated_alignments(a, robot, camera, n=n, seed=seed, symmetry=symmetry) for k, a in variants.items()}
+    runs = {
+        k: emulated_alignments(a, robot, camera, n=n, seed=seed, symmetry=symmetry, grasp_family=family)
+        for k, a in variants.items()
+    }
     scores = {k.value: selection_score(r) for k, r in runs.items()}
     chosen = min(runs, key=lambda k: (scores[k.value], k is not ServoModels.F_G))  # a tie keeps g
     if bundle.fine:
@@ -69,6 +73,7 @@ def calibrate_confidence(
     model.calibration["servo_models"] = chosen.value
     model.calibration["n_per_variant"] = n
     model.calibration["selection_scores"] = scores
+    model.calibration[GRASP_FAMILY_KEY] = None if family is None else family.to_json()
     model.save(model_dir / CONFIDENCE)
     return model
 
@@ -123,6 +128,7 @@ def calibrate_cascade(
     if not is_cascade(model_dir):
         raise InvalidInputError(f"{model_dir} is not a cascade model set (no cascade.json)")
     symmetry = _symmetry(read_bundle(model_dir / INNER), model_dir / INNER / BUNDLE)
+    family = read_grasp_family(model_dir)
     aligner = load_aligner(model_dir, device=device)
     if not isinstance(aligner, CascadeAligner):  # is_cascade said it is one
         raise CorruptStateError(f"{model_dir}: did not load as a cascade")
@@ -136,11 +142,13 @@ def calibrate_cascade(
         translation_m=r.translation_m,
         rotation_rad=r.rotation_rad,
         symmetry=symmetry,
+        grasp_family=family,
     )
     model = _fit(records, f"the cascade {model_dir}", strict)
     model.calibration["records"] = records  # kept either way: what a failed calibration saw
     model.calibration["servo_models"] = aligner.servo_models
     model.calibration["n_per_variant"] = n
     model.calibration["grasp_range"] = {"translation_m": list(r.translation_m), "rotation_rad": list(r.rotation_rad)}
+    model.calibration[GRASP_FAMILY_KEY] = None if family is None else family.to_json()
     model.save(model_dir / CONFIDENCE)
     return model

@@ -30,7 +30,6 @@ Which signals and thresholds to use was chosen by measurement: ``python -m skill
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from skilladapt.errors import CorruptStateError, InvalidInputError
-from skilladapt.io import atomic_write_json
+from skilladapt.io import MAX_JSON_BYTES, atomic_write_json, read_json
 
 SIGNALS = ("spread_mm", "spread_deg", "fg_mm", "fg_deg", "ref_mask_miss", "area_dev", "depth_dev_mm")
 
@@ -135,11 +134,20 @@ class ConfidenceModel:
     @staticmethod
     def load(path: Path) -> ConfidenceModel:
         p = Path(path)
-        try:
-            d = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise CorruptStateError(f"{p} cannot be read: {e}") from e
+        d = read_json(p, MAX_JSON_BYTES, "confidence model")  # size-capped, regular file; else CorruptStateError
+        if not isinstance(d, dict):
+            raise CorruptStateError(f"{p} is not a confidence model (not a JSON object)")
         return ConfidenceModel.from_json(d, str(p))
+
+
+#: the key of a calibration record (``ConfidenceModel.calibration``) naming the grasp family it was made with
+GRASP_FAMILY_KEY = "grasp_family"
+
+
+def calibrated_grasp_family(model: ConfidenceModel) -> Any:
+    """The grasp family (its JSON, or None) ``model`` was calibrated with; calibrations made before it
+    was recorded were made without one."""
+    return model.calibration.get(GRASP_FAMILY_KEY)
 
 
 def is_bad(err_mm: float, err_deg: float, bad_mm: float = BAD_MM, bad_deg: float = BAD_DEG) -> bool:

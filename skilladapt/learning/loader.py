@@ -15,7 +15,6 @@ import torch
 
 from skilladapt.errors import CorruptStateError, InvalidInputError
 from skilladapt.geometry import se3
-from skilladapt.io import MAX_JSON_BYTES, read_json
 from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.model import AlignmentModel
 from skilladapt.learning.align.servo import ServoConfig, VisualServoAligner
@@ -32,7 +31,7 @@ from skilladapt.learning.bundle import (
     read_grasp_family,
 )
 from skilladapt.learning.cascade_set import INNER, OUTER, is_cascade, read_cascade
-from skilladapt.learning.confidence import ConfidenceModel
+from skilladapt.learning.confidence import ConfidenceModel, calibrated_grasp_family
 from skilladapt.learning.device import resolve_device
 from skilladapt.learning.segment.train import Segmenter
 
@@ -78,9 +77,9 @@ def load_aligner(
             inner,
             time_budget_s=m.time_budget_s,
             outer_budget_s=m.outer_budget_s,
-            confidence_model=_confidence(model_dir),
+            confidence_model=read_confidence(model_dir),
         )
-        cascade.grasp_family = read_grasp_family(model_dir)
+        cascade.grasp_family = _declared_family(model_dir, cascade.confidence_model)
         return cascade
     return load_servo_aligner(
         model_dir, object_name=object_name, modality=modality, servo=servo, fine=fine, device=device
@@ -135,7 +134,7 @@ def load_servo_aligner(
     se3.check_rigid(f.R_world_eef, "R_world_eef")
     eef_ref = load_mask(model_dir / EEF_REFERENCE_MASK, seg.spec.resolution)
     obj_ref = load_mask(model_dir / OBJECT_REFERENCE_MASK, seg.spec.resolution)
-    conf = _confidence(model_dir)
+    conf = read_confidence(model_dir)
     aligner = VisualServoAligner(
         seg,
         f,
@@ -153,16 +152,29 @@ def load_servo_aligner(
         from skilladapt.adaptation.camera_check import CameraReference
 
         aligner.camera_reference = CameraReference.load(model_dir / CAMERA_REFERENCE)
-    aligner.grasp_family = read_grasp_family(model_dir)
+    aligner.grasp_family = _declared_family(model_dir, conf)
     return aligner
 
 
-def _confidence(model_dir: Path) -> ConfidenceModel | None:
+def _declared_family(model_dir: Path, conf: ConfidenceModel | None) -> Any:
+    """The grasp family declared with the models; a warning when their confidence was calibrated
+    with another (or none): its thresholds were set on alignments judged otherwise than deployed."""
+    family = read_grasp_family(model_dir)
+    want = None if family is None else family.to_json()
+    if conf is not None and not conf.calibration.get("failed") and calibrated_grasp_family(conf) != want:
+        log.warning(
+            "%s: the confidence was calibrated with grasp family %s, the models now declare %s; "
+            "run skilladapt calibrate to calibrate it for the declared one",
+            model_dir,
+            calibrated_grasp_family(conf),
+            want,
+        )
+    return family
+
+
+def read_confidence(model_dir: Path) -> ConfidenceModel | None:
     """The calibrated confidence model of a model (or cascade) directory, None if uncalibrated."""
     cpath = model_dir / CONFIDENCE
     if not (cpath.exists() or cpath.is_symlink()):
         return None
-    d = read_json(cpath, MAX_JSON_BYTES, "confidence model")
-    if not isinstance(d, dict):
-        raise CorruptStateError(f"{cpath} is not a confidence model (not a JSON object)")
-    return ConfidenceModel.from_json(d, str(cpath))
+    return ConfidenceModel.load(cpath)

@@ -103,3 +103,57 @@ def test_calibration_records_its_choice_and_the_aligner_follows_it(tiny_models, 
     assert chosen == min(scores, key=lambda k: (scores[k], k != "f->g"))
     use_fine = json.loads((model_dir / pipeline.BUNDLE).read_text())["use_fine"]
     assert use_fine == (chosen == "f->g") and (pipeline.load_aligner(model_dir).fine is not None) == use_fine
+
+
+class _YNoiseAligner:
+    """Answers the emulated grasp's truth M⁻¹ with noise along E y alone (what a single camera
+    looking along E y misses), and remembers every M it was asked about."""
+
+    def __init__(self):
+        self.R_world_eef = sr.DEFAULT_R_WORLD_EEF.copy()
+        self.rng = np.random.default_rng(3)
+        self.asked = []
+
+    def align(self, robot, camera):
+        from skilladapt.adaptation.aligner import Alignment
+
+        self.asked.append(robot.M.copy())
+        noise = se3.exp(np.array([0.0, self.rng.uniform(-0.012, 0.012), 0.0, 0.0, 0.0, 0.0]))
+        return Alignment(se3.inverse(robot.M) @ noise, 1.0, {"signals": {}})
+
+
+def test_a_declared_grasp_family_draws_the_emulated_grasps_in_it_and_judges_them_as_deployed():
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.learning.align.calibrate import emulated_alignments
+
+    family = PlanarGrasps("y")
+    robot, cam = sr.make_rig()
+    plain = emulated_alignments(_YNoiseAligner(), robot, cam, n=8)  # type: ignore[arg-type]
+    declared_aligner = _YNoiseAligner()
+    declared = emulated_alignments(declared_aligner, robot, cam, n=8, grasp_family=family)  # type: ignore[arg-type]
+    judged = [r for r in plain if not r.get("reference")]
+    assert max(r["err_mm"] for r in judged) > 3.0  # the noise along E y counts without the family
+    for r in (r for r in declared if not r.get("reference")):
+        assert r["err_mm"] < 1e-6 and r["err_deg"] < 1e-6  # projected as the adapter projects it: gone
+    for M in declared_aligner.asked:
+        assert np.allclose(family.project(M), M, atol=1e-12)  # every emulated grasp is one the gripper allows
+    assert any(abs(M[0, 3]) > 1e-3 for M in declared_aligner.asked)  # and they still vary
+
+
+def test_the_calibration_records_the_declared_family_and_the_loader_warns_on_another(
+    tiny_models, tmp_path, monkeypatch, caplog
+):
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.learning.bundle import calibrated_for_grasp_family, write_grasp_family
+
+    model_dir, model = _calibrated_copy(tiny_models, tmp_path, monkeypatch)
+    assert model.calibration["grasp_family"] is None and calibrated_for_grasp_family(model_dir)
+    write_grasp_family(model_dir, PlanarGrasps("y"))
+    assert not calibrated_for_grasp_family(model_dir)
+    with caplog.at_level("WARNING"):
+        assert pipeline.load_aligner(model_dir).grasp_family == PlanarGrasps("y")
+    assert "calibrated with grasp family None" in caplog.text and "skilladapt calibrate" in caplog.text
+    robot, cam = sr.make_rig()
+    again = pipeline.calibrate_confidence(model_dir, robot, cam, n=6)
+    assert again.calibration["grasp_family"] == {"family": "planar", "closing_axis": "y"}
+    assert calibrated_for_grasp_family(model_dir)

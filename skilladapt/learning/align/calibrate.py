@@ -12,6 +12,9 @@ cancels in ``C`` as it does in deployment (``C = S_X⁻¹ · D_X``): judged on i
 wrench's RGB-D models looked wrong on every grasp (0 of 48 within 5 mm / 3° of ``M⁻¹``); judged on
 ``C``, 37 of 48 are right. When the reference alignment itself is
 refused, each ``X`` is judged against ``M⁻¹`` alone (the record says ``"judged": "absolute"``).
+With a grasp family declared (:mod:`skilladapt.geometry.grasp_family`), the emulated ``M`` are drawn
+within it and every ``X`` is projected onto it before it is judged, as the adapter projects it: the
+confidence is calibrated on the alignments as they are deployed.
 
 The signals of the alignments that came out right (within :data:`skilladapt.learning.confidence.BAD_MM` /
 :data:`~skilladapt.learning.confidence.BAD_DEG`, up to the object's declared symmetry, which no alignment
@@ -30,6 +33,7 @@ import numpy as np
 
 from skilladapt.errors import AlignmentError, InvalidInputError
 from skilladapt.geometry import se3
+from skilladapt.geometry.grasp_family import PlanarGrasps
 from skilladapt.geometry.metrics import transform_error
 from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.learning.align.cascade import CascadeAligner
@@ -54,6 +58,7 @@ def emulated_alignments(
     translation_m: Sequence[float] = CALIBRATION_TRANSLATION_M,
     rotation_rad: Sequence[float] = CALIBRATION_ROTATION_RAD,
     symmetry: Symmetry | None = None,
+    grasp_family: PlanarGrasps | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``n`` alignments of emulated grasps (the same ``n`` for the same ``seed``, so two
     aligners are compared on the same grasps), after one at the reference grasp (``M = I``);
@@ -65,12 +70,16 @@ def emulated_alignments(
 
     The object must be held at the reference grasp the models were trained with. ``symmetry``: the
     object's declared symmetry (as trained with): an answer that differs from the truth only by a
-    rotation about it is right."""
+    rotation about it is right. ``grasp_family``: the object's declared grasp family: each ``M`` is
+    its member nearest to the draw, and each answer is projected onto it before it is judged."""
     if n < 3:
         raise InvalidInputError(f"calibration needs n >= 3 alignments; got {n}")
     rng = np.random.default_rng(seed)
     records: list[dict[str, Any]] = []
     shifted = DisplacedRobot(robot)
+
+    def deployed(X: F64) -> F64:  # as the adapter records it
+        return X if grasp_family is None else grasp_family.project(X)
 
     def judged(X: F64, M: F64, X_ref: F64 | None) -> tuple[tuple[float, float], tuple[float, float]]:
         # X alone and C = X_ref⁻¹ · X, each against the truth M⁻¹ (up to the symmetry)
@@ -83,7 +92,7 @@ def emulated_alignments(
         X_ref: F64 | None = None
         try:
             a = aligner.align(shifted, camera)
-            X_ref = a.X_eef
+            X_ref = deployed(a.X_eef)
             e_abs = transform_error(X_ref, se3.identity(), symmetry)
             records.append(
                 {
@@ -99,13 +108,15 @@ def emulated_alignments(
             records.append({"reference": True, "refused": True, "why": str(e)})
         for _ in range(n):
             M = se3.random_uniform_box(rng, translation_m, rotation_rad)
+            if grasp_family is not None:
+                M = grasp_family.project(M)
             shifted.M = M
             try:
                 a = aligner.align(shifted, camera)
             except AlignmentError as e:
                 records.append({"refused": True, "why": str(e)})
                 continue
-            (err_mm, err_deg), (abs_mm, abs_deg) = judged(a.X_eef, M, X_ref)
+            (err_mm, err_deg), (abs_mm, abs_deg) = judged(deployed(a.X_eef), M, X_ref)
             rec: dict[str, Any] = {
                 "err_mm": err_mm,
                 "err_deg": err_deg,
