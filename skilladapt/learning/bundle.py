@@ -224,7 +224,8 @@ def read_grasp_family(model_dir: Path) -> PlanarGrasps | None:
 
     A declaration about the gripper and the tool, not something trained: it lives beside the models
     (not in ``bundle.json``, whose bytes key the caches and a cascade's member fingerprints), so
-    declaring or withdrawing it never retrains or recalibrates anything. Malformed: CorruptStateError."""
+    declaring or withdrawing it never retrains anything; the confidence records the family it was
+    calibrated with (:func:`calibrated_for_grasp_family`). Malformed: CorruptStateError."""
     path = Path(model_dir) / GRASP_FAMILY
     if not path.exists() and not path.is_symlink():
         return None
