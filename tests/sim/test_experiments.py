@@ -265,9 +265,11 @@ def test_a_declared_grasp_family_reaches_every_method_and_labels_the_rows(tmp_pa
     spec = TrialSpec("tasks", "replay", "glass", "icp", "icp", 0, (0,), {"grasp_family": "planar"})
     glass = SimpleNamespace(obj=SimpleNamespace(name="glass", round_handle=None, symmetry_axis=np.array([1.0, 0, 0])))
     hammer = SimpleNamespace(obj=SimpleNamespace(name="hammer", round_handle=None, symmetry_axis=None))
-    assert declared_grasp_families(spec, glass) == {}  # its grasps may roll it: nothing declared
+    assert declared_grasp_families(spec, glass) == {"glass": None}  # its grasps may roll it: none declared
     assert declared_grasp_families(spec, hammer) == {"hammer": fam}
-    assert declared_grasp_families(TrialSpec("tasks", "replay", "hammer", "icp", "icp", 0, (0,)), hammer) == {}
+    # nothing declared: explicitly none, so a family declared with the learned models reaches no method
+    plain = TrialSpec("tasks", "replay", "hammer", "icp", "icp", 0, (0,))
+    assert declared_grasp_families(plain, hammer) == {"hammer": None}
 
 
 def test_register_adds_the_three_commands():
