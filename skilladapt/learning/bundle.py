@@ -239,13 +239,12 @@ def read_grasp_family(model_dir: Path) -> PlanarGrasps | None:
 def calibrated_for_grasp_family(model_dir: Path) -> bool:
     """Whether ``model_dir``'s confidence (``confidence.json``) was calibrated with the grasp family
     declared with it now (none: without one); False when it is not calibrated."""
-    from skilladapt.learning.confidence import ConfidenceModel, calibrated_grasp_family
+    from skilladapt.learning.confidence import ConfidenceModel, calibrated_for
 
     cpath = Path(model_dir) / CONFIDENCE
     if not (cpath.exists() or cpath.is_symlink()):
         return False
-    family = read_grasp_family(model_dir)
-    return calibrated_grasp_family(ConfidenceModel.load(cpath)) == (None if family is None else family.to_json())
+    return calibrated_for(ConfidenceModel.load(cpath), read_grasp_family(model_dir))
 
 
 def write_grasp_family(model_dir: Path, family: PlanarGrasps | None) -> Path:

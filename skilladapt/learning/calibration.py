@@ -17,7 +17,7 @@ from skilladapt.learning.align.calibrate import emulated_alignments, fit_confide
 from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.variants import ServoModels
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, read_grasp_family, write_bundle
-from skilladapt.learning.confidence import GRASP_FAMILY_KEY, ConfidenceModel
+from skilladapt.learning.confidence import ConfidenceModel, record_grasp_family
 from skilladapt.learning.loader import load_servo_aligner
 from skilladapt.protocols import Camera, Robot
 
@@ -73,7 +73,7 @@ def calibrate_confidence(
     model.calibration["servo_models"] = chosen.value
     model.calibration["n_per_variant"] = n
     model.calibration["selection_scores"] = scores
-    model.calibration[GRASP_FAMILY_KEY] = None if family is None else family.to_json()
+    record_grasp_family(model, family)
     model.save(model_dir / CONFIDENCE)
     return model
 
@@ -149,6 +149,6 @@ def calibrate_cascade(
     model.calibration["servo_models"] = aligner.servo_models
     model.calibration["n_per_variant"] = n
     model.calibration["grasp_range"] = {"translation_m": list(r.translation_m), "rotation_rad": list(r.rotation_rad)}
-    model.calibration[GRASP_FAMILY_KEY] = None if family is None else family.to_json()
+    record_grasp_family(model, family)
     model.save(model_dir / CONFIDENCE)
     return model

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from skilladapt.errors import CorruptStateError, InvalidInputError
+from skilladapt.geometry.grasp_family import PlanarGrasps
 from skilladapt.io import MAX_JSON_BYTES, atomic_write_json, read_json
 
 SIGNALS = ("spread_mm", "spread_deg", "fg_mm", "fg_deg", "ref_mask_miss", "area_dev", "depth_dev_mm")
@@ -148,6 +149,16 @@ def calibrated_grasp_family(model: ConfidenceModel) -> Any:
     """The grasp family (its JSON, or None) ``model`` was calibrated with; calibrations made before it
     was recorded were made without one."""
     return model.calibration.get(GRASP_FAMILY_KEY)
+
+
+def record_grasp_family(model: ConfidenceModel, family: PlanarGrasps | None) -> None:
+    """Record in ``model``'s calibration the grasp family it was calibrated with (None: none)."""
+    model.calibration[GRASP_FAMILY_KEY] = None if family is None else family.to_json()
+
+
+def calibrated_for(model: ConfidenceModel, family: PlanarGrasps | None) -> bool:
+    """Whether ``model`` was calibrated with ``family`` (None: without one)."""
+    return calibrated_grasp_family(model) == (None if family is None else family.to_json())
 
 
 def is_bad(err_mm: float, err_deg: float, bad_mm: float = BAD_MM, bad_deg: float = BAD_DEG) -> bool:

@@ -31,7 +31,7 @@ from skilladapt.learning.bundle import (
     read_grasp_family,
 )
 from skilladapt.learning.cascade_set import INNER, OUTER, is_cascade, read_cascade
-from skilladapt.learning.confidence import ConfidenceModel, calibrated_grasp_family
+from skilladapt.learning.confidence import ConfidenceModel, calibrated_for, calibrated_grasp_family
 from skilladapt.learning.device import resolve_device
 from skilladapt.learning.segment.train import Segmenter
 
@@ -160,14 +160,13 @@ def _declared_family(model_dir: Path, conf: ConfidenceModel | None) -> Any:
     """The grasp family declared with the models; a warning when their confidence was calibrated
     with another (or none): its thresholds were set on alignments judged otherwise than deployed."""
     family = read_grasp_family(model_dir)
-    want = None if family is None else family.to_json()
-    if conf is not None and not conf.calibration.get("failed") and calibrated_grasp_family(conf) != want:
+    if conf is not None and not conf.calibration.get("failed") and not calibrated_for(conf, family):
         log.warning(
             "%s: the confidence was calibrated with grasp family %s, the models now declare %s; "
             "run skilladapt calibrate to calibrate it for the declared one",
             model_dir,
             calibrated_grasp_family(conf),
-            want,
+            None if family is None else family.to_json(),
         )
     return family
 
