@@ -127,6 +127,14 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         "(default: the default rig; rows are labelled @scene-<fingerprint>)",
     )
     p.add_argument(
+        "--deploy-scene",
+        type=Path,
+        default=None,
+        help="a scene file the trials deploy in, with the models collected and trained under --scene (default: "
+        "deploy where the models were collected; rows are labelled @deploy-<fingerprint>): a realism factor "
+        "switched off at deployment only, say, or another camera",
+    )
+    p.add_argument(
         "--grasp-family",
         choices=("none", "planar"),
         default="none",
@@ -260,6 +268,9 @@ def _run(args: argparse.Namespace) -> int:
     labels = _labels(methods, preset, args.oracle_masks)
     if scene is not None:  # another rig: other models, other trials (the label keys the cache)
         labels = {m: f"{lab}@scene-{scene_fingerprint(scene)}" for m, lab in labels.items()}
+    deploy_scene = load_scene(args.deploy_scene) if getattr(args, "deploy_scene", None) is not None else None
+    if deploy_scene is not None:  # the same models, other trials
+        labels = {m: f"{lab}@deploy-{scene_fingerprint(deploy_scene)}" for m, lab in labels.items()}
     grasp_family = getattr(args, "grasp_family", "none")
     if grasp_family != "none":  # the same models, other corrections: other trials
         labels = {m: f"{lab}+{grasp_family}" for m, lab in labels.items()}
@@ -281,6 +292,7 @@ def _run(args: argparse.Namespace) -> int:
         "provider": provider,
         "mask_source": "oracle" if args.oracle_masks else "learned",
         "scene": scene,
+        "deploy_scene": deploy_scene,
         "tool_files": tool_files,
         "grasp_family": None if grasp_family == "none" else grasp_family,
     }
@@ -462,6 +474,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         a += ["--grasp-family", args.grasp_family]
     if args.scene is not None:
         a += ["--scene", str(args.scene)]
+    if getattr(args, "deploy_scene", None) is not None:
+        a += ["--deploy-scene", str(args.deploy_scene)]
     if args.device != "cpu":
         a += ["--device", args.device]
     a += ["--workers", str(args.workers), "--out", str(args.out)]

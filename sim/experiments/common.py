@@ -141,11 +141,13 @@ def deploy_lighting(world: Any, spec: TrialSpec) -> None:
 
 
 def trial_scene(spec: TrialSpec) -> Any:
-    """The scene a trial's models were collected in (``--scene``; default the default rig), with the
-    user's tool files of the run registered in this worker (``--objects path/to/tool.toml``)."""
+    """The scene a trial deploys in: ``--deploy-scene``, else the one its models were collected in
+    (``--scene``; default the default rig), with the user's tool files of the run registered in this
+    worker (``--objects path/to/tool.toml``). The models come from the collection's scene either way
+    (the run's provider)."""
     from skilladapt.sim.descriptions import resolve_object
     from skilladapt.sim.scene import SceneConfig
 
     for path in spec.options.get("tool_files", ()):
         resolve_object(path)
-    return spec.options.get("scene") or SceneConfig()
+    return spec.options.get("deploy_scene") or spec.options.get("scene") or SceneConfig()

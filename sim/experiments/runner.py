@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import re
 import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
@@ -73,6 +74,10 @@ def code_fingerprint() -> str:
     return _CODE
 
 
+#: the part of a method label that names the deployment scene (``--deploy-scene``)
+_DEPLOY_TAG = re.compile(r"@deploy-[0-9a-f]+")
+
+
 @dataclass(frozen=True)
 class TrialSpec:
     """One trial. ``key`` identifies it in the cache: experiment / protocol / subject / method label / seed / index."""
@@ -107,8 +112,10 @@ class TrialSpec:
 
     def rng_seed(self, *parts: object) -> list[int]:
         """:meth:`base_seed` of this trial's index, the protocol, the method and ``parts`` (sensor noise,
-        RANSAC): different for every trial."""
-        return self.base_seed(*self.index, self.protocol, self.label, *parts)
+        RANSAC): different for every trial. A run deployed in another scene (``--deploy-scene``, the
+        label's ``@deploy-`` part) draws the same as the run it varies, so that what differs between
+        them is the scene's doing, not another noise draw's."""
+        return self.base_seed(*self.index, self.protocol, _DEPLOY_TAG.sub("", self.label), *parts)
 
 
 # --------------------------------------------------------------------------------------------

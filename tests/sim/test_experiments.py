@@ -376,6 +376,68 @@ def test_bench_scores_a_users_tool_under_a_users_scene_in_worker_processes(tmp_p
     capsys.readouterr()
 
 
+def test_bench_deploys_under_the_deploy_scene_with_the_collection_scenes_models(tmp_path, monkeypatch, capsys):
+    """--deploy-scene builds the trials' worlds; the models still come from --scene; rows say both."""
+    from skilladapt.sim.experiments import accuracy, cli
+    from skilladapt.sim.scene import RobotRealism
+
+    rigs = Path(__file__).resolve().parents[2] / "examples" / "rigs"
+    deploy = tmp_path / "perfect_arm.toml"
+    deploy.write_text("[robot]\ncalibration = false\nencoder_noise = false\n")
+    provider_scenes, world_scenes = [], []
+
+    def fake_provider(preset, root, scene, device):
+        provider_scenes.append(scene)
+        return None
+
+    real_world = accuracy._world
+
+    def recording_world(obj_name, scene):
+        world_scenes.append(scene)
+        return real_world(obj_name, scene)
+
+    monkeypatch.setattr(cli, "make_provider", fake_provider)
+    monkeypatch.setattr(accuracy, "_world", recording_world)
+    argv = ["accuracy", "--methods", "none", "oracle", "--objects", "hammer", "--protocols", "regrasp",
+            "--trials", "1", "--scene", str(rigs / "camera_left.toml"), "--deploy-scene", str(deploy),
+            "--out", str(tmp_path), "--no-progress", "--no-plot", "--workers", "1", "--oracle-masks"]
+    assert cli.main(argv) == 0
+    assert provider_scenes == []  # none / oracle with oracle masks need no models
+    assert world_scenes and all(s.robot == RobotRealism(calibration=False, encoder_noise=False) for s in world_scenes)
+    assert all(s.camera.pos == (0.467, -0.530, 0.955) for s in world_scenes)  # the deploy scene's own camera
+    summ = json.loads((tmp_path / "accuracy" / "summary.json").read_text())["summary"]["regrasp"]["hammer"]
+    assert len(summ) == 2 and all("@scene-" in lab and "@deploy-" in lab for lab in summ)
+    # with learned methods, the provider is made for the collection's scene, not the deployment's
+    captured = {}
+
+    def capture_provider(preset, root, scene, device):
+        captured["scene"] = scene
+        raise SystemExit(0)  # stop before any model is trained
+
+    monkeypatch.setattr(cli, "make_provider", capture_provider)
+    with pytest.raises(SystemExit):
+        cli.main([*argv[:2], "rgb", *argv[3:]])
+    assert captured["scene"].camera.pos == (0.467, 0.530, 0.955)  # camera_left.toml
+    capsys.readouterr()
+
+
+def test_a_deployment_variant_draws_the_noise_of_the_run_it_varies(tmp_path, capsys):
+    """Deployed in the scene the models were collected in (an empty --deploy-scene: the default rig),
+    a run gives the records of the run without --deploy-scene: same grasps, light and sensor noise."""
+    from skilladapt.sim.experiments.cli import main
+
+    same = tmp_path / "default.toml"
+    same.write_text("# the default rig\n")
+    base = ["accuracy", "--methods", "icp", "--objects", "hammer", "--protocols", "regrasp", "--trials", "1",
+            "--oracle-masks", "--no-progress", "--no-plot", "--workers", "1"]
+    assert main([*base, "--out", str(tmp_path / "a")]) == 0
+    assert main([*base, "--out", str(tmp_path / "b"), "--deploy-scene", str(same)]) == 0
+    (a,), (b,) = (_read(tmp_path / run / "accuracy" / "trials.jsonl") for run in ("a", "b"))
+    assert "@deploy-" in b["label"] and "@deploy-" not in a["label"]
+    np.testing.assert_allclose(np.asarray(a["C_est"]), np.asarray(b["C_est"]), atol=1e-9)  # the same draws
+    capsys.readouterr()
+
+
 def _without_wall_times(rec):
     return {k: v for k, v in rec.items() if "wall" not in k}
 
