@@ -168,6 +168,44 @@ def test_the_adapter_takes_the_family_its_aligner_declares_unless_told_otherwise
         wrong.record_skill_grasp("nail", "hammer", robot, camera)
 
 
+class SearchingAligner(DeclaringAligner):
+    """A family-aware aligner: records the family each ``align`` call was asked to search within."""
+
+    accepts_grasp_family = True
+    accepts_start_offset = True
+
+    def __init__(self, X_eef: np.ndarray, family: PlanarGrasps | None) -> None:
+        super().__init__(X_eef, family)
+        self.asked: list[object] = []
+
+    def align(self, robot, camera, *, start_offset=None, grasp_family="unset"):  # type: ignore[override]
+        self.asked.append(grasp_family)
+        return super().align(robot, camera)
+
+
+def test_the_adapter_tells_a_family_aware_aligner_the_family_it_applies():
+    S = member("y", 0.3, 0.02, 0.0)
+    robot, camera = KinematicRobot(), BlankCamera()
+    al = SearchingAligner(S, PlanarGrasps("y"))
+    adapter = GraspAdapter({"hammer": al}, min_confidence=0.0, camera_check=False)
+    adapter.record_skill_grasp("nail", "hammer", robot, camera)
+    adapter.set_grasp_family("hammer", None)
+    adapter.record_skill_grasp("nail", "hammer", robot, camera)
+    adapter.set_grasp_family("hammer", PlanarGrasps("x"))
+    adapter.record_skill_grasp("nail", "hammer", robot, camera)
+    assert al.asked == [PlanarGrasps("y"), None, PlanarGrasps("x")]  # the models', then the adapter's words
+    al.confidence = 0.0  # untrusted: asked again from other start poses, within the same family
+    retrying = GraspAdapter({"hammer": al}, min_confidence=0.5, camera_check=False, realign_attempts=2)
+    al.asked.clear()
+    with pytest.raises(Exception, match="confidence"):
+        retrying.record_skill_grasp("nail", "hammer", robot, camera)
+    assert al.asked == [PlanarGrasps("y")] * 3
+    plain = FixedAligner(S)  # not family-aware: called as before, without the keyword
+    assert GraspAdapter({"hammer": plain}, min_confidence=0.0, camera_check=False).record_skill_grasp(
+        "nail", "hammer", robot, camera
+    )
+
+
 def test_a_family_is_named_by_the_cli_and_projection_reports_what_it_drops():
     assert grasp_family_named("none") is None
     assert grasp_family_named("planar", "z") == PlanarGrasps("z")

@@ -235,7 +235,9 @@ class GraspAdapter:
                 log.error("alignment of %s refused: the camera moved since collection", obj)
                 raise
             log.info("camera check before aligning %s: %s", obj, check.describe())
-        result = self._checked(obj, aligner.align(robot, camera))
+        # a family-aware aligner searches within the family its answers will be projected onto
+        within: dict[str, Any] = {"grasp_family": self.grasp_family(obj)} if caps.family_aware else {}
+        result = self._checked(obj, aligner.align(robot, camera, **within))
         tried = [result]
         if result.confidence < self.min_confidence and self.realign_attempts and not caps.restartable:
             log.info("%s: its aligner does not declare accepts_start_offset: not asked again", obj)
@@ -248,7 +250,7 @@ class GraspAdapter:
                 self.min_confidence,
                 result.info.get("flags"),
             )
-            again = self._checked(obj, aligner.align(robot, camera, start_offset=offset))  # type: ignore[call-arg]
+            again = self._checked(obj, aligner.align(robot, camera, start_offset=offset, **within))  # type: ignore[call-arg]
             tried.append(again)
             if again.confidence > result.confidence:
                 result = again

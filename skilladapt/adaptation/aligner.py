@@ -17,7 +17,11 @@ protocol below (an attribute of that name) and read through :func:`capabilities`
 * :class:`RestartableAligner` — ``accepts_start_offset = True`` and
   ``align(robot, camera, *, start_offset=None)``: it can be asked again from another EEF start pose
   (the adapter's ``realign_attempts``). An aligner whose ``align`` takes ``start_offset`` but does
-  not declare the flag is not asked again.
+  not declare the flag is not asked again;
+* :class:`FamilyAwareAligner` — ``accepts_grasp_family = True`` and
+  ``align(robot, camera, *, grasp_family=...)``: it searches within the grasp family it is given
+  (None: no family), the one the adapter applies to the object, whatever its own ``grasp_family``
+  says (the learned servo then moves the EEF only within the family).
 """
 
 from __future__ import annotations
@@ -55,7 +59,8 @@ class Aligner(Protocol):
 
     Optional capabilities the adapter and the motion-safety routes use when an aligner has them:
     :class:`HasReferencePose`, :class:`HasCorrectionBounds`, :class:`HasCameraReference`,
-    :class:`HasGraspFamily`, :class:`RestartableAligner` (read with :func:`capabilities`).
+    :class:`HasGraspFamily`, :class:`RestartableAligner`, :class:`FamilyAwareAligner` (read with
+    :func:`capabilities`).
     """
 
     def align(self, robot: Robot, camera: Camera) -> Alignment:
@@ -110,6 +115,18 @@ class RestartableAligner(Protocol):
     def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None) -> Alignment: ...
 
 
+@runtime_checkable
+class FamilyAwareAligner(Protocol):
+    """An aligner that aligns within a grasp family it is given: ``accepts_grasp_family`` is True and
+    ``align`` takes ``grasp_family`` (a :class:`~skilladapt.geometry.grasp_family.PlanarGrasps` or
+    None). The adapter passes the family it applies to the object, so the aligner's search and the
+    adapter's projection agree (an explicit None included)."""
+
+    accepts_grasp_family: bool
+
+    def align(self, robot: Robot, camera: Camera, *, grasp_family: Any = None) -> Alignment: ...
+
+
 @dataclass(frozen=True)
 class AlignerCapabilities:
     """What an aligner offers beyond ``align`` (:func:`capabilities`); None / False where it does not."""
@@ -119,6 +136,7 @@ class AlignerCapabilities:
     camera_reference: Any = None
     grasp_family: Any = None
     restartable: bool = False
+    family_aware: bool = False
 
 
 def capabilities(aligner: object) -> AlignerCapabilities:
@@ -130,6 +148,7 @@ def capabilities(aligner: object) -> AlignerCapabilities:
         camera_reference=aligner.camera_reference if isinstance(aligner, HasCameraReference) else None,
         grasp_family=aligner.grasp_family if isinstance(aligner, HasGraspFamily) else None,
         restartable=isinstance(aligner, RestartableAligner) and aligner.accepts_start_offset is True,
+        family_aware=isinstance(aligner, FamilyAwareAligner) and aligner.accepts_grasp_family is True,
     )
 
 

@@ -238,3 +238,70 @@ def test_a_cascade_refuses_model_sets_with_different_reference_poses_and_bad_bud
     inner.R_world_eef = inner.R_world_eef @ se3.from_xyz_rotvec([0.01, 0, 0, 0, 0, 0])
     with pytest.raises(InvalidInputError, match="reference pose"):
         CascadeAligner(outer, inner)
+
+
+# --------------------------------------------------------------------------------------------
+# servoing within a grasp family (skilladapt.geometry.grasp_family)
+# --------------------------------------------------------------------------------------------
+
+#: a parallel-jaw grasp change: 30° about the closing axis E y, 3 cm along E x, 1 cm along E z
+PLANAR_GRASP = se3.from_xyz_rotvec([0.03, 0.0, 0.01, 0.0, np.deg2rad(30.0), 0.0])
+#: what RGB barely sees: the models place the object 3 cm off along E y (the line of sight)
+LINE_OF_SIGHT_BIAS = se3.from_xyz_rotvec([0.0, 0.03, 0.0, 0.0, 0.0, 0.0])
+
+
+def _blind_along_y(robot, family=None):
+    R = sr.DEFAULT_R_WORLD_EEF
+    f = BiasedPredictor(robot, PLANAR_GRASP, R, RANGES, bias=LINE_OF_SIGHT_BIAS)
+    g = BiasedPredictor(robot, PLANAR_GRASP, R, RANGES, bias=LINE_OF_SIGHT_BIAS)
+    al = VisualServoAligner(FullMask(), f, g, ServoConfig(time_budget_s=5.0))
+    al.grasp_family = family
+    return al
+
+
+def test_the_servo_moves_only_within_a_declared_grasp_family():
+    from skilladapt.adaptation.aligner import capabilities
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    # without a family it chases the bias along E y, outside what it was trained on, and gives up
+    with pytest.raises(AlignmentError, match="outside the trained range"):
+        _blind_along_y(robot).align(robot, cam)
+    poses = []
+    orig = robot.move_eef_to
+
+    def spy(T, **kw):
+        orig(T, **kw)
+        poses.append(se3.inverse(sr.DEFAULT_R_WORLD_EEF) @ robot.eef_pose())
+
+    robot.move_eef_to = spy
+    within = _blind_along_y(robot, PlanarGrasps("y"))
+    assert capabilities(within).family_aware
+    a = within.align(robot, cam)
+    dm, ddeg = _err(a.X_eef, PLANAR_GRASP)
+    assert dm < 1.5e-3 and ddeg < 0.3 and a.X_eef[1, 3] == 0.0
+    # every servo pose was a member of the family: no turn about E x / E z, no move along E y
+    assert max(abs(P[1, 3]) for P in poses) < 1e-9
+    assert max(abs(se3.to_xyz_rotvec(P)[[3, 5]]).max() for P in poses) < 1e-9
+    # told "no family" (what an adapter declaring None passes), it ignores its own declaration
+    with pytest.raises(AlignmentError, match="outside the trained range"):
+        within.align(robot, cam, grasp_family=None)
+
+
+def test_a_cascade_servos_both_stages_within_the_family():
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.learning.align.cascade import CascadeAligner
+
+    robot = sr.SyntheticRobot()
+    cam = sr.SyntheticCamera(robot, sr.SyntheticScene((16, 16)))
+    R = sr.DEFAULT_R_WORLD_EEF
+    wide = VisualServoAligner(
+        FullMask(), BiasedPredictor(robot, PLANAR_GRASP, R, WIDE, bias=LINE_OF_SIGHT_BIAS), None, ServoConfig()
+    )
+    cascade = CascadeAligner(wide, _blind_along_y(robot))
+    with pytest.raises(AlignmentError, match="outside the trained range"):  # chasing the bias, as above
+        cascade.align(robot, cam)
+    cascade.grasp_family = PlanarGrasps("y")
+    dm, ddeg = _err(cascade.align(robot, cam).X_eef, PLANAR_GRASP)
+    assert dm < 1.5e-3 and ddeg < 0.3

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from skilladapt.adaptation.aligner import capabilities
 from skilladapt.errors import AlignmentError, InvalidInputError
 from skilladapt.geometry import se3
 from skilladapt.geometry.grasp_family import PlanarGrasps
@@ -77,6 +78,8 @@ def emulated_alignments(
     rng = np.random.default_rng(seed)
     records: list[dict[str, Any]] = []
     shifted = DisplacedRobot(robot)
+    # a family-aware aligner searches within the family, as the adapter will have it do when deployed
+    within: dict[str, Any] = {"grasp_family": grasp_family} if capabilities(aligner).family_aware else {}
 
     def deployed(X: F64) -> F64:  # as the adapter records it
         return X if grasp_family is None else grasp_family.project(X)
@@ -91,7 +94,7 @@ def emulated_alignments(
     try:
         X_ref: F64 | None = None
         try:
-            a = aligner.align(shifted, camera)
+            a = aligner.align(shifted, camera, **within)
             X_ref = deployed(a.X_eef)
             e_abs = transform_error(X_ref, se3.identity(), symmetry)
             records.append(
@@ -112,7 +115,7 @@ def emulated_alignments(
                 M = grasp_family.project(M)
             shifted.M = M
             try:
-                a = aligner.align(shifted, camera)
+                a = aligner.align(shifted, camera, **within)
             except AlignmentError as e:
                 records.append({"refused": True, "why": str(e)})
                 continue

@@ -32,7 +32,7 @@ import numpy as np
 
 from skilladapt.adaptation.aligner import Alignment
 from skilladapt.errors import AlignmentError, InvalidInputError
-from skilladapt.learning.align.servo import VisualServoAligner
+from skilladapt.learning.align.servo import DECLARED, VisualServoAligner
 from skilladapt.learning.confidence import ConfidenceModel
 from skilladapt.protocols import Camera, Robot
 
@@ -44,9 +44,11 @@ class CascadeAligner:
     Capabilities (:mod:`skilladapt.adaptation.aligner`): ``R_world_eef``, ``correction_bounds`` (the
     outer's: the cascade can answer anywhere in the outer's range), ``camera_reference`` (the
     inner's, else the outer's), ``grasp_family`` (the cascade directory's, set by ``load_aligner``),
-    restartable (``start_offset`` starts the outer stage elsewhere)."""
+    restartable (``start_offset`` starts the outer stage elsewhere), family-aware (``grasp_family``:
+    both stages servo within it; by default the cascade's own)."""
 
     accepts_start_offset = True
+    accepts_grasp_family = True
 
     def __init__(
         self,
@@ -111,9 +113,12 @@ class CascadeAligner:
     def correction_bounds(self) -> Any:
         return self.outer.correction_bounds
 
-    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None) -> Alignment:
+    def align(
+        self, robot: Robot, camera: Camera, *, start_offset: Any = None, grasp_family: Any = DECLARED
+    ) -> Alignment:
+        family = self.grasp_family if grasp_family is DECLARED else grasp_family
         t0 = robot.now()
-        first = self.outer.align(robot, camera, start_offset=start_offset)
+        first = self.outer.align(robot, camera, start_offset=start_offset, grasp_family=family)
         used = robot.now() - t0
         left = min(self.inner_budget_s, self.time_budget_s - used)
         info: dict[str, Any] = {
@@ -125,7 +130,9 @@ class CascadeAligner:
             return Alignment(first.X_eef, first.confidence, {**first.info, **info})
         # a copy with the time left (the shared aligner is never mutated: thread-safe)
         try:
-            second = self.inner.with_time_budget(float(left)).align(robot, camera, prior=first.X_eef)
+            second = self.inner.with_time_budget(float(left)).align(
+                robot, camera, prior=first.X_eef, grasp_family=family
+            )
         except AlignmentError as e:
             info["inner_failure"] = str(e)
             return Alignment(first.X_eef, first.confidence, {**first.info, **info})

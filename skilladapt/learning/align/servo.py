@@ -83,6 +83,10 @@ class ServoConfig:
     dither_step_s: float = 0.12
 
 
+#: ``align``'s default ``grasp_family``: the aligner's own (``VisualServoAligner.grasp_family``)
+DECLARED: Any = object()
+
+
 def _step_size(V: F64) -> tuple[float, float]:
     return float(np.linalg.norm(V[:3, 3])), float(se3.geodesic_angle(V[:3, :3]))
 
@@ -117,6 +121,8 @@ class VisualServoAligner:
 
     #: :class:`skilladapt.adaptation.aligner.RestartableAligner`: ``align`` takes ``start_offset``
     accepts_start_offset = True
+    #: :class:`skilladapt.adaptation.aligner.FamilyAwareAligner`: ``align`` takes ``grasp_family``
+    accepts_grasp_family = True
 
     def __init__(
         self,
@@ -266,10 +272,24 @@ class VisualServoAligner:
             out.append(self._clip_to_range(p @ (R_inv @ robot.eef_pose()), prior))
         return out
 
-    def align(self, robot: Robot, camera: Camera, *, start_offset: Any = None, prior: F64 | None = None) -> Alignment:
+    def align(
+        self,
+        robot: Robot,
+        camera: Camera,
+        *,
+        start_offset: Any = None,
+        prior: F64 | None = None,
+        grasp_family: Any = DECLARED,
+    ) -> Alignment:
         """Servo to the alignment; ``start_offset`` (x, y, z m, rotation vector rad in the EEF
         frame, or a 4x4) starts from another pose near the reference (asking again: the network
         sees other views).
+
+        ``grasp_family`` (a :class:`~skilladapt.geometry.grasp_family.PlanarGrasps`, None, or by
+        default the aligner's own ``grasp_family``): every goal estimate (and ``prior``) is
+        projected onto it before the step, so the EEF moves only within the family and the answer
+        is a member; without one the servo also chases what the family rules out (for RGB, the
+        displacement along the line of sight, which it barely sees) and may leave its workspace.
 
         ``prior`` (4x4): an estimate of the goal ``X`` from another aligner (the coarse stage of a
         :class:`~skilladapt.learning.align.cascade.CascadeAligner`). The servo then starts at
@@ -279,8 +299,13 @@ class VisualServoAligner:
         cfg = self.config
         R = self.R_world_eef
         R_inv = se3.inverse(R)
+        family = self.grasp_family if grasp_family is DECLARED else grasp_family
+
+        def within(X: F64) -> F64:
+            return X if family is None else family.project(X)
+
         if prior is not None:
-            prior = se3.check_rigid(np.asarray(prior, dtype=np.float64), "prior")
+            prior = within(se3.check_rigid(np.asarray(prior, dtype=np.float64), "prior"))
         start = R if prior is None else R @ prior
         if start_offset is None:
             robot.move_eef_to(start)
@@ -328,9 +353,9 @@ class VisualServoAligner:
             # eq. 9: V = P⁻¹ · p · P = P⁻¹ · X_est. The goal X lies in the trained range by
             # assumption, so the estimate is clipped to it (per axis) before stepping.
             X_raw = p @ P
-            X_est = self._clip_to_range(X_raw, prior)
+            X_est = within(self._clip_to_range(X_raw, prior))
             V = se3.inverse(P) @ X_est
-            far = not self._inside(X_raw, cfg.diverge_range_scale, prior)
+            far = not self._inside(within(X_raw), cfg.diverge_range_scale, prior)  # off the family: not an answer
             outside = outside + 1 if far else 0
             if outside >= cfg.diverge_steps:
                 raise self._stop(
@@ -380,7 +405,7 @@ class VisualServoAligner:
         recent = estimates[-cfg.average_last :] if estimates else [X_pose]
         if cfg.dither > 0 and estimates:
             recent = recent + self._dither(robot, camera, T_end, dither_model, R_inv, prior)
-        X = X_pose if cfg.final == "pose" else se3.project_to_se3(_mean_pose(recent))
+        X = within(X_pose if cfg.final == "pose" else se3.project_to_se3(_mean_pose(recent)))
         spread_m = float(np.mean([np.linalg.norm((se3.inverse(X) @ E)[:3, 3]) for E in recent]))
         spread_r = float(np.mean([se3.geodesic_angle((se3.inverse(X) @ E)[:3, :3]) for E in recent]))
         signals = {"spread_mm": spread_m * 1000, "spread_deg": float(np.rad2deg(spread_r))}
