@@ -1,4 +1,4 @@
-"""What each of the honest rig's deployment-side realism factors costs the learned aligner.
+"""What each of the honest rig's realism factors costs the learned aligner.
 
 Models trained once, on the honest rig (the default scene); the accuracy benchmark is then run with
 the trials deployed (``skilladapt bench accuracy --deploy-scene``) in the honest rig with one factor
@@ -9,22 +9,28 @@ Only the factors that act at deployment can be taken away there without retraini
 sensor's noise and drift, the change of lighting between collection and deployment, shadows, the
 arm's kinematic calibration error and encoder noise, its repeatability, the object's slip. The
 collection-side factors (independent depth noise between the paired collections, the objects'
-textures) change what the models are trained on and need a training per variant (not run here).
+textures) change what the models are trained on and need a training per variant:
+``--collection-variants`` runs those asked for (``no_textures``: the objects' flat colours, at
+collection and deployment alike; about 18 min of collection and training per modality on 2 cores)
+with ``--scene`` instead, so their models are their own and their trials draw other noise.
 
 Run from the repository root (about 1.5 min per variant on 2 cores, models cached):
 
     .venv/bin/python research/deployment_ablation.py --out out/ablation_hammer [--objects hammer]
         [--methods rgb rgbd none oracle] [--split test] [--trials 20] [--variants ...]
+        [--collection-variants no_textures]
 
 It writes one scene file per variant under ``OUT/scenes`` (the format of
 :mod:`skilladapt.sim.descriptions`), the benchmark's output per variant under ``OUT/<variant>``,
-and ``OUT/ablation.json`` (per variant, method and protocol: the per-DoF mean errors, n, failed).
+and ``OUT/ablation.json`` (per variant: its scene, command, code fingerprint and date; per variant,
+method and protocol: the per-DoF mean errors, n, failed).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -43,6 +49,11 @@ VARIANTS: dict[str, str] = {
     ),
 }
 
+#: variant name -> the scene file's body: a factor that acts at collection, off for collection and deployment
+COLLECTION_VARIANTS: dict[str, str] = {
+    "no_textures": "object_textures = false\n",
+}
+
 
 def _summary_rows(variant: str, out: Path) -> list[dict]:
     data = json.loads((out / "accuracy" / "summary.json").read_text())["summary"]
@@ -51,6 +62,36 @@ def _summary_rows(variant: str, out: Path) -> list[dict]:
         for obj, per_label in per_obj.items():
             for label, s in per_label.items():
                 rows.append({"variant": variant, "protocol": protocol, "object": obj, "label": label, **s})
+    return rows
+
+
+def _trials(out: Path) -> dict[tuple[str, str, str], dict]:
+    """(protocol, method, trial index) -> the trial's record."""
+    records = {}
+    for line in (out / "accuracy" / "trials.jsonl").read_text().splitlines():
+        r = json.loads(line)
+        records[(r["protocol"], r["method"], str(r["index"]))] = r
+    return records
+
+
+def _paired(variant: str, out: Path, base: Path) -> list[dict]:
+    """The variant's per-trial translation / angle error of C minus the honest run's on the same trial:
+    mean and standard error (the trials share grasps, so the pairing removes the grasps' spread)."""
+    mine, theirs = _trials(out), _trials(base)
+    rows = []
+    for protocol, method in sorted({k[:2] for k in mine}):
+        keys = [k for k in mine if k[:2] == (protocol, method) and k in theirs]
+        row: dict = {"variant": variant, "protocol": protocol, "method": method, "n": len(keys)}
+        for field in ("translation_mm", "angle_deg"):
+            d = [
+                mine[k][field] - theirs[k][field]
+                for k in keys
+                if mine[k][field] is not None and theirs[k][field] is not None
+            ]
+            mean = sum(d) / len(d) if d else math.nan
+            sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1)) if len(d) > 1 else math.nan
+            row[f"{field}_diff"], row[f"{field}_se"] = mean, sd / math.sqrt(len(d)) if d else math.nan
+        rows.append(row)
     return rows
 
 
@@ -64,28 +105,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="test", choices=("tune", "test"))
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument(
+        "--collection-variants", nargs="*", default=[], choices=list(COLLECTION_VARIANTS),
+        help="factors off at collection too (each trains its own models)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     scenes = args.out / "scenes"
     scenes.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
-    for name in args.variants:
+    runs_info: dict[str, dict] = {}
+    runs = [(name, VARIANTS[name], "--deploy-scene") for name in args.variants]
+    runs += [(name, COLLECTION_VARIANTS[name], "--scene") for name in args.collection_variants]
+    for name, body, option in runs:
         scene = scenes / f"{name}.toml"
-        scene.write_text(f"# deployment ablation: {name}\n{VARIANTS[name]}")
+        scene.write_text(f"# ablation: {name} ({option})\n{body}")
         out = args.out / name
         rc = bench(
             [
                 "accuracy", "--methods", *args.methods, "--objects", *args.objects,
                 "--protocols", "emulated", "regrasp", "--skill-grasps", "4", "--trials", str(args.trials),
                 "--split", args.split, "--seed", "0", "--workers", str(args.workers),
-                "--deploy-scene", str(scene), "--out", str(out), "--no-progress", "--no-plot",
+                option, str(scene), "--out", str(out), "--publish", str(out / "published"),
+                "--no-progress", "--no-plot",
             ]
         )  # fmt: skip
         if rc != 0:
             print(f"variant {name}: the benchmark failed (exit {rc})", file=sys.stderr)
             return rc
         rows += _summary_rows(name, out)
-    (args.out / "ablation.json").write_text(json.dumps(rows, indent=1, default=str))
+        published = json.loads((out / "published" / "accuracy.json").read_text())
+        runs_info[name] = {"option": option, "scene": body, **{k: published[k] for k in ("command", "code", "date")}}
+    paired = (
+        [p for name, _, _ in runs if name != "honest" for p in _paired(name, args.out / name, args.out / "honest")]
+        if "honest" in runs_info
+        else []
+    )
+    summary = {
+        "experiment": "ablation", "split": args.split, "trials": args.trials, "runs": runs_info, "rows": rows,
+        "paired_against_honest": paired,
+    }  # fmt: skip
+    (args.out / "ablation.json").write_text(json.dumps(summary, indent=1, default=str))
     print("variant | protocol | object | method | n | failed | per-DoF mean mm | ° | x y z mm | rx ry rz °")
     for r in rows:
         xyz = " ".join(f"{r[f'{a}_mm_mean']:.2f}" for a in "xyz")
@@ -93,6 +153,13 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{r['variant']} | {r['protocol']} | {r['object']} | {r['label'].split('@')[0]} | {r['n']} | "
             f"{r['failed']} | {r['position_mm_mean']:.2f} | {r['orientation_deg_mean']:.2f} | {xyz} | {rxyz}"
+        )
+    if paired:
+        print("\nvariant | protocol | method | n | translation of C, minus honest (mm ± se) | angle (° ± se)")
+    for p in paired:
+        print(
+            f"{p['variant']} | {p['protocol']} | {p['method']} | {p['n']} | {p['translation_mm_diff']:+.2f} ± "
+            f"{p['translation_mm_se']:.2f} | {p['angle_deg_diff']:+.2f} ± {p['angle_deg_se']:.2f}"
         )
     return 0
 
