@@ -9,16 +9,17 @@ Only the factors that act at deployment can be taken away there without retraini
 sensor's noise and drift, the change of lighting between collection and deployment, shadows, the
 arm's kinematic calibration error and encoder noise, its repeatability, the object's slip. The
 collection-side factors (independent depth noise between the paired collections, the objects'
-textures) change what the models are trained on and need a training per variant:
-``--collection-variants`` runs those asked for (``no_textures``: the objects' flat colours, at
-collection and deployment alike; about 18 min of collection and training per modality on 2 cores)
-with ``--scene`` instead, so their models are their own and their trials draw other noise.
+textures, shadows in the training images) change what the models are trained on and need a
+training per variant: ``--collection-variants`` runs those asked for (``no_textures``: the
+objects' flat colours; ``no_shadows_collected``: no shadows; each at collection and deployment
+alike, 15–19 min of collection and training per modality on 2 cores) with ``--scene`` instead, so
+their models are their own and their trials draw other sensor noise (the grasps are the same).
 
-Run from the repository root (about 1.5 min per variant on 2 cores, models cached):
+Run from the repository root (about 40 s per variant on 2 cores once the models are cached):
 
     .venv/bin/python research/deployment_ablation.py --out out/ablation_hammer [--objects hammer]
         [--methods rgb rgbd none oracle] [--split test] [--trials 20] [--variants ...]
-        [--collection-variants no_textures]
+        [--collection-variants no_textures no_shadows_collected]
 
 It writes one scene file per variant under ``OUT/scenes`` (the format of
 :mod:`skilladapt.sim.descriptions`), the benchmark's output per variant under ``OUT/<variant>``,
@@ -52,6 +53,7 @@ VARIANTS: dict[str, str] = {
 #: variant name -> the scene file's body: a factor that acts at collection, off for collection and deployment
 COLLECTION_VARIANTS: dict[str, str] = {
     "no_textures": "object_textures = false\n",
+    "no_shadows_collected": "shadows = false\n",
 }
 
 
