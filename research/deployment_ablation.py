@@ -11,15 +11,17 @@ arm's kinematic calibration error and encoder noise, its repeatability, the obje
 collection-side factors (independent depth noise between the paired collections, the objects'
 textures, shadows in the training images) change what the models are trained on and need a
 training per variant: ``--collection-variants`` runs those asked for (``no_textures``: the
-objects' flat colours; ``no_shadows_collected``: no shadows; each at collection and deployment
-alike, 15–19 min of collection and training per modality on 2 cores) with ``--scene`` instead, so
+objects' flat colours; ``no_shadows_collected``: no shadows; ``shared_depth_noise``: every camera
+draws one depth stream, so the paired collections share their depth noise as on the clean rig;
+each at collection and deployment alike, 15–19 min of collection and training per modality on 2
+cores) with ``--scene`` instead, so
 their models are their own and their trials draw other sensor noise (the grasps are the same).
 
 Run from the repository root (about 40 s per variant on 2 cores once the models are cached):
 
     .venv/bin/python research/deployment_ablation.py --out out/ablation_hammer [--objects hammer]
         [--methods rgb rgbd none oracle] [--split test] [--trials 20] [--variants ...]
-        [--collection-variants no_textures no_shadows_collected]
+        [--collection-variants no_textures no_shadows_collected shared_depth_noise]
 
 It writes one scene file per variant under ``OUT/scenes`` (the format of
 :mod:`skilladapt.sim.descriptions`), the benchmark's output per variant under ``OUT/<variant>``,
@@ -54,6 +56,9 @@ VARIANTS: dict[str, str] = {
 COLLECTION_VARIANTS: dict[str, str] = {
     "no_textures": "object_textures = false\n",
     "no_shadows_collected": "shadows = false\n",
+    # the clean rig's fault brought back: the paired collections share their depth noise sample for
+    # sample (a depth or RGB-D factor only: an RGB camera draws no depth)
+    "shared_depth_noise": "independent_depth_noise = false\n",
 }
 
 

@@ -12,6 +12,8 @@ auto-exposure and white-balance drift; off with ``SceneConfig(rgb_noise=None)`` 
 unless ``depth_model=None`` (ideal depth). Each camera draws its noise from its own seeded streams
 (one for RGB, one for depth); :func:`stream_seed` derives a camera's seed from what it is for, so
 that two collections, two trials, or a collection and a deployment never share noise.
+``SceneConfig(independent_depth_noise=False)`` brings back, for an ablation, the clean rig's fault:
+every camera draws its depth noise from one fixed stream, whatever its seed.
 
 :func:`randomize_appearance` varies lights and the colours of the table, floor and backdrop
 (seeded) between episodes; the robot and the grasped object keep their looks.
@@ -38,6 +40,8 @@ Modality = Literal["rgb", "depth", "rgbd"]
 _DEFAULT_TOF = ToFDepthModel()
 #: the spawn keys of a camera's two noise streams under its seed
 _DEPTH_STREAM, _RGB_STREAM = 0, 1
+#: the seed of the one depth stream every camera shares under ``SceneConfig(independent_depth_noise=False)``
+_SHARED_DEPTH_ENTROPY = 0
 
 
 def stream_seed(*purpose: object) -> int:
@@ -48,6 +52,7 @@ def stream_seed(*purpose: object) -> int:
     hash, the same in every process, unlike Python's ``hash``)."""
     if not purpose:
         raise InvalidInputError("stream_seed needs at least one part naming what the stream is for")
+
     def word(p: object) -> str:  # an int is an int, whether Python's or numpy's
         if isinstance(p, str):
             return p
@@ -100,7 +105,9 @@ class SimCamera:
         entropy = int(seed) if isinstance(seed, (int, np.integer)) else [int(x) for x in seed]
         if min(np.atleast_1d(entropy), default=0) < 0:
             raise InvalidInputError(f"seed must be a non-negative int or a sequence of them; got {seed!r}")
-        self.rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_DEPTH_STREAM,)))
+        # SceneConfig.independent_depth_noise=False (an ablation): one fixed depth stream for every camera
+        depth_entropy = entropy if world.config.independent_depth_noise else _SHARED_DEPTH_ENTROPY
+        self.rng = np.random.default_rng(np.random.SeedSequence(depth_entropy, spawn_key=(_DEPTH_STREAM,)))
         self.rgb_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_RGB_STREAM,)))
         self.camera_id = world.camera_id
 

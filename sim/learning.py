@@ -48,6 +48,7 @@ from skilladapt.sim.objects import get_object
 from skilladapt.sim.proxies import protocol_rig
 from skilladapt.sim.robot import SimRobot, reference_posture_move
 from skilladapt.sim.scene import SceneConfig, SimWorld, build_world
+from skilladapt.sim.scene_config import FINGERPRINT_OMIT_DEFAULT
 from skilladapt.types import F64
 
 DEFAULT_ROOT = Path("artifacts/models")
@@ -115,13 +116,24 @@ def object_symmetry(
     return tilted_symmetry(truth, axis_error_deg, stream_seed("declared symmetry", object_name, seed))
 
 
+def _at_omitted_default(obj: Any, f: Any) -> bool:
+    """Whether dataclass field ``f`` of ``obj`` is left out of the fingerprint: it is marked
+    :data:`~skilladapt.sim.scene_config.FINGERPRINT_OMIT_DEFAULT` and holds its default."""
+    import dataclasses
+
+    if not f.metadata.get(FINGERPRINT_OMIT_DEFAULT):
+        return False
+    default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+    return bool(getattr(obj, f.name) == default)
+
+
 def _fingerprint(value: Any) -> str:
     """Short hash of a dataclass (nested dataclasses, tuples, arrays) by its field values."""
     import dataclasses
 
     def plain(v: Any) -> Any:
         if dataclasses.is_dataclass(v) and not isinstance(v, type):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v) if not _at_omitted_default(v, f)}
         if isinstance(v, Mapping):
             return {str(k): plain(x) for k, x in sorted(v.items(), key=lambda kv: str(kv[0]))}
         if isinstance(v, (list, tuple)):

@@ -30,6 +30,10 @@ TRANSPARENT_GROUP = 4
 VISIBLE_GROUPS = (0, 1, 2, TRANSPARENT_GROUP)
 #: the values of ``SceneConfig.backdrop``
 BACKDROPS: tuple[str, ...] = ("plain", "textured", "cluttered")
+#: a field's metadata key: the field enters a config's fingerprint (the key of cached data and
+#: models) only when it differs from its default, so that adding a switch whose default keeps
+#: today's behaviour leaves every cache valid (``skilladapt.sim.learning.scene_fingerprint``)
+FINGERPRINT_OMIT_DEFAULT = "fingerprint_omit_default"
 
 
 def default_reference_pose() -> F64:
@@ -154,6 +158,11 @@ class SceneConfig:
     #: the objects' generated textures (wood grain, print, scuffs: :mod:`skilladapt.sim.textures`);
     #: False: the flat colours (ablations)
     object_textures: bool = True
+    #: every camera draws its depth noise from its own seeded stream (:class:`skilladapt.sim.camera.SimCamera`);
+    #: False: every camera in the scene draws it from one fixed stream whatever its seed, so that the
+    #: empty-gripper and object collections share their depth noise sample for sample, as the clean rig
+    #: did by mistake (ablations only). Left out of the scene's fingerprint while at its default.
+    independent_depth_noise: bool = field(default=True, metadata={FINGERPRINT_OMIT_DEFAULT: True})
     table_rgba: tuple[float, float, float, float] = (0.45, 0.36, 0.28, 1.0)
     floor_rgba: tuple[float, float, float, float] = (0.3, 0.3, 0.32, 1.0)
     seed: int = 0

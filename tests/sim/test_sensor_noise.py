@@ -115,9 +115,12 @@ def test_stream_seeds_are_stable_and_distinct():
     assert stream_seed("collect", "eef", "depth", 0, 0) == 6556430257058555745  # the same in every process
 
 
-def test_two_collections_cameras_draw_independent_depth_noise(tmp_path):
+@pytest.mark.parametrize("independent", [True, False], ids=["independent", "shared-ablation"])
+def test_two_collections_cameras_draw_independent_depth_noise(tmp_path, independent):
     """The EEF-only and the object collection at the same poses: their background depth differs by
-    the modelled noise (not bit-identical, as when both cameras shared seed 0)."""
+    the modelled noise (not bit-identical, as when both cameras shared seed 0). The ablation's switch
+    (``SceneConfig(independent_depth_noise=False)``) brings the shared stream back: bit-identical."""
+    scene = SceneConfig(independent_depth_noise=independent)
     from skilladapt.learning import pipeline
     from skilladapt.learning.dataset import Dataset
     from skilladapt.sim.learning import ensure_datasets, reference_grasp
@@ -125,12 +128,14 @@ def test_two_collections_cameras_draw_independent_depth_noise(tmp_path):
 
     cfg = pipeline.preset("tiny")
     cfg = replace(cfg, collect=replace(cfg.collect, n_samples=6, n_eef_samples=6))
-    eef_dir, obj_dir = ensure_datasets("hammer", "depth", preset="tiny", root=tmp_path, config=cfg, progress=False)
+    eef_dir, obj_dir = ensure_datasets(
+        "hammer", "depth", preset="tiny", root=tmp_path, config=cfg, scene=scene, progress=False
+    )
     eef, obj = Dataset.open(eef_dir).load(), Dataset.open(obj_dir).load()
     assert np.allclose(eef.N, obj.N, atol=1e-3)  # the same poses, sample for sample (to the arm's repeatability)
 
     model = ToFDepthModel()  # the camera's default depth model
-    with build_world(SceneConfig(), obj=get_object("hammer"), T_eef_obj=reference_grasp("hammer")) as world:
+    with build_world(scene, obj=get_object("hammer"), T_eef_obj=reference_grasp("hammer")) as world:
         robot = SimRobot(world)
         cam = SimCamera(world, "depth", depth_model=None)
         oracle = Oracle(world, cam)
@@ -151,5 +156,47 @@ def test_two_collections_cameras_draw_independent_depth_noise(tmp_path):
             assert core.mean() > 0.97
             ratios.append(float(np.std(d[core]) / np.sqrt(np.mean(pred_px[core] ** 2))))
             identical.append(float((d == 0).mean()))
-    assert 0.85 < np.mean(ratios) < 1.15, ratios
-    assert max(identical) < 0.5, identical  # with a shared stream: 99 % of them
+    if independent:
+        assert 0.85 < np.mean(ratios) < 1.15, ratios
+        assert max(identical) < 0.5, identical  # with a shared stream: 99 % of them
+    else:
+        assert min(identical) > 0.9, identical
+
+
+def test_shared_depth_noise_ablation_shares_depth_only_and_keys_its_own_caches(box_world):
+    """Under ``independent_depth_noise=False`` two cameras of any seeds draw the same depth noise
+    but their own colour noise; the switch enters the scene's fingerprint only when off."""
+    from skilladapt.sim.learning import scene_fingerprint
+
+    shared = SceneConfig(independent_depth_noise=False)
+    with build_world(shared) as world:
+        a, b = SimCamera(world, "rgbd", seed=5).capture(), SimCamera(world, "rgbd", seed=6).capture()
+    np.testing.assert_array_equal(a.depth, b.depth)
+    assert not np.array_equal(a.rgb, b.rgb)
+    c, d = SimCamera(box_world, "rgbd", seed=5).capture(), SimCamera(box_world, "rgbd", seed=6).capture()
+    assert not np.array_equal(c.depth, d.depth)  # the default: each its own
+    assert scene_fingerprint(shared) != scene_fingerprint(SceneConfig())
+
+
+def test_a_switch_marked_so_leaves_the_fingerprint_alone_at_its_default():
+    """Adding a field marked ``FINGERPRINT_OMIT_DEFAULT`` keeps every cache key (the scenes of
+    before the field hash the same), and setting it away from its default changes the key."""
+    from dataclasses import dataclass, field
+
+    from skilladapt.sim.learning import _fingerprint
+    from skilladapt.sim.scene_config import FINGERPRINT_OMIT_DEFAULT
+
+    @dataclass(frozen=True)
+    class Before:
+        x: int = 1
+
+    @dataclass(frozen=True)
+    class After:
+        x: int = 1
+        y: bool = field(default=True, metadata={FINGERPRINT_OMIT_DEFAULT: True})
+        z: tuple[int, ...] = field(default_factory=lambda: (1, 2), metadata={FINGERPRINT_OMIT_DEFAULT: True})
+
+    assert _fingerprint(After()) == _fingerprint(Before())
+    assert _fingerprint(After(y=False)) != _fingerprint(Before())
+    assert _fingerprint(After(z=(3,))) != _fingerprint(Before())
+    assert _fingerprint(After(x=2)) == _fingerprint(Before(x=2)) != _fingerprint(Before())
