@@ -236,7 +236,7 @@ class GraspAdapter:
                 raise
             log.info("camera check before aligning %s: %s", obj, check.describe())
         # a family-aware aligner searches within the family its answers will be projected onto
-        within: dict[str, Any] = {"grasp_family": self.grasp_family(obj)} if caps.family_aware else {}
+        within = caps.within(self.grasp_family(obj))
         result = self._checked(obj, aligner.align(robot, camera, **within))
         tried = [result]
         if result.confidence < self.min_confidence and self.realign_attempts and not caps.restartable:

@@ -138,6 +138,11 @@ class AlignerCapabilities:
     restartable: bool = False
     family_aware: bool = False
 
+    def within(self, grasp_family: Any) -> dict[str, Any]:
+        """The keyword arguments that have ``align`` search within ``grasp_family`` (None included):
+        ``{"grasp_family": grasp_family}`` for a family-aware aligner, none for another."""
+        return {"grasp_family": grasp_family} if self.family_aware else {}
+
 
 def capabilities(aligner: object) -> AlignerCapabilities:
     """The optional capabilities ``aligner`` declares (the protocols above), read as they are now."""

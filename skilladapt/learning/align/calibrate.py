@@ -79,7 +79,7 @@ def emulated_alignments(
     records: list[dict[str, Any]] = []
     shifted = DisplacedRobot(robot)
     # a family-aware aligner searches within the family, as the adapter will have it do when deployed
-    within: dict[str, Any] = {"grasp_family": grasp_family} if capabilities(aligner).family_aware else {}
+    within = capabilities(aligner).within(grasp_family)
 
     def deployed(X: F64) -> F64:  # as the adapter records it
         return X if grasp_family is None else grasp_family.project(X)
