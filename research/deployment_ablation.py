@@ -14,14 +14,16 @@ training per variant: ``--collection-variants`` runs those asked for (``no_textu
 objects' flat colours; ``no_shadows_collected``: no shadows; ``shared_depth_noise``: every camera
 draws one depth stream, so the paired collections share their depth noise as on the clean rig;
 each at collection and deployment alike, 15–19 min of collection and training per modality on 2
-cores) with ``--scene`` instead, so
+cores; ``honest_reseeded``, the control: the honest rig with its collection noise drawn anew, the
+spread a retraining alone makes; ``shared_depth_noise_at_collection``: ``shared_depth_noise``'s
+models deployed on the honest rig, where each trial draws its own depth noise) with ``--scene`` instead, so
 their models are their own and their trials draw other sensor noise (the grasps are the same).
 
 Run from the repository root (about 40 s per variant on 2 cores once the models are cached):
 
     .venv/bin/python research/deployment_ablation.py --out out/ablation_hammer [--objects hammer]
         [--methods rgb rgbd none oracle] [--split test] [--trials 20] [--variants ...]
-        [--collection-variants no_textures no_shadows_collected shared_depth_noise]
+        [--collection-variants no_textures no_shadows_collected shared_depth_noise honest_reseeded]
 
 It writes one scene file per variant under ``OUT/scenes`` (the format of
 :mod:`skilladapt.sim.descriptions`), the benchmark's output per variant under ``OUT/<variant>``,
@@ -59,7 +61,17 @@ COLLECTION_VARIANTS: dict[str, str] = {
     # the clean rig's fault brought back: the paired collections share their depth noise sample for
     # sample (a depth or RGB-D factor only: an RGB camera draws no depth)
     "shared_depth_noise": "independent_depth_noise = false\n",
+    # the control: the honest rig with its collection's noise drawn anew (another scene seed: the
+    # sensor and arm noise of collection and calibration; the poses and the networks' initialisation
+    # are the pipeline config's), so a collection-side variant's difference can be told from the
+    # spread of retraining alone
+    "honest_reseeded": "seed = 1\n",
 }
+
+#: collection variants deployed on the honest rig (``--scene`` for the models, ``--deploy-scene`` the
+#: honest one): the factor at collection alone. Under ``shared_depth_noise`` every deployment camera
+#: draws the one stream too, so all trials share their noise; this one keeps the trials' own.
+COLLECTION_ONLY: dict[str, str] = {"shared_depth_noise_at_collection": "shared_depth_noise"}
 
 
 def _summary_rows(variant: str, out: Path) -> list[dict]:
@@ -114,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument(
-        "--collection-variants", nargs="*", default=[], choices=list(COLLECTION_VARIANTS),
+        "--collection-variants", nargs="*", default=[], choices=[*COLLECTION_VARIANTS, *COLLECTION_ONLY],
         help="factors off at collection too (each trains its own models)",
     )  # fmt: skip
     args = ap.parse_args(argv)
@@ -122,18 +134,26 @@ def main(argv: list[str] | None = None) -> int:
     scenes.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
     runs_info: dict[str, dict] = {}
-    runs = [(name, VARIANTS[name], "--deploy-scene") for name in args.variants]
-    runs += [(name, COLLECTION_VARIANTS[name], "--scene") for name in args.collection_variants]
-    for name, body, option in runs:
+    honest_scene = scenes / "honest.toml"
+    honest_scene.write_text(f"# ablation: honest (--deploy-scene)\n{VARIANTS['honest']}")
+    # (name, scene body, the options that carry the scene file)
+    runs: list[tuple[str, str, list[str]]] = [(name, VARIANTS[name], ["--deploy-scene"]) for name in args.variants]
+    for name in args.collection_variants:
+        if name in COLLECTION_ONLY:
+            runs.append((name, COLLECTION_VARIANTS[COLLECTION_ONLY[name]], ["--scene", "--deploy-scene"]))
+        else:
+            runs.append((name, COLLECTION_VARIANTS[name], ["--scene"]))
+    for name, body, options in runs:
         scene = scenes / f"{name}.toml"
-        scene.write_text(f"# ablation: {name} ({option})\n{body}")
+        scene.write_text(f"# ablation: {name} ({options[0]})\n{body}")
+        scene_args = [options[0], str(scene)] + (["--deploy-scene", str(honest_scene)] if len(options) > 1 else [])
         out = args.out / name
         rc = bench(
             [
                 "accuracy", "--methods", *args.methods, "--objects", *args.objects,
                 "--protocols", "emulated", "regrasp", "--skill-grasps", "4", "--trials", str(args.trials),
                 "--split", args.split, "--seed", "0", "--workers", str(args.workers),
-                option, str(scene), "--out", str(out), "--publish", str(out / "published"),
+                *scene_args, "--out", str(out), "--publish", str(out / "published"),
                 "--no-progress", "--no-plot",
             ]
         )  # fmt: skip
@@ -142,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             return rc
         rows += _summary_rows(name, out)
         published = json.loads((out / "published" / "accuracy.json").read_text())
-        runs_info[name] = {"option": option, "scene": body, **{k: published[k] for k in ("command", "code", "date")}}
+        info = {k: published[k] for k in ("command", "code", "date")}
+        runs_info[name] = {"option": " ".join(options), "scene": body, **info}
     paired = (
         [p for name, _, _ in runs if name != "honest" for p in _paired(name, args.out / name, args.out / "honest")]
         if "honest" in runs_info
