@@ -136,17 +136,16 @@ def main(argv: list[str] | None = None) -> int:
     runs_info: dict[str, dict] = {}
     honest_scene = scenes / "honest.toml"
     honest_scene.write_text(f"# ablation: honest (--deploy-scene)\n{VARIANTS['honest']}")
-    # (name, scene body, the options that carry the scene file)
-    runs: list[tuple[str, str, list[str]]] = [(name, VARIANTS[name], ["--deploy-scene"]) for name in args.variants]
-    for name in args.collection_variants:
-        if name in COLLECTION_ONLY:
-            runs.append((name, COLLECTION_VARIANTS[COLLECTION_ONLY[name]], ["--scene", "--deploy-scene"]))
-        else:
-            runs.append((name, COLLECTION_VARIANTS[name], ["--scene"]))
-    for name, body, options in runs:
+    # (name, scene body, the option that carries the scene file, whether it deploys on the honest rig)
+    runs = [(name, VARIANTS[name], "--deploy-scene", False) for name in args.variants]
+    runs += [
+        (name, COLLECTION_VARIANTS[COLLECTION_ONLY.get(name, name)], "--scene", name in COLLECTION_ONLY)
+        for name in args.collection_variants
+    ]
+    for name, body, option, deploy_honest in runs:
         scene = scenes / f"{name}.toml"
-        scene.write_text(f"# ablation: {name} ({options[0]})\n{body}")
-        scene_args = [options[0], str(scene)] + (["--deploy-scene", str(honest_scene)] if len(options) > 1 else [])
+        scene.write_text(f"# ablation: {name} ({option})\n{body}")
+        scene_args = [option, str(scene)] + (["--deploy-scene", str(honest_scene)] if deploy_honest else [])
         out = args.out / name
         rc = bench(
             [
@@ -163,9 +162,9 @@ def main(argv: list[str] | None = None) -> int:
         rows += _summary_rows(name, out)
         published = json.loads((out / "published" / "accuracy.json").read_text())
         info = {k: published[k] for k in ("command", "code", "date")}
-        runs_info[name] = {"option": " ".join(options), "scene": body, **info}
+        runs_info[name] = {"option": " ".join(scene_args[::2]), "scene": body, **info}
     paired = (
-        [p for name, _, _ in runs if name != "honest" for p in _paired(name, args.out / name, args.out / "honest")]
+        [p for name, *_ in runs if name != "honest" for p in _paired(name, args.out / name, args.out / "honest")]
         if "honest" in runs_info
         else []
     )
