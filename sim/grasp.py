@@ -65,16 +65,22 @@ class GraspCheck:
     pitch_rad: float  # rotation of the handle about the closing axis E y
 
 
+def is_symmetric_about_handle(obj: ObjectModel) -> bool:
+    """Whether the object's symmetry axis is its handle axis (O x): a roll about the handle is then a
+    rotation no image can observe and no task feels (the glass about its stem)."""
+    ax = getattr(obj, "symmetry_axis", None)
+    if ax is None:
+        return False
+    a = np.asarray(ax, float)
+    return bool(abs(abs(a[0]) / max(np.linalg.norm(a), 1e-12) - 1.0) < 1e-6)
+
+
 def is_round_handle(obj: ObjectModel) -> bool:
     """Whether any roll about O x is a valid grasp (``obj.round_handle`` or symmetry about O x)."""
     rh = getattr(obj, "round_handle", None)
     if rh is not None:
         return bool(rh)
-    ax = obj.symmetry_axis
-    if ax is None:
-        return False
-    a = np.asarray(ax, float)
-    return bool(abs(abs(a[0]) / max(np.linalg.norm(a), 1e-12) - 1.0) < 1e-6)
+    return is_symmetric_about_handle(obj)
 
 
 def grasp_geometry(T_eef_obj: F64) -> dict[str, float]:

@@ -20,6 +20,8 @@ from skilladapt.geometry.grasp_family import (
     grasp_family_named,
     project_with_info,
 )
+from skilladapt.geometry.metrics import transform_error
+from skilladapt.geometry.symmetry import Symmetry
 
 SETTINGS = settings(max_examples=60, deadline=None)
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -79,6 +81,31 @@ def test_the_projection_is_a_member_idempotent_and_the_nearest_turn(X, axis):
         w = np.zeros(3)
         w[k] = th
         assert best <= np.linalg.norm(se3.so3_exp(w) - X[:3, :3]) + 1e-9
+
+
+@SETTINGS
+@given(planar_args, planar_args, st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi))
+def test_a_roll_about_a_symmetric_handle_leaves_the_grasps_in_the_family_up_to_the_symmetry(s, d, roll_s, roll_d, phi):
+    """A tool symmetric about its handle (an axis in the pads' plane through the grip point: the glass
+    about its stem) whose grasps also roll it about the handle: each alignment is ``Sym(roll) · P``
+    with ``P`` in the family. Its canonical equivalent (what the networks are trained to answer) is
+    ``P`` itself, so projecting it changes nothing, and ``C`` from the projected alignments puts the
+    tool where the skill had it up to the symmetry: with the reference grasp ``I`` (grasp =
+    ``X⁻¹``), ``S_grasp⁻¹ · C · D_grasp = S_X · C · D_X⁻¹`` is a turn about the handle."""
+    axis = s[0]
+    k = AXES[axis]
+    i, j = (k + 1) % 3, (k + 2) % 3
+    handle = np.zeros(3)
+    handle[i], handle[j] = np.cos(phi), np.sin(phi)  # any direction normal to the closing axis
+    sym = Symmetry(tuple(handle))
+    fam = PlanarGrasps(axis)
+    S = member(axis, float(np.clip(s[1], -3.0, 3.0)), *s[2:])
+    D = member(axis, float(np.clip(d[1], -3.0, 3.0)), *d[2:])
+    S_X, D_X = sym.rotation(roll_s) @ S, sym.rotation(roll_d) @ D
+    assert np.allclose(sym.canonical(S_X), S, atol=1e-7) and np.allclose(sym.canonical(D_X), D, atol=1e-7)
+    C = corrective_transform(fam.project(sym.canonical(S_X)), fam.project(sym.canonical(D_X)))
+    dm, dr = transform_error(S_X @ C @ se3.inverse(D_X), np.eye(4), sym)
+    assert dm < 1e-6 and dr < 1e-5
 
 
 def test_noise_off_the_family_is_removed():

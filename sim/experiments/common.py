@@ -43,14 +43,17 @@ def method_context(spec: TrialSpec) -> MethodContext:
 def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGrasps | None]:
     """What the trial declares of the gripper and the tool (``--grasp-family``): with ``planar``, the
     Sawyer's parallel jaws (closing axis E y) on a handle that does not roll, for every object but
-    those whose grasps may roll it (a round handle or a symmetry about the handle: the glass).
-    Otherwise the object is declared to have none, so a family declared with the learned models
-    (``grasp_family.json``) does not reach one method and not the others."""
-    from skilladapt.sim.grasp import is_round_handle
+    those whose grasps may roll it visibly (a round handle that is not a symmetry axis). A roll about
+    the tool's symmetry axis (the glass about its stem) leaves its grasps in the family up to that
+    symmetry (docs/design.md, *Grasp families*), so the glass is declared. Otherwise the object is
+    declared to have none, so a family declared with the learned models (``grasp_family.json``)
+    does not reach one method and not the others."""
+    from skilladapt.sim.grasp import is_round_handle, is_symmetric_about_handle
 
-    if spec.options.get("grasp_family") != "planar" or is_round_handle(world.obj):
-        return {world.obj.name: None}
-    return {world.obj.name: PlanarGrasps("y")}
+    obj = world.obj
+    if spec.options.get("grasp_family") != "planar" or (is_round_handle(obj) and not is_symmetric_about_handle(obj)):
+        return {obj.name: None}
+    return {obj.name: PlanarGrasps("y")}
 
 
 def camera_for(world: Any, method: str, seed: list[int]) -> Any:

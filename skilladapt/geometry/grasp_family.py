@@ -9,6 +9,10 @@ that plane. Since ``X = R_eef_obj · grasp⁻¹`` of a grasp in the family is in
 projected onto the family: this is a declaration about the gripper and the tool, like a symmetry,
 not something learned. It does not hold for a handle that rolls in the fingers (a round handle
 under little grip force), for a suction cup, or for a tool held off-centre; declare nothing there.
+One roll is harmless: about a handle that is also the tool's symmetry axis (a wine glass held by its
+stem). That turn is one no image can observe and no task feels; the networks are trained to answer
+its canonical equivalent, which is in the family, so the family holds up to the symmetry
+(``tests/test_grasp_family.py`` property-tests it).
 
 :class:`PlanarGrasps` ``project`` is the nearest member of the family: the translation along the
 closing axis dropped, the rotation replaced by the turn about the closing axis nearest to it in the

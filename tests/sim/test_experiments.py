@@ -265,7 +265,10 @@ def test_a_declared_grasp_family_reaches_every_method_and_labels_the_rows(tmp_pa
     spec = TrialSpec("tasks", "replay", "glass", "icp", "icp", 0, (0,), {"grasp_family": "planar"})
     glass = SimpleNamespace(obj=SimpleNamespace(name="glass", round_handle=None, symmetry_axis=np.array([1.0, 0, 0])))
     hammer = SimpleNamespace(obj=SimpleNamespace(name="hammer", round_handle=None, symmetry_axis=None))
-    assert declared_grasp_families(spec, glass) == {"glass": None}  # its grasps may roll it: none declared
+    rolling = SimpleNamespace(obj=SimpleNamespace(name="file", round_handle=True, symmetry_axis=None))
+    # the glass's grasps roll it about its stem, its symmetry axis: in the family up to the symmetry
+    assert declared_grasp_families(spec, glass) == {"glass": fam}
+    assert declared_grasp_families(spec, rolling) == {"file": None}  # a visible roll: none declared
     assert declared_grasp_families(spec, hammer) == {"hammer": fam}
     # nothing declared: explicitly none, so a family declared with the learned models reaches no method
     plain = TrialSpec("tasks", "replay", "hammer", "icp", "icp", 0, (0,))
