@@ -17,7 +17,11 @@ Levers (issue "precision over the whole grasp range"):
   estimates; each visit's robot time comes out of the same 5 s budget);
 * ``dither8_wide``: the same with offsets of ±6 mm / ±3° instead of ±3 mm / ±1.5°;
 * ``average8``: no new views, the mean of the last 8 servo estimates instead of 4;
-* ``fine_early``: the fine model from 30 % of the budget instead of the preset's coarse fraction.
+* ``fine_early``: the fine model from 30 % of the budget instead of the preset's coarse fraction;
+* ``budget5``: the paper's whole 5 s of robot time instead of the default preset's 2 s (the servo
+  still stops when it has converged); ``budget5_average8``: that and the mean of the last 8;
+* ``with_fine``, ``with_fine_budget5``: the servo finishes with ``g`` even where the calibration
+  kept ``f`` alone (``load_aligner(fine=True)``), in 2 s or 5 s.
 """
 
 from __future__ import annotations
@@ -59,3 +63,30 @@ def average8(object_name: str, modality: str) -> Any:
 
 def fine_early(object_name: str, modality: str) -> Any:
     return _with_servo(object_name, modality, coarse_fraction=0.3)
+
+
+def budget5(object_name: str, modality: str) -> Any:
+    return _with_servo(object_name, modality, time_budget_s=5.0)
+
+
+def budget5_average8(object_name: str, modality: str) -> Any:
+    return _with_servo(object_name, modality, time_budget_s=5.0, average_last=8)
+
+
+def _with_fine(object_name: str, modality: str, **servo: Any) -> Any:
+    from skilladapt.learning.pipeline import load_aligner
+    from skilladapt.sim import learning
+
+    model_dir = learning.ensure_models(object_name, modality, preset="default")
+    aligner = load_aligner(model_dir, fine=True)
+    aligner.config = replace(aligner.config, **servo)
+    return aligner, learning.object_segmenter(model_dir)
+
+
+def with_fine(object_name: str, modality: str) -> Any:
+    """The servo ends with ``g`` even where the calibration kept ``f`` alone (the screwdriver)."""
+    return _with_fine(object_name, modality)
+
+
+def with_fine_budget5(object_name: str, modality: str) -> Any:
+    return _with_fine(object_name, modality, time_budget_s=5.0)

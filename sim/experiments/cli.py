@@ -139,7 +139,8 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         choices=("none", "planar"),
         default="none",
         help="planar: declare the parallel-jaw grasp family (skilladapt.geometry.grasp_family.PlanarGrasps, "
-        "closing axis E y) of every object whose handle does not roll in the fingers (not the glass); every "
+        "closing axis E y) of every object whose handle does not roll in the fingers or rolls only about its "
+        "symmetry axis (the glass about its stem); every "
         "method's alignments are projected onto it (GraspAdapter grasp_families); rows are labelled +planar "
         "(default none: nothing declared)",
     )
