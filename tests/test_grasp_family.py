@@ -108,6 +108,37 @@ def test_a_roll_about_a_symmetric_handle_leaves_the_grasps_in_the_family_up_to_t
     assert dm < 1e-6 and dr < 1e-5
 
 
+@SETTINGS
+@given(planar_args, st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi))
+def test_a_family_declared_with_the_symmetry_takes_a_raw_rolled_alignment_to_its_member(s, roll, phi):
+    """An estimator that answers the raw rotation (the oracle, a registration) gives ``Sym(roll) · P``:
+    the family declared with the symmetry projects it to ``P`` and reports nothing dropped."""
+    axis = s[0]
+    k = AXES[axis]
+    handle = np.zeros(3)
+    handle[(k + 1) % 3], handle[(k + 2) % 3] = np.cos(phi), np.sin(phi)
+    sym = Symmetry(tuple(handle))
+    P = member(axis, *s[1:])
+    fam = PlanarGrasps(axis, symmetry=sym)
+    assert np.allclose(fam.project(sym.rotation(roll) @ P), P, atol=1e-7)
+    dm, dr = fam.deviation(sym.rotation(roll) @ P)
+    assert dm < 1e-7 and dr < 1e-6
+    assert PlanarGrasps.from_json(fam.to_json()) == fam and "up to a turn about" in fam.describe()
+
+
+def test_without_the_symmetry_a_rolled_alignment_loses_part_of_its_translation():
+    """Why the symmetry belongs in the declaration: the plain projection of ``Sym(roll) · P`` keeps the
+    rolled translation's in-plane part only (here 5 cm along E z turned by 0.8 rad: 15 mm short)."""
+    sym = Symmetry((1.0, 0.0, 0.0))
+    P = member("y", 0.3, 0.05, 0.0)  # a turn about E y, 5 cm along E z
+    X = sym.rotation(0.8) @ P
+    plain = PlanarGrasps("y").project(X)
+    assert np.linalg.norm(plain[:3, 3] - P[:3, 3]) > 0.01
+    assert np.allclose(PlanarGrasps("y", symmetry=sym).project(X), P, atol=1e-9)
+    with pytest.raises(InvalidInputError, match="symmetry"):
+        PlanarGrasps("y", symmetry=(1.0, 0.0, 0.0))  # type: ignore[arg-type]
+
+
 def test_noise_off_the_family_is_removed():
     rng = np.random.default_rng(3)
     X = member("y", 0.8, 0.05, -0.01)

@@ -45,7 +45,8 @@ def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGras
     Sawyer's parallel jaws (closing axis E y) on a handle that does not roll, for every object but
     those whose grasps may roll it visibly (a round handle that is not a symmetry axis). A roll about
     the tool's symmetry axis (the glass about its stem) leaves its grasps in the family up to that
-    symmetry (docs/design.md, *Grasp families*), so the glass is declared. Otherwise the object is
+    symmetry (docs/design.md, *Grasp families*), so the glass is declared, with the symmetry the user
+    declares (:func:`~skilladapt.sim.learning.object_symmetry`, 3° off). Otherwise the object is
     declared to have none, so a family declared with the learned models (``grasp_family.json``)
     does not reach one method and not the others."""
     from skilladapt.sim.grasp import is_round_handle, is_symmetric_about_handle
@@ -53,6 +54,10 @@ def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGras
     obj = world.obj
     if spec.options.get("grasp_family") != "planar" or (is_round_handle(obj) and not is_symmetric_about_handle(obj)):
         return {obj.name: None}
+    if is_symmetric_about_handle(obj):
+        from skilladapt.sim.learning import object_symmetry
+
+        return {obj.name: PlanarGrasps("y", symmetry=object_symmetry(obj.name))}
     return {obj.name: PlanarGrasps("y")}
 
 

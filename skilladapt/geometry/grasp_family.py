@@ -10,9 +10,14 @@ projected onto the family: this is a declaration about the gripper and the tool,
 not something learned. It does not hold for a handle that rolls in the fingers (a round handle
 under little grip force), for a suction cup, or for a tool held off-centre; declare nothing there.
 One roll is harmless: about a handle that is also the tool's symmetry axis (a wine glass held by its
-stem). That turn is one no image can observe and no task feels; the networks are trained to answer
-its canonical equivalent, which is in the family, so the family holds up to the symmetry
-(``tests/test_grasp_family.py`` property-tests it).
+stem). That turn is one no image can observe and no task feels, and an alignment's canonical
+equivalent (:meth:`~skilladapt.geometry.symmetry.Symmetry.canonical`: the smallest rotation among
+those that look the same) is in the family, so the family holds up to the symmetry
+(``tests/test_grasp_family.py`` property-tests it). Declare it with the symmetry,
+``PlanarGrasps("y", symmetry=...)``: ``project`` then takes the canonical equivalent first. The
+learned networks already answer it (they are trained on canonical labels), but an estimator that
+answers the raw rotation (the oracle, a registration baseline) needs it: projecting a rolled
+alignment directly turns its translation with the roll and keeps only part of it.
 
 :class:`PlanarGrasps` ``project`` is the nearest member of the family: the translation along the
 closing axis dropped, the rotation replaced by the turn about the closing axis nearest to it in the
@@ -32,6 +37,7 @@ from numpy.typing import ArrayLike
 
 from skilladapt.errors import InvalidInputError
 from skilladapt.geometry import se3
+from skilladapt.geometry.symmetry import Symmetry
 from skilladapt.types import F64
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -39,14 +45,23 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 
 @dataclass(frozen=True)
 class PlanarGrasps:
-    """The grasps of a parallel-jaw gripper on a handle that does not roll: SE(2) normal to ``closing_axis``."""
+    """The grasps of a parallel-jaw gripper on a handle that does not roll: SE(2) normal to ``closing_axis``.
+
+    ``symmetry``: the tool's declared symmetry when its grasps may roll it about it (the handle is
+    its symmetry axis); the family then holds up to that turn and :meth:`project` takes each
+    alignment's canonical equivalent first."""
 
     closing_axis: str = "y"
+    symmetry: Symmetry | None = None
 
     def __post_init__(self) -> None:
         if self.closing_axis not in _AXES:
             raise InvalidInputError(
                 f"closing_axis must be one of 'x', 'y', 'z' (an EEF axis); got {self.closing_axis!r}"
+            )
+        if self.symmetry is not None and not isinstance(self.symmetry, Symmetry):
+            raise InvalidInputError(
+                f"a grasp family's symmetry must be a Symmetry or None; got {type(self.symmetry).__name__}"
             )
 
     @property
@@ -55,8 +70,9 @@ class PlanarGrasps:
 
     def project(self, X_eef: ArrayLike) -> F64:
         """The member of the family nearest to ``X_eef`` (4x4): no translation along the closing axis,
-        the rotation the turn about it nearest to ``X_eef``'s rotation."""
-        X = se3.check_rigid(X_eef, "X_eef (an alignment or a corrective transform)").copy()
+        the rotation the turn about it nearest to ``X_eef``'s rotation (of its canonical equivalent,
+        with a ``symmetry``)."""
+        X = self._canonical(se3.check_rigid(X_eef, "X_eef (an alignment or a corrective transform)")).copy()
         k = self._k
         i, j = (k + 1) % 3, (k + 2) % 3  # (i, j, k) a cyclic order: the turn about k maps i to j
         R = X[:3, :3]
@@ -68,9 +84,13 @@ class PlanarGrasps:
         X[k, 3] = 0.0
         return X
 
+    def _canonical(self, X: F64) -> F64:
+        return X if self.symmetry is None else self.symmetry.canonical(X)
+
     def split(self, X_eef: ArrayLike) -> tuple[F64, float, float]:
-        """:meth:`project` and what it drops, in one pass: (member, translation in m, rotation in rad)."""
-        X = se3.check_rigid(X_eef, "X_eef")
+        """:meth:`project` and what it drops, in one pass: (member, translation in m, rotation in rad).
+        With a ``symmetry``, what it drops beyond the turn about the symmetry axis."""
+        X = self._canonical(se3.check_rigid(X_eef, "X_eef"))
         P = self.project(X)
         E = se3.inverse(P) @ X
         return P, float(np.linalg.norm(E[:3, 3])), float(se3.geodesic_angle(E[:3, :3]))
@@ -82,16 +102,22 @@ class PlanarGrasps:
         return dropped_m, dropped_rad
 
     def describe(self) -> str:
-        return f"planar, closing axis E {self.closing_axis}"
+        base = f"planar, closing axis E {self.closing_axis}"
+        if self.symmetry is None:
+            return base
+        return base + ", up to a turn about E (" + ", ".join(f"{v:.3f}" for v in self.symmetry.axis_eef) + ")"
 
     def to_json(self) -> dict[str, Any]:
-        return {"family": "planar", "closing_axis": self.closing_axis}
+        d: dict[str, Any] = {"family": "planar", "closing_axis": self.closing_axis}
+        if self.symmetry is not None:
+            d["symmetry"] = self.symmetry.to_json()
+        return d
 
     @staticmethod
     def from_json(d: Any) -> PlanarGrasps:
         if not isinstance(d, dict) or d.get("family") != "planar":
             raise InvalidInputError(f"a grasp family must be {{'family': 'planar', 'closing_axis': ...}}; got {d!r}")
-        return PlanarGrasps(str(d.get("closing_axis", "y")))
+        return PlanarGrasps(str(d.get("closing_axis", "y")), Symmetry.from_json(d.get("symmetry")))
 
 
 #: the names a user gives a grasp family by (``skilladapt train --grasp-family``): none, or planar

@@ -267,7 +267,10 @@ def test_a_declared_grasp_family_reaches_every_method_and_labels_the_rows(tmp_pa
     hammer = SimpleNamespace(obj=SimpleNamespace(name="hammer", round_handle=None, symmetry_axis=None))
     rolling = SimpleNamespace(obj=SimpleNamespace(name="file", round_handle=True, symmetry_axis=None))
     # the glass's grasps roll it about its stem, its symmetry axis: in the family up to the symmetry
-    assert declared_grasp_families(spec, glass) == {"glass": fam}
+    # the user declares (3° off the truth)
+    from skilladapt.sim.learning import object_symmetry
+
+    assert declared_grasp_families(spec, glass) == {"glass": PlanarGrasps("y", symmetry=object_symmetry("glass"))}
     assert declared_grasp_families(spec, rolling) == {"file": None}  # a visible roll: none declared
     assert declared_grasp_families(spec, hammer) == {"hammer": fam}
     # nothing declared: explicitly none, so a family declared with the learned models reaches no method
