@@ -129,13 +129,19 @@ def align_pair(
 
 
 def _small_info(info: dict[str, Any]) -> dict[str, Any]:
-    """The aligner's diagnostics without the bulky parts (servo history, matrices)."""
-    keep = {}
+    """The aligner's diagnostics without the bulky parts (servo history, matrices): its scalars, and
+    the confidence's ``signals`` (name: value) and ``flags`` (the signals beyond their thresholds),
+    so a gate can be studied from the trial records."""
+    keep: dict[str, Any] = {}
     for k, v in info.items():
         if k in ("history", "X_pose"):
             continue
         if isinstance(v, str | int | float | bool | type(None)):
             keep[k] = v
+        elif k == "signals" and isinstance(v, dict):
+            keep[k] = {str(n): float(x) for n, x in v.items() if isinstance(x, int | float)}
+        elif k == "flags" and isinstance(v, list | tuple):
+            keep[k] = [str(f) for f in v]
     return keep
 
 

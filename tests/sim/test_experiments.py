@@ -482,3 +482,25 @@ def _assert_same(a, b, where):
         assert isinstance(b, (float, int)) and np.isclose(a, b, rtol=1e-9, atol=1e-9, equal_nan=True), where
     else:
         assert a == b, where
+
+
+def test_trial_records_keep_the_confidence_signals_and_flags_but_not_the_bulk():
+    from skilladapt.sim.experiments.common import _small_info
+
+    info = {
+        "aligner": "visual-servo",
+        "iterations": 9,
+        "history": [{"t": 0.0}],
+        "X_pose": [[1.0]],
+        "signals": {"area_dev": 0.12, "ref_mask_miss": 0.05},
+        "flags": ["area_dev"],
+        "other": {"nested": 1.0},
+    }
+    kept = _small_info(info)
+    assert kept == {
+        "aligner": "visual-servo",
+        "iterations": 9,
+        "signals": {"area_dev": 0.12, "ref_mask_miss": 0.05},
+        "flags": ["area_dev"],
+    }
+    json.dumps(kept)  # a trial record is JSON
