@@ -82,7 +82,7 @@ class PipelineConfig:
 
     @staticmethod
     def default() -> PipelineConfig:
-        """The demo: 3000 samples; f on 48² crops (40 epochs), g on 64² crops (60 epochs), each with
+        """The demo: 3000 samples; f on 48² crops (40 epochs), g on 96² crops (60 epochs), each with
         one encoder shared by the position and orientation heads (half the compute of two: more
         epochs in the time, which on 2 CPU cores buys more accuracy than the second encoder)."""
         return PipelineConfig(
@@ -91,7 +91,11 @@ class PipelineConfig:
             # f only has to bring the grasp into g's range: a cheaper 48² input, one shared encoder;
             # g decides the final accuracy, so it gets the larger share of the time
             coarse=AlignTrainConfig(size=48, separate=False, epochs=40),
-            fine=AlignTrainConfig(size=64, separate=False, epochs=60),
+            # measured (honest rig, research/fine_resolution.py): g's crop window is up to 160 px of
+            # the 256² image; at 96² instead of 64² the screwdriver's task went 50 -> 62 % (tune, 60
+            # grasps) and 35 -> 70 % (test), the hammer's error of C 2.53|1.07 -> 2.28|0.85 mm|°
+            # (emulated, tune), for about 90 s more training
+            fine=AlignTrainConfig(size=96, separate=False, epochs=60),
             # measured (sim hammer, 20 emulated pairs): switching to g earlier (g's range is ±15 mm /
             # ±11°) with a stiffer gain reaches the 5-s accuracy of the old settings in 2 s of robot time
             servo=ServoConfig(
