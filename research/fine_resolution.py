@@ -1,7 +1,7 @@
 """A finer input for the fine model g (issue 17): does g see more at 96² or 128² than at 64²?
 
 A study, not shipped (research/README.md). The default preset crops each sample to one window
-fitted to the fine-range samples' masks and resizes it to 64²; for the screwdriver that window is
+fitted to the fine-range samples' masks and resized it to 64² (96² since this study); for the screwdriver that window is
 160 px of the 256² camera image, so g sees it shrunk 2.5 times. Here the default preset is trained
 again with only g's input size changed (``fine.size``), on the same cached collections and
 segmenters (f and g train again, then the calibration; the model cache keys the config, so the
@@ -39,7 +39,7 @@ def fine_config(size: int) -> pipeline.PipelineConfig:
 
 def _provider(object_name: str, modality: str, size: int, fine: bool | None) -> Any:
     model_dir = learning.ensure_models(object_name, modality, preset="default", config=fine_config(size))
-    aligner = load_aligner(model_dir) if fine is None else load_aligner(model_dir, fine=fine)
+    aligner = load_aligner(model_dir, fine=fine)  # fine=None: as the calibration chose
     return aligner, learning.object_segmenter(model_dir)
 
 

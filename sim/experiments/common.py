@@ -52,13 +52,13 @@ def declared_grasp_families(spec: TrialSpec, world: Any) -> dict[str, PlanarGras
     from skilladapt.sim.grasp import is_round_handle, is_symmetric_about_handle
 
     obj = world.obj
-    if spec.options.get("grasp_family") != "planar" or (is_round_handle(obj) and not is_symmetric_about_handle(obj)):
+    if spec.options.get("grasp_family") != "planar":
         return {obj.name: None}
     if is_symmetric_about_handle(obj):
         from skilladapt.sim.learning import object_symmetry
 
         return {obj.name: PlanarGrasps("y", symmetry=object_symmetry(obj.name))}
-    return {obj.name: PlanarGrasps("y")}
+    return {obj.name: None if is_round_handle(obj) else PlanarGrasps("y")}
 
 
 def camera_for(world: Any, method: str, seed: list[int]) -> Any:

@@ -72,7 +72,12 @@ class PlanarGrasps:
         """The member of the family nearest to ``X_eef`` (4x4): no translation along the closing axis,
         the rotation the turn about it nearest to ``X_eef``'s rotation (of its canonical equivalent,
         with a ``symmetry``)."""
-        X = self._canonical(se3.check_rigid(X_eef, "X_eef (an alignment or a corrective transform)")).copy()
+        X = se3.check_rigid(X_eef, "X_eef (an alignment or a corrective transform)")
+        return self._nearest_member(self._canonical(X))
+
+    def _nearest_member(self, X_in: F64) -> F64:
+        """:meth:`project` of an already checked (and canonical) ``X_in``."""
+        X = X_in.copy()
         k = self._k
         i, j = (k + 1) % 3, (k + 2) % 3  # (i, j, k) a cyclic order: the turn about k maps i to j
         R = X[:3, :3]
@@ -91,7 +96,7 @@ class PlanarGrasps:
         """:meth:`project` and what it drops, in one pass: (member, translation in m, rotation in rad).
         With a ``symmetry``, what it drops beyond the turn about the symmetry axis."""
         X = self._canonical(se3.check_rigid(X_eef, "X_eef"))
-        P = self.project(X)
+        P = self._nearest_member(X)
         E = se3.inverse(P) @ X
         return P, float(np.linalg.norm(E[:3, 3])), float(se3.geodesic_angle(E[:3, :3]))
 
