@@ -207,3 +207,24 @@ def test_selection_score_ranks_accurate_aligners_first_and_counts_refusals_as_th
     assert selection_score(refused) == selection_score(wild) == pytest.approx(2.0)  # capped at 4 each
     with pytest.raises(InvalidInputError):
         selection_score([])
+
+
+def test_f_alone_replaces_f_then_g_only_when_better_by_the_margin():
+    from skilladapt.learning.align.calibrate import SELECTION_MARGIN, coarse_alone_is_better
+
+    def records(mm):
+        return [{"reference": True, "err_mm": 0.0, "err_deg": 0.0}] + [{"err_mm": v, "err_deg": 0.0} for v in mm]
+
+    fine = records([1.0, 2.0, 1.5, 1.0])
+    # f alone a few tenths of a millimetre better (as within a grasp family with RGB): g is kept
+    better, stats = coarse_alone_is_better(records([0.5, 1.5, 1.0, 0.5]), fine)
+    assert not better and stats["coarse_alone"] < stats["coarse_then_fine"], stats
+    # f alone better by the margin or more (as with depth): f alone
+    ahead = [v - 5.0 * (SELECTION_MARGIN + 0.05) for v in (2.5, 3.5, 3.0, 2.5)]
+    assert coarse_alone_is_better(records(ahead), records([2.5, 3.5, 3.0, 2.5]))[0]
+    just_short = [v - 5.0 * (SELECTION_MARGIN - 0.05) for v in (2.5, 3.5, 3.0, 2.5)]
+    assert not coarse_alone_is_better(records(just_short), records([2.5, 3.5, 3.0, 2.5]))[0]
+    assert not coarse_alone_is_better(records([2.0, 3.0, 2.5, 2.0]), fine)[0]  # g better: kept
+    assert coarse_alone_is_better(records([0.5]), records([0.6]), margin=0.0)[0]  # margin 0: the lower wins
+    with pytest.raises(InvalidInputError, match="margin"):
+        coarse_alone_is_better(fine, fine, margin=-0.1)

@@ -13,7 +13,12 @@ from typing import Any
 
 from skilladapt.errors import AlignmentError, CorruptStateError, InvalidInputError
 from skilladapt.geometry.symmetry import Symmetry
-from skilladapt.learning.align.calibrate import emulated_alignments, fit_confidence, selection_score
+from skilladapt.learning.align.calibrate import (
+    coarse_alone_is_better,
+    emulated_alignments,
+    fit_confidence,
+    selection_score,
+)
 from skilladapt.learning.align.cascade import CascadeAligner
 from skilladapt.learning.align.variants import ServoModels
 from skilladapt.learning.bundle import BUNDLE, CONFIDENCE, read_bundle, read_grasp_family, write_bundle
@@ -38,10 +43,12 @@ def calibrate_confidence(
     object held at its reference grasp; writes ``confidence.json`` that :func:`load_aligner` uses.
 
     It also chooses, on the same self-supervised alignments, whether the servo ends with the fine
-    model g or uses f alone: both run on the same ``n`` emulated grasps and the lower
-    :func:`~skilladapt.learning.align.calibrate.selection_score` wins (measured: with depth centred on the
-    object, f alone is clearly the more accurate; with RGB the two are close). The choice is the
-    bundle's ``use_fine``; :func:`load_aligner` follows it.
+    model g or uses f alone: both run on the same ``n`` emulated grasps, and f alone is kept only
+    when it is better by a margin that matters
+    (:func:`~skilladapt.learning.align.calibrate.coarse_alone_is_better`; measured: with depth
+    centred on the object, f alone is clearly the more accurate; with RGB, and within a grasp
+    family above all, the two are close). The choice is the bundle's ``use_fine``;
+    :func:`load_aligner` follows it.
 
     When too few calibration alignments are right, the models cannot be trusted: the file then
     keeps the uncalibrated defaults, says so in ``source`` (the aligner reports it with every
@@ -63,7 +70,10 @@ def calibrate_confidence(
         for k, a in variants.items()
     }
     scores = {k.value: selection_score(r) for k, r in runs.items()}
-    chosen = min(runs, key=lambda k: (scores[k.value], k is not ServoModels.F_G))  # a tie keeps g
+    chosen, selection = ServoModels.F, {}
+    if ServoModels.F_G in runs:
+        alone, selection = coarse_alone_is_better(runs[ServoModels.F], runs[ServoModels.F_G])
+        chosen = ServoModels.F if alone else ServoModels.F_G
     if bundle.fine:
         write_bundle(model_dir, dataclasses.replace(bundle, use_fine=chosen is ServoModels.F_G))
     records = runs[chosen]
@@ -73,6 +83,7 @@ def calibrate_confidence(
     model.calibration["servo_models"] = chosen.value
     model.calibration["n_per_variant"] = n
     model.calibration["selection_scores"] = scores
+    model.calibration["selection"] = selection
     record_grasp_family(model, family)
     model.save(model_dir / CONFIDENCE)
     return model

@@ -12,7 +12,9 @@ when its answer is wrong (:data:`SIGNALS`, all "larger = worse"):
 ``ref_mask_miss``
     1 − IoU of the segmented object at the final pose with its mask in the collection's reference
     frame: once aligned the object sits where it sat in the reference view, whatever the grasp,
-    so a wrong answer, another object or an occluder shows here without any model;
+    so a wrong answer, another object or an occluder shows here without any model. The masks are
+    compared away from the gripper as each view shows it (its EEF mask less its object mask,
+    grown by 4 % of the image): another grasp puts the fingers over other parts of the object;
 ``area_dev``
     ``|ln(area / reference area)|`` of the segmented object (occlusion, a different object);
 ``depth_dev_mm``

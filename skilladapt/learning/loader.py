@@ -23,6 +23,7 @@ from skilladapt.learning.bundle import (
     CAMERA_REFERENCE,
     CONFIDENCE,
     EEF_REFERENCE_MASK,
+    EEF_SEGMENTER,
     OBJECT_REFERENCE_MASK,
     bundle_member,
     checked_settings,
@@ -135,6 +136,11 @@ def load_servo_aligner(
     eef_ref = load_mask(model_dir / EEF_REFERENCE_MASK, seg.spec.resolution)
     obj_ref = load_mask(model_dir / OBJECT_REFERENCE_MASK, seg.spec.resolution)
     conf = read_confidence(model_dir)
+    eef_seg = (
+        Segmenter.load(model_dir / EEF_SEGMENTER, role="eef", modality=mod, device=dev)
+        if (model_dir / f"{EEF_SEGMENTER}.json").is_file()
+        else None
+    )
     aligner = VisualServoAligner(
         seg,
         f,
@@ -145,6 +151,7 @@ def load_servo_aligner(
         object_reference_mask=obj_ref,
         confidence_model=conf,
         reference_depth_m=b.reference_depth_m,
+        eef_segmenter=eef_seg,
     )
     # a reference view stored with the models (CameraReference.save(model_dir / "camera_reference")):
     # GraspAdapter then checks the camera has not moved before every alignment

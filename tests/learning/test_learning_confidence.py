@@ -100,7 +100,9 @@ def test_calibration_records_its_choice_and_the_aligner_follows_it(tiny_models, 
     model_dir, model = _calibrated_copy(tiny_models, tmp_path, monkeypatch)
     chosen = model.calibration["servo_models"]
     scores = model.calibration["selection_scores"]
-    assert chosen == min(scores, key=lambda k: (scores[k], k != "f->g"))
+    sel = model.calibration["selection"]  # f alone only when better by the margin
+    assert sel["coarse_alone"] == scores["f"] and sel["coarse_then_fine"] == scores["f->g"]
+    assert chosen == ("f" if scores["f"] + sel["margin"] <= scores["f->g"] else "f->g"), sel
     use_fine = json.loads((model_dir / pipeline.BUNDLE).read_text())["use_fine"]
     assert use_fine == (chosen == "f->g") and (pipeline.load_aligner(model_dir).fine is not None) == use_fine
 

@@ -141,18 +141,45 @@ def _judged(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in records if not r.get("reference")]
 
 
-def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> float:
-    """Mean error of emulated alignments in units of the "bad" limits, ``err_mm / 5 + err_deg / 3``
-    per alignment, capped at ``cap`` (a refused alignment counts ``cap``): lower is better. What
-    :func:`skilladapt.learning.pipeline.calibrate_confidence` uses to choose between f alone and f then g."""
+def selection_values(records: Sequence[dict[str, Any]], cap: float = 4.0) -> list[float]:
+    """Each emulated alignment's error in units of the "bad" limits, ``err_mm / 5 + err_deg / 3``,
+    capped at ``cap`` (a refused alignment counts ``cap``), in the order they were drawn."""
     records = _judged(records)
     if not records:
         raise InvalidInputError("no calibration records to score")
-    v = [
+    return [
         cap if r.get("refused") else min(cap, float(r["err_mm"]) / BAD_MM + float(r["err_deg"]) / BAD_DEG)
         for r in records
     ]
-    return float(np.mean(v))
+
+
+def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> float:
+    """Mean of :func:`selection_values`: lower is better."""
+    return float(np.mean(selection_values(records, cap)))
+
+
+#: f alone replaces f then g only when its :func:`selection_score` is lower by at least this much
+#: (:func:`coarse_alone_is_better`; in units of the bad limits: 1.25 mm or 0.75° per alignment)
+SELECTION_MARGIN = 0.25
+
+
+def coarse_alone_is_better(
+    coarse: Sequence[dict[str, Any]], fine: Sequence[dict[str, Any]], margin: float = SELECTION_MARGIN
+) -> tuple[bool, dict[str, float]]:
+    """Whether f alone beats f then g on the emulated grasps by a margin that matters.
+
+    ``coarse`` and ``fine``: the records of :func:`emulated_alignments` for the two. f alone wins
+    when its :func:`selection_score` is lower than f then g's by at least ``margin``. The emulated
+    grasps keep the reference grasp's fingers, so they show each model where the fingers lie as in
+    training, not where the next grasp puts them, and a small difference says little about
+    deployment. Measured (docs/results/honest_rig.md): with depth f alone is ahead by 0.45-0.70
+    (the hammer's RGB-D sets); with RGB within a grasp family the two differ by 0.16 at most, and
+    there f alone, chosen by that difference, lost the screwdriver 25 points of task success on the
+    tune split (45 % against 70 % with g)."""
+    if not margin >= 0.0:
+        raise InvalidInputError(f"the selection margin must be >= 0; got {margin}")
+    a, b = selection_score(coarse), selection_score(fine)
+    return bool(a + margin <= b), {"coarse_alone": a, "coarse_then_fine": b, "margin": float(margin)}
 
 
 def fit_confidence(records: Sequence[dict[str, Any]], *, min_good: int = 6) -> ConfidenceModel:

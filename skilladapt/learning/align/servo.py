@@ -111,6 +111,22 @@ def _mean_pose(Ts: list[F64]) -> F64:
     return base @ se3.exp(xi)
 
 
+def _grown(region: NDArray[np.bool_] | None, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """``region`` grown by 4 % of the image side (all False when None or of another shape)."""
+    if region is None or region.shape != shape:
+        return np.zeros(shape, bool)
+    k = max(3, 2 * round(0.04 * max(shape)) + 1)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    return cv2.dilate(region.astype(np.uint8), kernel).astype(bool)
+
+
+def _mask_miss(ref: NDArray[np.bool_], mask: NDArray[np.bool_], keep: NDArray[np.bool_]) -> float:
+    """1 − IoU of two masks within ``keep`` (0 when both are empty there)."""
+    a, b = ref & keep, mask & keep
+    union = int((a | b).sum())
+    return 1.0 - (float((a & b).sum()) / union if union else 1.0)
+
+
 class VisualServoAligner:
     """:class:`skilladapt.adaptation.aligner.Aligner` from a segmenter and the f / g alignment models.
 
@@ -135,8 +151,10 @@ class VisualServoAligner:
         object_reference_mask: NDArray[np.bool_] | None = None,
         confidence_model: ConfidenceModel | None = None,
         reference_depth_m: float | None = None,
+        eef_segmenter: Segmenter | None = None,
     ) -> None:
         self.segmenter = segmenter
+        self.eef_segmenter = eef_segmenter  # the live view's gripper, for ref_mask_miss
         self.reference_depth_m = None if reference_depth_m is None else float(reference_depth_m)
         self.object_reference_mask = None if object_reference_mask is None else np.asarray(object_reference_mask, bool)
         self.confidence_model = confidence_model or ConfidenceModel()
@@ -225,11 +243,9 @@ class VisualServoAligner:
             out["area_dev"] = float(abs(np.log(max(area, 1.0) / max(ref_area, 1.0))))
         ref = self.object_reference_mask
         if ref is not None and ref.shape == mask.shape:
-            # the fingers hide other parts of the object under another grasp: compare away from them
-            keep = ~self._near_eef(ref.shape)
-            a, b = ref & keep, mask & keep
-            union = int((a | b).sum())
-            out["ref_mask_miss"] = 1.0 - (float((a & b).sum()) / union if union else 1.0)
+            # the fingers hide other parts of the object under another grasp: compare away from the
+            # gripper as each view shows it
+            out["ref_mask_miss"] = _mask_miss(ref, mask, ~self._gripper_region(frame, mask))
         if frame.depth is not None and self.reference_depth_m is not None:
             # once aligned the object is as far from the camera as in the reference view: an error
             # along the line of sight, which barely changes the image, shows here (the median depth
@@ -239,14 +255,21 @@ class VisualServoAligner:
             out["depth_dev_mm"] = float(abs(np.median(d) - self.reference_depth_m) * 1000) if d.size else float("inf")
         return out
 
-    def _near_eef(self, shape: tuple[int, ...]) -> NDArray[np.bool_]:
-        """The reference EEF mask grown by 4 % of the image side (all False without one)."""
-        e = self.eef_reference_mask
-        if e is None or e.shape != shape:
-            return np.zeros(shape, bool)
-        k = max(3, 2 * round(0.04 * max(shape)) + 1)
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-        return cv2.dilate(e.astype(np.uint8), kernel).astype(bool)
+    def _gripper_region(self, frame: Frame, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Where the gripper shows, in the reference frame or in ``frame``, grown by 4 % of the image
+        side: each view's EEF mask less its object mask (``mask``, the object in ``frame``). The EEF
+        segmenter marks the tool it holds as well, so its mask alone would hide the object; the live
+        view's needs ``eef_segmenter`` (without one only the reference view's is left out)."""
+        shape = mask.shape
+        region = np.zeros(shape, bool)
+        e, ref = self.eef_reference_mask, self.object_reference_mask
+        if e is not None and e.shape == shape:
+            region |= e & ~ref if ref is not None and ref.shape == shape else e
+        if self.eef_segmenter is not None:
+            live = self.eef_segmenter.predict(frame)
+            if live.shape == shape:
+                region |= live & ~mask
+        return _grown(region, shape)
 
     def _stop(self, robot: Robot, why: str, info: dict[str, Any]) -> AlignmentError:
         try:
