@@ -70,7 +70,8 @@ def calibrate_confidence(
         for k, a in variants.items()
     }
     scores = {k.value: selection_score(r) for k, r in runs.items()}
-    chosen, selection = ServoModels.F, {}
+    chosen = ServoModels.F
+    selection: dict[str, float] = {}
     if ServoModels.F_G in runs:
         alone, selection = coarse_alone_is_better(runs[ServoModels.F], runs[ServoModels.F_G])
         chosen = ServoModels.F if alone else ServoModels.F_G
