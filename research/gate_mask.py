@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from skilladapt.geometry.metrics import symmetric_pose_errors
+from skilladapt.learning.bundle import read_bundle
 from skilladapt.learning.confidence import ConfidenceModel, calibrate, is_bad
 
 OLD = "ref_mask_miss_near_eef"
@@ -82,7 +83,7 @@ def _as(rule: str, signals: dict[str, float]) -> dict[str, float]:
 
 def study(model_dir: Path, trials: Path) -> dict[str, Any]:
     g = gates(model_dir)
-    subject = json.loads((model_dir / "bundle.json").read_text())["object"]
+    subject = read_bundle(model_dir).object
     rs = rows(trials, subject)
     res: dict[str, Any] = {"object": subject, "model_dir": str(model_dir), "trials": str(trials), "n": len(rs)}
     res["n_refused"] = sum(bool(r.get("refused")) for r in rs)

@@ -141,21 +141,18 @@ def _judged(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in records if not r.get("reference")]
 
 
-def selection_values(records: Sequence[dict[str, Any]], cap: float = 4.0) -> list[float]:
-    """Each emulated alignment's error in units of the "bad" limits, ``err_mm / 5 + err_deg / 3``,
-    capped at ``cap`` (a refused alignment counts ``cap``), in the order they were drawn."""
+def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> float:
+    """Mean error of emulated alignments in units of the "bad" limits, ``err_mm / 5 + err_deg / 3``
+    per alignment, capped at ``cap`` (a refused alignment counts ``cap``): lower is better. What
+    :func:`coarse_alone_is_better` compares to choose between f alone and f then g."""
     records = _judged(records)
     if not records:
         raise InvalidInputError("no calibration records to score")
-    return [
+    v = [
         cap if r.get("refused") else min(cap, float(r["err_mm"]) / BAD_MM + float(r["err_deg"]) / BAD_DEG)
         for r in records
     ]
-
-
-def selection_score(records: Sequence[dict[str, Any]], cap: float = 4.0) -> float:
-    """Mean of :func:`selection_values`: lower is better."""
-    return float(np.mean(selection_values(records, cap)))
+    return float(np.mean(v))
 
 
 #: f alone replaces f then g only when its :func:`selection_score` is lower by at least this much
