@@ -243,3 +243,52 @@ def test_the_preset_choices_are_the_pipelines_and_the_cascade_of_two_of_them():
 
     assert sorted(PRESET_NAMES) == sorted([*PRESETS, CASCADE_PRESET])
     assert {OUTER_PRESET, INNER_PRESET} <= set(PRESETS)
+
+
+def test_train_declares_the_grasp_family_before_it_trains_so_it_calibrates_once(tmp_path, monkeypatch, capsys):
+    """``train --grasp-family planar`` on models not trained yet: the family is declared where the models
+    will be before the training's own calibration, so that calibration is made with it and nothing is
+    calibrated a second time. Models already calibrated without it are calibrated again, once."""
+    from skilladapt.commands import learn
+    from skilladapt.geometry.grasp_family import PlanarGrasps
+    from skilladapt.learning.bundle import read_grasp_family
+    from skilladapt.learning.confidence import ConfidenceModel, calibrated_grasp_family, record_grasp_family
+
+    calibrations: list[object] = []
+
+    def calibrate(mdir):  # what a training's calibration records: the family declared at that moment
+        model = ConfidenceModel({"fg_mm": 3.0}, "calibrated")
+        family = read_grasp_family(mdir)
+        record_grasp_family(model, family)
+        model.save(mdir / "confidence.json")
+        calibrations.append(family)
+
+    def ensure_models(rig, obj, modality, preset, root, progress, device=None):
+        mdir = learn.model_dir(rig, obj, modality, preset, root)
+        mdir.mkdir(parents=True, exist_ok=True)
+        if not (mdir / "confidence.json").exists():
+            calibrate(mdir)
+        return mdir
+
+    monkeypatch.setattr(learn, "ensure_models", ensure_models)
+    monkeypatch.setattr(learn, "recalibrate", lambda rig, mdir, *a, **k: calibrate(mdir))
+
+    def args(family, obj="box"):
+        return argparse.Namespace(
+            objects=None, ray_address=None, device=None, object=obj, modality="rgb", preset="default",
+            artifacts=tmp_path / "models", no_progress=True, grasp_family=family, closing_axis="y",
+        )
+
+    rig = object()  # no rig hooks: the models go where learn.model_dir says
+    assert learn.train(rig, args("planar")) == 0
+    mdir = learn.model_dir(rig, "box", "rgb", "default", tmp_path / "models")
+    assert calibrations == [PlanarGrasps("y")]  # once, with the family
+    assert calibrated_grasp_family(ConfidenceModel.load(mdir / "confidence.json")) == PlanarGrasps("y").to_json()
+    assert "grasp family: planar, closing axis E y" in capsys.readouterr().out
+
+    calibrations.clear()  # trained before without a family, then declared: calibrated again, once
+    assert learn.train(rig, args(None, "cup")) == 0 and calibrations == [None]
+    assert learn.train(rig, args("planar", "cup")) == 0 and calibrations == [None, PlanarGrasps("y")]
+    assert learn.train(rig, args("none", "jar")) == 0  # withdrawing where nothing is trained: trained without
+    jar = learn.model_dir(rig, "jar", "rgb", "default", tmp_path / "models")
+    assert calibrations[-1] is None and read_grasp_family(jar) is None

@@ -185,6 +185,19 @@ def ensure_models(
     return mdir
 
 
+def declare_before_training(rig: Rig, obj: str, modality: str, preset: str, root: Path, family: Any) -> None:
+    """Declare ``family`` in the model directory ``train`` is about to fill, before it trains: the
+    training's own calibration is then made with the family, once. Declared only after training,
+    a fresh model set was calibrated without it and then again with it (and the loader warned in
+    between). Models already trained are left to :func:`calibrate_for_grasp_family`. Withdrawing
+    (None) where nothing is trained yet writes nothing."""
+    target = model_dir(rig, obj, modality, preset, root)
+    if family is None and not target.is_dir():
+        return
+    target.mkdir(parents=True, exist_ok=True)
+    write_grasp_family(target, family)
+
+
 def calibrate_for_grasp_family(
     rig: Rig, mdir: Path, obj: str, modality: str, preset: str, root: Path, device: str | None = None
 ) -> bool:
@@ -342,6 +355,10 @@ def train_many(rig: Rig, args: argparse.Namespace) -> int:
     if args.threads_per_task < 1:
         raise InvalidInputError(f"--threads-per-task must be >= 1; got {args.threads_per_task}")
     objects = [object_name(rig, o) for o in args.objects]
+    if args.grasp_family is not None:
+        family = grasp_family_named(args.grasp_family, args.closing_axis)
+        for obj in objects:
+            declare_before_training(rig, obj, args.modality, args.preset, args.artifacts, family)
     out = f(
         objects,
         args.modality,
@@ -368,6 +385,8 @@ def train(rig: Rig, args: argparse.Namespace) -> int:
     device = check_device(args.device)
     obj = object_name(rig, args.object)
     family = None if args.grasp_family is None else grasp_family_named(args.grasp_family, args.closing_axis)
+    if args.grasp_family is not None:
+        declare_before_training(rig, obj, args.modality, args.preset, args.artifacts, family)
     mdir = ensure_models(rig, obj, args.modality, args.preset, args.artifacts, not args.no_progress, device)
     if args.grasp_family is not None:  # a declaration beside the models: nothing retrained
         write_grasp_family(mdir, family)
