@@ -3,8 +3,9 @@
 A study, not shipped (research/README.md). The gate's signals are calibrated on emulated grasps
 that keep the reference fingers; at real regrasps the fingers cover other parts of the object and
 the mask, area and ``f``/``g`` signals rise on right answers too. Two alignments of the same grasp
-from two start poses should agree when both are right, whatever the fingers cover; a servo caught
-in a wrong basin, or lost, rarely lands twice on the same wrong answer.
+from two start poses should agree when both are right, whatever the fingers cover; the hope was
+that a wrong one would not land twice on the same answer. Measured (research/README.md): mostly it
+does, since the errors are the models' bias at these grasps, so the signal was not kept.
 
 ``record`` is a model provider for the experiments (``skilladapt bench tasks|accuracy --provider
 research.restart_gate:record``): the default provider's aligner, asked a second time from
