@@ -34,14 +34,20 @@ from skilladapt.learning.confidence import ConfidenceModel, calibrate, is_bad
 OLD = "ref_mask_miss_near_eef"
 
 
+def right_signals(records: list[dict[str, Any]]) -> list[dict[str, float]]:
+    """The signals of a calibration's right answers (the reference alignment and refusals left out),
+    the ones ``calibrate`` fits the thresholds on."""
+    return [
+        r["signals"]
+        for r in records
+        if not r.get("reference") and not r.get("refused") and not is_bad(r["err_mm"], r["err_deg"])
+    ]
+
+
 def gates(model_dir: Path) -> dict[str, ConfidenceModel]:
     """The deployed confidence model ("new") and the same calibration with the earlier mask rule."""
     conf = json.loads((model_dir / "confidence.json").read_text())
-    good = [
-        r["signals"]
-        for r in conf["calibration"]["records"]
-        if not r.get("reference") and not r.get("refused") and not is_bad(r["err_mm"], r["err_deg"])
-    ]
+    good = right_signals(conf["calibration"]["records"])
     new = calibrate(good)
     old = calibrate([{**s, "ref_mask_miss": s[OLD]} for s in good if OLD in s])
     deployed = ConfidenceModel.from_json(conf)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from research.gate_mask import rows
+from research.gate_mask import right_signals, rows
 from skilladapt.learning.align.calibrate import (
     CALIBRATION_ROTATION_RAD,
     CALIBRATION_TRANSLATION_M,
@@ -30,7 +30,7 @@ from skilladapt.learning.align.calibrate import (
 )
 from skilladapt.learning.bundle import read_bundle, read_grasp_family
 from skilladapt.learning.calibration import _symmetry
-from skilladapt.learning.confidence import ConfidenceModel, calibrate, is_bad
+from skilladapt.learning.confidence import ConfidenceModel, calibrate, flag_rates
 from skilladapt.learning.loader import load_aligner
 
 
@@ -65,35 +65,28 @@ def wide_records(model_dir: Path, scale: float) -> list[dict[str, Any]]:
         world.close()
 
 
-def _good(records: list[dict[str, Any]]) -> list[dict[str, float]]:
-    return [
-        r["signals"]
-        for r in records
-        if not r.get("reference") and not r.get("refused") and not is_bad(r["err_mm"], r["err_deg"])
-    ]
-
-
 def _scored(model: ConfidenceModel, rs: list[dict[str, Any]]) -> dict[str, int]:
-    out = {"bad_flagged": 0, "n_bad": 0, "good_flagged": 0, "n_good": 0}
-    for r in rs:
-        bad = bool(r.get("refused")) or is_bad(r["err_mm"], r["err_deg"])
-        flagged = bool(r.get("refused")) or model.score(r["signals"])[0] < 0.5
-        out["n_bad" if bad else "n_good"] += 1
-        out[("bad" if bad else "good") + "_flagged"] += int(flagged)
-    return out
+    """:func:`flag_rates` as counts."""
+    r = flag_rates(rs, model)
+    return {
+        "bad_flagged": round((r["bad_flagged"] or 0.0) * r["n_bad"]),
+        "n_bad": r["n_bad"],
+        "good_flagged": round((r["good_flagged"] or 0.0) * r["n_good"]),
+        "n_good": r["n_good"],
+    }
 
 
 def study(model_dir: Path, trials: list[Path], scale: float) -> dict[str, Any]:
-    conf = json.loads((model_dir / "confidence.json").read_text())
-    deployed = ConfidenceModel.from_json(conf)
-    wide = wide_records(model_dir, scale)
+    deployed = ConfidenceModel.load(model_dir / "confidence.json")
+    records = wide_records(model_dir, scale)
+    wide = right_signals(records)
     subject = read_bundle(model_dir).object
     gates = {
         "deployed": deployed,
-        "wide": calibrate(_good(wide)),
-        "union": calibrate(_good(wide) + _good(conf["calibration"]["records"])),
+        "wide": calibrate(wide),
+        "union": calibrate(wide + right_signals(deployed.calibration["records"])),
     }
-    res: dict[str, Any] = {"object": subject, "scale": scale, "n_wide_right": len(_good(wide)), "n_wide": len(wide) - 1}
+    res: dict[str, Any] = {"object": subject, "scale": scale, "n_wide_right": len(wide), "n_wide": len(records) - 1}
     for name, g in gates.items():
         res[name] = {"thresholds": {k: round(v, 4) for k, v in g.thresholds.items()}}
         for t in trials:
