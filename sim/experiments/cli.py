@@ -24,7 +24,7 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from skilladapt.errors import SegmentationQualityError, SkillAdaptError
+from skilladapt.errors import InvalidInputError, SegmentationQualityError, SkillAdaptError
 from skilladapt.io import atomic_write_bytes, atomic_write_json
 from skilladapt.sim import splits
 from skilladapt.sim.descriptions import SUFFIXES, load_scene, resolve_object
@@ -149,7 +149,8 @@ def _add_options(p: argparse.ArgumentParser, experiment: str) -> None:
         default=None,
         metavar="MODULE:FUNC",
         help="a model provider FUNC(object_name, modality) -> (aligner, segment_fn) to use instead of "
-        "skilladapt.sim.learning (importable by the worker processes)",
+        "skilladapt.sim.learning (importable by the worker processes); it picks its own models, so "
+        "--preset cannot be given with it",
     )
     p.add_argument(
         "--rerun-stale",
@@ -283,6 +284,12 @@ def _run(args: argparse.Namespace) -> int:
     # an absolute model root: Ray workers (on a cluster: other machines sharing the file system) may
     # start in another directory
     models_root = Path(args.models_root if args.models_root is not None else DEFAULT_ROOT).resolve()
+    if args.provider and args.preset:
+        raise InvalidInputError(
+            f"--preset {args.preset} chooses the models of the default provider; --provider {args.provider} "
+            "builds its own and does not receive it (the rows would be labelled with a preset they did not "
+            "use): pass one of the two"
+        )
     provider = (
         (_import_provider(args.provider) if args.provider else make_provider(preset, models_root, scene, device))
         if needs_models

@@ -104,6 +104,33 @@ def test_servo_stops_and_raises_on_a_diverging_predictor():
     np.testing.assert_allclose(robot.servo_commands[-1], robot.eef_pose(), atol=1e-9)
 
 
+def test_a_blocked_arm_is_named_when_the_eef_leaves_the_workspace():
+    """A contact shoves the arm 5 cm along E y on the third move (the bread's fixture under the
+    reference pose did, at 72-80° of grasp change): the stop names the arm not following the command,
+    not the estimates; an arm that follows is not blamed, and the servo reports how closely it followed."""
+    grasp = se3.from_xyz_rotvec([0.03, 0.0, 0.02, 0.0, 0.6, 0.0])
+    robot, cam, al = _setup(grasp)
+    orig, calls = robot.move_eef_to, []
+
+    def shoved(T, **kw):
+        calls.append(T)
+        orig(T @ se3.from_xyz_rotvec([0.0, 0.05, 0.0, 0.0, 0.0, 0.0]) if len(calls) == 3 else T, **kw)
+
+    robot.move_eef_to = shoved
+    blocked = r"left the servo workspace.*did not follow the last servo command \(50\.0 mm"
+    with pytest.raises(AlignmentError, match=blocked):
+        al.align(robot, cam)
+
+    robot, cam, al = _setup(se3.from_xyz_rotvec([0.02, 0.0, 0.01, 0.2, 0.1, 0.0]), sign=-1.0)
+    with pytest.raises(AlignmentError) as e:
+        al.align(robot, cam)
+    assert "did not follow" not in str(e.value)
+
+    robot, cam, al = _setup(grasp)
+    a = al.align(robot, cam)
+    assert a.info["converged"] and 0.0 <= a.info["follow_mm"] < 0.1 and a.info["follow_deg"] < 0.01
+
+
 def test_servo_raises_when_the_object_is_lost():
     grasp = se3.from_xyz_rotvec([0.02, 0.0, 0.01, 0.2, 0.1, 0.0])
     robot, cam, al = _setup(grasp)

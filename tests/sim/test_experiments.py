@@ -299,6 +299,18 @@ def test_a_bad_provider_fails_clearly(tmp_path, capsys):
     assert "MODULE:FUNC" in capsys.readouterr().err
 
 
+def test_a_provider_with_a_preset_is_refused(tmp_path, capsys):
+    """A provider picks its own models; a --preset beside it would label the rows with models they
+    did not use (it labelled a default set's trials rgb@cascade)."""
+    from skilladapt.sim.experiments.cli import main
+
+    assert main(["tasks", "--methods", "rgb", "--tasks", "bread", "--trials", "1", "--out", str(tmp_path),
+                 "--preset", "cascade", "--provider", f"{__name__}:fake_provider", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "--preset cascade" in err and "pass one of the two" in err
+    assert not (tmp_path / "tasks" / "trials.jsonl").exists()
+
+
 def fake_provider(object_name: str, modality: str):
     """A model provider standing in for skilladapt.sim.learning: C = I and a box mask around the image centre."""
     from skilladapt.adaptation.aligner import FixedAligner

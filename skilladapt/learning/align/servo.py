@@ -19,7 +19,11 @@ step growing for ``diverge_steps`` steps in a row beyond the first one of the
 phase times ``diverge_factor``, ``P_t`` leaving the workspace (``workspace_scale`` × the coarse
 range, at least ``workspace_floor_*``), or the object lost (segmented area below
 ``min_area_frac`` of the reference's) — stops the robot (one hold
-command at its current pose) and raises :class:`AlignmentError`.
+command at its current pose) and raises :class:`AlignmentError`. The servo also watches how far
+the arm is from the pose it last commanded (``info["follow_mm"]`` / ``["follow_deg"]``, the most
+over the servo); when the EEF leaves the workspace farther than ``follow_tol_*`` from it (``command="move"``), the
+message says the arm did not follow (blocked, at a joint limit, or changing IK branch) rather than
+blame the estimates.
 """
 
 from __future__ import annotations
@@ -70,6 +74,11 @@ class ServoConfig:
     diverge_factor: float = 3.0
     diverge_steps: int = 6
     max_iterations: int = 500
+    # a move settles within this of its target (measured on the simulated Sawyer: at most 6.4 mm /
+    # 0.8° after a 0.25 s servo move); an arm farther from the last commanded pose was blocked (a
+    # contact), stopped at a joint limit or changed IK branch, which a stop's message then names
+    follow_tol_m: float = 0.015
+    follow_tol_rad: float = float(np.deg2rad(3.0))
     # training always hides the object where the EEF is at the reference pose (augment step 1); while
     # servoing the EEF is elsewhere, so hide the same pixels in the live mask (no unseen pixels)
     mask_reference_eef: bool = False  # measured: helps the regrasp protocol, hurts the emulated one
@@ -352,6 +361,10 @@ class VisualServoAligner:
         it = 0
         converged = False
         dither_model = self.fine if self.fine is not None else self.coarse
+        commanded: F64 | None = None  # the pose the last step asked for
+        follow = (0.0, 0.0)  # the arm's distance from it (m, rad), at this step ...
+        follow_most = (0.0, 0.0)  # ... and the most over the servo
+        info.update(follow_mm=0.0, follow_deg=0.0)
         loop_budget = cfg.time_budget_s - (cfg.dither * cfg.dither_step_s if cfg.dither > 0 else 0.0)
         for it in range(cfg.max_iterations):  # noqa: B007 - reported below
             elapsed = robot.now() - t0
@@ -360,11 +373,21 @@ class VisualServoAligner:
             if phase == "coarse" and self.fine is not None and elapsed >= cfg.coarse_fraction * cfg.time_budget_s:
                 model, phase, phase_first, growing, last_size = self.fine, "fine", None, 0, np.inf
             T = robot.eef_pose()
+            if commanded is not None:
+                follow = se3.pose_distance(commanded, T)
+                follow_most = (max(follow_most[0], follow[0]), max(follow_most[1], follow[1]))
+                info.update(follow_mm=round(1e3 * follow_most[0], 3), follow_deg=round(np.rad2deg(follow_most[1]), 3))
             P = R_inv @ T
             if not self.workspace.contains((P if prior is None else P @ se3.inverse(prior))[None])[0]:
-                raise self._stop(
-                    robot, f"the EEF left the servo workspace (P_t = {se3.to_xyz_rotvec(P).round(3)})", info
-                )
+                why = f"the EEF left the servo workspace (P_t = {se3.to_xyz_rotvec(P).round(3)})"
+                if cfg.command == "move" and (follow[0] > cfg.follow_tol_m or follow[1] > cfg.follow_tol_rad):
+                    why += (
+                        f": the arm did not follow the last servo command ({1e3 * follow[0]:.1f} mm / "
+                        f"{np.rad2deg(follow[1]):.1f}° from the pose it was sent to; a move settles within "
+                        f"{1e3 * cfg.follow_tol_m:.0f} mm / {np.rad2deg(cfg.follow_tol_rad):.0f}°): blocked by a "
+                        "contact, stopped at a joint limit, or changing IK branch"
+                    )
+                raise self._stop(robot, why, info)
             frame = camera.capture()
             p, area = self.predict(frame, model)
             if ref_area is None:
@@ -415,7 +438,7 @@ class VisualServoAligner:
                     converged = True
                     break
             step = _damped(V, cfg.gain, cfg.max_step_m, cfg.max_step_rad)
-            target = T @ step
+            target = commanded = T @ step
             try:
                 if cfg.command == "servo":
                     robot.servo_eef(target)
